@@ -1,0 +1,81 @@
+cmake_minimum_required(VERSION 3.16)
+project(drumseg VERSION 0.1.0 LANGUAGES C CXX)
+
+set(CMAKE_CXX_STANDARD 17)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
+  set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type (Release, Debug, RelWithDebInfo)" FORCE)
+endif()
+
+option(DRUMSEG_SINGLE_PRECISION "Real = float instead of double" OFF)
+option(DRUMSEG_FLAT_LOOPS "2-D kernels as flat RangePolicy instead of MDRange" OFF)
+option(DRUMSEG_TESTS "Build the test suite" ON)
+
+# --- Kokkos: must have a parallel backend -----------------------------------
+find_package(Kokkos REQUIRED)
+if(NOT ("OPENMP" IN_LIST Kokkos_DEVICES OR "CUDA" IN_LIST Kokkos_DEVICES))
+  message(FATAL_ERROR
+    "drumseg needs a Kokkos with the OpenMP or CUDA backend, but the Kokkos found at "
+    "${Kokkos_DIR} has only: ${Kokkos_DEVICES}. Debian's libkokkos-dev is Serial-only; "
+    "run tools/setup.sh (builds Kokkos with OpenMP under .deps/) or pass -DKokkos_ROOT=<prefix> "
+    "of a Kokkos built with -DKokkos_ENABLE_OPENMP=ON or -DKokkos_ENABLE_CUDA=ON.")
+endif()
+message(STATUS "Kokkos ${Kokkos_VERSION} at ${Kokkos_DIR}: devices ${Kokkos_DEVICES}")
+if(CMAKE_BUILD_TYPE STREQUAL "Debug" AND NOT "DEBUG_BOUNDS_CHECK" IN_LIST Kokkos_OPTIONS)
+  message(FATAL_ERROR
+    "A Debug build of drumseg needs a Kokkos built with -DKokkos_ENABLE_DEBUG_BOUNDS_CHECK=ON "
+    "(tools/setup.sh --debug builds one); the Kokkos at ${Kokkos_DIR} has options: ${Kokkos_OPTIONS}")
+endif()
+
+# --- Other dependencies (Debian packages) -----------------------------------
+find_package(Eigen3 3.3 REQUIRED NO_MODULE)
+find_package(HDF5 REQUIRED COMPONENTS C)
+find_package(tomlplusplus REQUIRED)
+find_package(CLI11 REQUIRED)
+find_package(PkgConfig REQUIRED)
+pkg_check_modules(FFTW3 REQUIRED IMPORTED_TARGET fftw3)
+find_library(FFTW3_OMP_LIB fftw3_omp REQUIRED)
+
+# --- Version header (regenerated at every build so the git hash is current) --
+add_custom_target(drumseg_version_header
+  COMMAND ${CMAKE_COMMAND} -DSRC=${CMAKE_SOURCE_DIR} -DDST=${CMAKE_BINARY_DIR}/generated/version.hpp
+          -DVERSION=${PROJECT_VERSION} -P ${CMAKE_SOURCE_DIR}/tools/version.cmake
+  BYPRODUCTS ${CMAKE_BINARY_DIR}/generated/version.hpp
+  COMMENT "drumseg version header")
+
+# --- The library of the solver ----------------------------------------------
+add_library(drumseg_core STATIC
+  core/config.cpp
+  core/config_schema.cpp
+  core/cutcell.cpp
+  core/drum.cpp
+  core/fields.cpp
+  core/grid.cpp
+  core/initial_state.cpp
+  core/output.cpp
+  core/runtime.cpp
+  core/setup.cpp
+)
+add_dependencies(drumseg_core drumseg_version_header)
+target_include_directories(drumseg_core PUBLIC ${CMAKE_SOURCE_DIR}/core ${CMAKE_SOURCE_DIR}/kernels
+                                               ${CMAKE_BINARY_DIR}/generated)
+target_link_libraries(drumseg_core PUBLIC Kokkos::kokkos Eigen3::Eigen tomlplusplus::tomlplusplus
+                                          hdf5::hdf5 PkgConfig::FFTW3 ${FFTW3_OMP_LIB})
+target_compile_options(drumseg_core PUBLIC -Wall -Wextra)
+if(DRUMSEG_SINGLE_PRECISION)
+  target_compile_definitions(drumseg_core PUBLIC DRUMSEG_SINGLE_PRECISION)
+endif()
+if(DRUMSEG_FLAT_LOOPS)
+  target_compile_definitions(drumseg_core PUBLIC DRUMSEG_FLAT_LOOPS)
+endif()
+
+# --- The executable ----------------------------------------------------------
+add_executable(drumseg drivers/main.cpp drivers/run.cpp)
+target_link_libraries(drumseg PRIVATE drumseg_core CLI11::CLI11)
+
+# --- Tests -------------------------------------------------------------------
+if(DRUMSEG_TESTS)
+  enable_testing()
+  add_subdirectory(tests)
+endif()

@@ -1,0 +1,117 @@
+// The one configuration of a drumseg run. Every key, its unit, default (the
+// reference values of SPEC §3), allowed range and documentation is declared once
+// in config_schema.cpp; parse_config() reads TOML plus `--set` overrides,
+// rejects unknown keys (naming the nearest valid one), wrong types and
+// out-of-range values, and cross-checks the result. All quantities are SI.
+#pragma once
+
+#include <array>
+#include <string>
+#include <vector>
+
+namespace drumseg {
+
+// Most sides of a drum polygon (the geometry kernels use fixed-size arrays).
+inline constexpr int kMaxDrumSides = 64;
+
+enum class DrumKind { Triangle, Polygon, Vertices, Circle };
+enum class RheologyLaw { PartiallyRegularised, Jop };
+
+struct DrumConfig {
+  DrumKind shape = DrumKind::Triangle;
+  double side = 0.257;                         // m, triangle and regular polygon
+  int sides = 3;                               // regular polygon
+  std::vector<std::array<double, 2>> vertices; // m, explicit convex polygon (x, z)
+  double radius = 0.1;                         // m, circle
+  double orientation_deg = 0;                  // rotation of the shape about its centroid
+  double fill = 0.7;                           // fraction of the drum area filled with grains
+  double rotation_rpm = -2.5;                  // Ω in rev/min, positive anticlockwise
+  double gravity = 9.81;                       // |g|, m/s^2
+};
+
+struct MixtureConfig {
+  std::vector<std::string> names{"small", "large"};
+  std::vector<double> diameters{0.35e-3, 0.7e-3};  // m
+  std::vector<double> fractions{0.5, 0.5};         // mean volume fraction of each species in the grains
+  double intrinsic_density = 2500;                 // ρ*, kg/m^3
+  double packing_fraction = 0.6;                   // Φ; bulk grain density ρ^g = Φ ρ*
+  double air_density = 1;                          // ρ^a, kg/m^3
+  double air_viscosity = 1e-3;                     // η^a, Pa s
+};
+
+struct RheologyConfig {
+  RheologyLaw law = RheologyLaw::PartiallyRegularised;
+  double mu_s = 0.4040262258351568;   // tan 22°
+  double mu_d = 0.6745085168424267;   // tan 34°
+  double I0 = 0.249;
+  double mu_inf = 0.04;
+  double alpha = 1.9;
+  double I1N = 0.02048;
+};
+
+struct SegregationConfig {
+  bool enabled = true;
+  double diffusion_A = 0.04;     // 𝒜
+  double velocity_B = 0.7125;    // 𝓑
+  double pressure_C = 0.2712;    // 𝒞
+  double packing_E = 2.0957;     // 𝓔
+  double packing_a = 9;          // a
+  double critical_small = 0.2;   // φ_c^s
+  double air_velocity = 5;       // f_ag, m/s
+};
+
+struct SidewallConfig {
+  bool enabled = true;
+  double friction = 0.2773245440598385;   // μ_W = tan 15.5°
+  double gap = 3e-3;                      // W, m
+};
+
+struct NumericsConfig {
+  int cells_across = 128;  // cells across the drum's width (x extent in the drum frame)
+  double cfl = 0.5;
+  double eta_max = 1e4;    // viscosity cap, Pa s
+  double max_dt = 1e-2;    // s
+};
+
+struct RunConfig {
+  double end_time = 48;  // s
+};
+
+struct OutputConfig {
+  double snapshot_interval = 1;      // s, HDF5 fields
+  double diagnostics_interval = 0.1; // s, time series
+};
+
+struct Config {
+  std::string source;                 // where it came from (file name), for messages
+  std::vector<std::string> warnings;  // keys given that this configuration ignores
+  DrumConfig drum;
+  MixtureConfig mixture;
+  RheologyConfig rheology;
+  SegregationConfig segregation;
+  SidewallConfig sidewall;
+  NumericsConfig numerics;
+  RunConfig run;
+  OutputConfig output;
+
+  int species() const { return static_cast<int>(mixture.diameters.size()); }
+  double omega() const;  // rad/s
+};
+
+// Parse and validate a TOML file plus "section.key=value" overrides (applied
+// after the file, validated the same way). Throws InputError.
+Config parse_config_file(const std::string& path, const std::vector<std::string>& overrides = {});
+Config parse_config_string(const std::string& toml_text, const std::string& source,
+                           const std::vector<std::string>& overrides = {});
+
+// The resolved configuration (every key, defaults included) as TOML text that
+// parse_config_string() reads back to the same Config.
+std::string to_toml(const Config& cfg);
+
+// One line per key: name, type, default and documentation (for --help-config).
+std::string describe_keys();
+
+// All valid "section.key" names.
+std::vector<std::string> valid_keys();
+
+}  // namespace drumseg

@@ -1,0 +1,368 @@
+// The table of configuration keys: one entry per key with its type, allowed
+// range, default (the member initialisers of config.hpp, i.e. SPEC §3) and
+// documentation. Adding a key means adding one line here.
+#include <cmath>
+#include <limits>
+#include <sstream>
+
+#include "config_keys.hpp"
+#include "error.hpp"
+
+namespace drumseg::detail {
+namespace {
+
+constexpr double kInf = std::numeric_limits<double>::infinity();
+
+std::string fmt(double x) {
+  std::ostringstream s;
+  s.precision(17);
+  s << x;
+  return s.str();
+}
+
+std::string type_name(const toml::node& n) {
+  switch (n.type()) {
+    case toml::node_type::string: return "a string";
+    case toml::node_type::integer: return "an integer";
+    case toml::node_type::floating_point: return "a float";
+    case toml::node_type::boolean: return "a boolean";
+    case toml::node_type::array: return "an array";
+    case toml::node_type::table: return "a table";
+    default: return "a date/time";
+  }
+}
+
+[[noreturn]] void reject(const std::string& key, const toml::node& n, const std::string& what) {
+  throw InputError(where(n), key, key + " = " + show(n) + ": " + what);
+}
+
+// A closed or open interval of allowed values.
+struct Range {
+  double lo = -kInf, hi = kInf;
+  bool lo_open = false, hi_open = false;
+  bool contains(double x) const {
+    if (std::isnan(x)) return false;
+    return (lo_open ? x > lo : x >= lo) && (hi_open ? x < hi : x <= hi);
+  }
+  std::string text() const {
+    if (lo == 0 && lo_open && hi == kInf) return "> 0";
+    if (lo == 0 && !lo_open && hi == kInf) return ">= 0";
+    return std::string(lo_open ? "(" : "[") + fmt(lo) + ", " + fmt(hi) + (hi_open ? ")" : "]");
+  }
+};
+const Range kPositive{0, kInf, true, false};
+const Range kNonNegative{0, kInf, false, false};
+const Range kOpenUnit{0, 1, true, true};
+const Range kUnit{0, 1, false, false};
+const Range kHalfOpenUnit{0, 1, true, false};  // (0, 1]
+
+bool always(const Config&) { return true; }
+
+double as_real(const std::string& key, const toml::node& n) {
+  if (auto v = n.as_floating_point()) return v->get();
+  if (auto v = n.as_integer()) return static_cast<double>(v->get());
+  reject(key, n, "expected a number, got " + type_name(n));
+}
+
+template <class Get>
+KeySpec real(std::string name, Get get, Range r, std::string doc,
+             std::function<bool(const Config&)> applies = always) {
+  KeySpec k;
+  k.name = name;
+  k.type = "float";
+  k.allowed = r.text();
+  k.doc = std::move(doc);
+  k.read = [name, get, r](Config& c, const toml::node& n) {
+    const double x = as_real(name, n);
+    if (!r.contains(x)) reject(name, n, "must be " + (r.text()[0] == '>' ? r.text() : "in " + r.text()));
+    get(c) = x;
+  };
+  k.write = [name, get](const Config& c, toml::table& t) {
+    t.insert_or_assign(name.substr(name.find('.') + 1), get(c));
+  };
+  k.applies = std::move(applies);
+  return k;
+}
+
+template <class Get>
+KeySpec integer(std::string name, Get get, long lo, long hi, std::string doc,
+                std::function<bool(const Config&)> applies = always) {
+  KeySpec k;
+  k.name = name;
+  k.type = "integer";
+  k.allowed = "[" + std::to_string(lo) + ", " + std::to_string(hi) + "]";
+  k.doc = std::move(doc);
+  k.read = [name, get, lo, hi, allowed = k.allowed](Config& c, const toml::node& n) {
+    auto v = n.as_integer();
+    if (!v) reject(name, n, "expected an integer, got " + type_name(n));
+    if (v->get() < lo || v->get() > hi) reject(name, n, "must be an integer in " + allowed);
+    get(c) = static_cast<int>(v->get());
+  };
+  k.write = [name, get](const Config& c, toml::table& t) {
+    t.insert_or_assign(name.substr(name.find('.') + 1),
+                       static_cast<int64_t>(get(c)));
+  };
+  k.applies = std::move(applies);
+  return k;
+}
+
+template <class Get>
+KeySpec boolean(std::string name, Get get, std::string doc) {
+  KeySpec k;
+  k.name = name;
+  k.type = "boolean";
+  k.allowed = "true, false";
+  k.doc = std::move(doc);
+  k.read = [name, get](Config& c, const toml::node& n) {
+    auto v = n.as_boolean();
+    if (!v) reject(name, n, "expected true or false, got " + type_name(n));
+    get(c) = v->get();
+  };
+  k.write = [name, get](const Config& c, toml::table& t) {
+    t.insert_or_assign(name.substr(name.find('.') + 1), get(c));
+  };
+  k.applies = always;
+  return k;
+}
+
+// A string key restricted to a list of names, each mapped to an enum value.
+template <class E, class Get>
+KeySpec choice(std::string name, Get get, std::vector<std::pair<std::string, E>> values,
+               std::string doc) {
+  KeySpec k;
+  k.name = name;
+  k.type = "string";
+  for (auto& [s, e] : values) k.allowed += (k.allowed.empty() ? "" : ", ") + ("\"" + s + "\"");
+  k.doc = std::move(doc);
+  k.read = [name, get, values, allowed = k.allowed](Config& c, const toml::node& n) {
+    auto v = n.as_string();
+    if (!v) reject(name, n, "expected a string, one of " + allowed + ", got " + type_name(n));
+    for (auto& [s, e] : values)
+      if (s == v->get()) {
+        get(c) = e;
+        return;
+      }
+    reject(name, n, "must be one of " + allowed);
+  };
+  k.write = [name, get, values](const Config& c, toml::table& t) {
+    for (auto& [s, e] : values)
+      if (e == get(c)) t.insert_or_assign(name.substr(name.find('.') + 1), s);
+  };
+  k.applies = always;
+  return k;
+}
+
+template <class Get>
+KeySpec real_list(std::string name, Get get, Range r, std::string doc) {
+  KeySpec k;
+  k.name = name;
+  k.type = "array of floats";
+  k.allowed = "each " + r.text();
+  k.doc = std::move(doc);
+  k.read = [name, get, r](Config& c, const toml::node& n) {
+    auto arr = n.as_array();
+    if (!arr) reject(name, n, "expected an array of numbers, got " + type_name(n));
+    std::vector<double> out;
+    for (auto& e : *arr) {
+      const double x = as_real(name, e);
+      if (!r.contains(x))
+        reject(name, n, "every entry must be " + (r.text()[0] == '>' ? r.text() : "in " + r.text()) +
+                            ", found " + fmt(x));
+      out.push_back(x);
+    }
+    if (out.empty()) reject(name, n, "must not be empty");
+    get(c) = out;
+  };
+  k.write = [name, get](const Config& c, toml::table& t) {
+    toml::array a;
+    for (double x : get(c)) a.push_back(x);
+    t.insert_or_assign(name.substr(name.find('.') + 1), std::move(a));
+  };
+  k.applies = always;
+  return k;
+}
+
+KeySpec species_names() {
+  KeySpec k;
+  k.name = "mixture.names";
+  k.type = "array of strings";
+  k.allowed = "distinct, non-empty";
+  k.doc = "name of each grain species, smallest first (default by count: small/large, "
+          "small/medium/large)";
+  k.read = [](Config& c, const toml::node& n) {
+    auto arr = n.as_array();
+    if (!arr) reject("mixture.names", n, "expected an array of strings, got " + type_name(n));
+    std::vector<std::string> out;
+    for (auto& e : *arr) {
+      auto s = e.as_string();
+      if (!s || s->get().empty())
+        reject("mixture.names", n, "every entry must be a non-empty string");
+      out.push_back(s->get());
+    }
+    c.mixture.names = out;
+  };
+  k.write = [](const Config& c, toml::table& t) {
+    toml::array a;
+    for (auto& s : c.mixture.names) a.push_back(s);
+    t.insert_or_assign("names", std::move(a));
+  };
+  k.applies = always;
+  return k;
+}
+
+KeySpec drum_vertices() {
+  KeySpec k;
+  k.name = "drum.vertices";
+  k.type = "array of [x, z] pairs";
+  k.allowed = "a convex polygon, 3 to 64 vertices";
+  k.doc = "m, explicit drum polygon (shape = \"vertices\"); the axis is its centroid";
+  k.read = [](Config& c, const toml::node& n) {
+    auto arr = n.as_array();
+    if (!arr) reject("drum.vertices", n, "expected an array of [x, z] pairs, got " + type_name(n));
+    std::vector<std::array<double, 2>> out;
+    for (auto& e : *arr) {
+      auto p = e.as_array();
+      if (!p || p->size() != 2) reject("drum.vertices", n, "every vertex must be a pair [x, z]");
+      out.push_back({as_real("drum.vertices", *p->get(0)), as_real("drum.vertices", *p->get(1))});
+    }
+    c.drum.vertices = out;
+  };
+  k.write = [](const Config& c, toml::table& t) {
+    toml::array a;
+    for (auto& v : c.drum.vertices) a.push_back(toml::array{v[0], v[1]});
+    t.insert_or_assign("vertices", std::move(a));
+  };
+  k.applies = [](const Config& c) { return c.drum.shape == DrumKind::Vertices; };
+  return k;
+}
+
+bool regular_polygon(const Config& c) {
+  return c.drum.shape == DrumKind::Triangle || c.drum.shape == DrumKind::Polygon;
+}
+bool polygon_sides(const Config& c) { return c.drum.shape == DrumKind::Polygon; }
+bool circle(const Config& c) { return c.drum.shape == DrumKind::Circle; }
+bool partially_regularised(const Config& c) {
+  return c.rheology.law == RheologyLaw::PartiallyRegularised;
+}
+
+std::vector<KeySpec> build() {
+  std::vector<KeySpec> k;
+  // [drum]
+  k.push_back(choice<DrumKind>(
+      "drum.shape", [](auto& c) -> auto& { return c.drum.shape; },
+      {{"triangle", DrumKind::Triangle},
+       {"polygon", DrumKind::Polygon},
+       {"vertices", DrumKind::Vertices},
+       {"circle", DrumKind::Circle}},
+      "equilateral triangle, regular polygon, explicit convex polygon or circle"));
+  k.push_back(real("drum.side", [](auto& c) -> auto& { return c.drum.side; }, kPositive,
+                   "m, side length (triangle, polygon)", regular_polygon));
+  k.push_back(integer("drum.sides", [](auto& c) -> auto& { return c.drum.sides; }, 3,
+                      kMaxDrumSides, "number of sides (polygon)", polygon_sides));
+  k.push_back(drum_vertices());
+  k.push_back(real("drum.radius", [](auto& c) -> auto& { return c.drum.radius; }, kPositive,
+                   "m, radius (circle)", circle));
+  k.push_back(real("drum.orientation_deg", [](auto& c) -> auto& { return c.drum.orientation_deg; },
+                   Range{-360, 360}, "degrees, anticlockwise rotation of the shape at t = 0"));
+  k.push_back(real("drum.fill", [](auto& c) -> auto& { return c.drum.fill; }, kOpenUnit,
+                   "fraction of the drum area filled with grains at t = 0"));
+  k.push_back(real("drum.rotation_rpm", [](auto& c) -> auto& { return c.drum.rotation_rpm; },
+                   Range{-600, 600}, "rev/min, rotation rate, positive anticlockwise"));
+  k.push_back(real("drum.gravity", [](auto& c) -> auto& { return c.drum.gravity; }, kNonNegative,
+                   "m/s^2, |g|, downwards in the laboratory"));
+  // [mixture]
+  k.push_back(species_names());
+  k.push_back(real_list("mixture.diameters", [](auto& c) -> auto& { return c.mixture.diameters; },
+                        kPositive, "m, grain diameter of each species, strictly increasing"));
+  k.push_back(real_list("mixture.fractions", [](auto& c) -> auto& { return c.mixture.fractions; },
+                        kUnit, "mean volume fraction of each species within the grains, sum 1"));
+  k.push_back(real("mixture.intrinsic_density",
+                   [](auto& c) -> auto& { return c.mixture.intrinsic_density; }, kPositive,
+                   "kg/m^3, rho*, density of the grain material"));
+  k.push_back(real("mixture.packing_fraction",
+                   [](auto& c) -> auto& { return c.mixture.packing_fraction; }, kHalfOpenUnit,
+                   "Phi, solids fraction of the packed grains (rho^g = Phi rho*)"));
+  k.push_back(real("mixture.air_density", [](auto& c) -> auto& { return c.mixture.air_density; },
+                   kPositive, "kg/m^3, rho^a"));
+  k.push_back(real("mixture.air_viscosity",
+                   [](auto& c) -> auto& { return c.mixture.air_viscosity; }, kPositive,
+                   "Pa s, eta^a"));
+  // [rheology]
+  k.push_back(choice<RheologyLaw>(
+      "rheology.law", [](auto& c) -> auto& { return c.rheology.law; },
+      {{"partially_regularised", RheologyLaw::PartiallyRegularised}, {"jop", RheologyLaw::Jop}},
+      "mu(I) law: Barker & Gray 2017 (default) or classical Jop et al. 2005"));
+  k.push_back(real("rheology.mu_s", [](auto& c) -> auto& { return c.rheology.mu_s; }, kPositive,
+                   "static friction coefficient (tan 22 deg)"));
+  k.push_back(real("rheology.mu_d", [](auto& c) -> auto& { return c.rheology.mu_d; }, kPositive,
+                   "dynamic friction coefficient (tan 34 deg), > mu_s"));
+  k.push_back(real("rheology.I0", [](auto& c) -> auto& { return c.rheology.I0; }, kPositive,
+                   "inertial-number scale I0"));
+  k.push_back(real("rheology.mu_inf", [](auto& c) -> auto& { return c.rheology.mu_inf; },
+                   kNonNegative, "mu_inf of the partially regularised law", partially_regularised));
+  k.push_back(real("rheology.alpha", [](auto& c) -> auto& { return c.rheology.alpha; }, kPositive,
+                   "alpha of the partially regularised law", partially_regularised));
+  k.push_back(real("rheology.I1N", [](auto& c) -> auto& { return c.rheology.I1N; }, kPositive,
+                   "I_1^N, switch of the partially regularised law", partially_regularised));
+  // [segregation]
+  k.push_back(boolean("segregation.enabled", [](auto& c) -> auto& { return c.segregation.enabled; },
+                      "segregation and diffusion fluxes on/off"));
+  k.push_back(real("segregation.diffusion_A",
+                   [](auto& c) -> auto& { return c.segregation.diffusion_A; }, kNonNegative,
+                   "A in D = 2 A ||D|| dbar^2"));
+  k.push_back(real("segregation.velocity_B",
+                   [](auto& c) -> auto& { return c.segregation.velocity_B; }, kNonNegative,
+                   "B of the segregation velocity (Trewhela et al. 2021)"));
+  k.push_back(real("segregation.pressure_C",
+                   [](auto& c) -> auto& { return c.segregation.pressure_C; }, kNonNegative,
+                   "C of the segregation velocity"));
+  k.push_back(real("segregation.packing_E",
+                   [](auto& c) -> auto& { return c.segregation.packing_E; }, kNonNegative,
+                   "E, packing term of F(R, c)"));
+  k.push_back(real("segregation.packing_a",
+                   [](auto& c) -> auto& { return c.segregation.packing_a; }, kNonNegative,
+                   "a, denominator term of F(R, c)"));
+  k.push_back(real("segregation.critical_small",
+                   [](auto& c) -> auto& { return c.segregation.critical_small; }, kHalfOpenUnit,
+                   "phi_c^s in Lambda(c) = max(0, 1 - c/phi_c^s)"));
+  k.push_back(real("segregation.air_velocity",
+                   [](auto& c) -> auto& { return c.segregation.air_velocity; }, kNonNegative,
+                   "m/s, f_ag, grain settling / air expulsion velocity"));
+  // [sidewall]
+  k.push_back(boolean("sidewall.enabled", [](auto& c) -> auto& { return c.sidewall.enabled; },
+                      "Coulomb friction of the two sidewalls on/off"));
+  k.push_back(real("sidewall.friction", [](auto& c) -> auto& { return c.sidewall.friction; },
+                   kNonNegative, "mu_W, sidewall friction coefficient (tan 15.5 deg)"));
+  k.push_back(real("sidewall.gap", [](auto& c) -> auto& { return c.sidewall.gap; }, kPositive,
+                   "m, W, distance between the sidewalls"));
+  // [numerics]
+  k.push_back(integer("numerics.cells_across",
+                      [](auto& c) -> auto& { return c.numerics.cells_across; }, 8, 16384,
+                      "grid cells across the drum's width (its x extent at t = 0)"));
+  k.push_back(real("numerics.cfl", [](auto& c) -> auto& { return c.numerics.cfl; },
+                   kHalfOpenUnit, "advective Courant number of the time step"));
+  k.push_back(real("numerics.eta_max", [](auto& c) -> auto& { return c.numerics.eta_max; },
+                   kPositive, "Pa s, cap of the granular viscosity"));
+  k.push_back(real("numerics.max_dt", [](auto& c) -> auto& { return c.numerics.max_dt; },
+                   kPositive, "s, largest time step"));
+  // [run]
+  k.push_back(real("run.end_time", [](auto& c) -> auto& { return c.run.end_time; }, kNonNegative,
+                   "s, simulated time at which the run stops"));
+  // [output]
+  k.push_back(real("output.snapshot_interval",
+                   [](auto& c) -> auto& { return c.output.snapshot_interval; }, kPositive,
+                   "s, simulated time between HDF5 snapshots"));
+  k.push_back(real("output.diagnostics_interval",
+                   [](auto& c) -> auto& { return c.output.diagnostics_interval; }, kPositive,
+                   "s, simulated time between diagnostics rows"));
+  return k;
+}
+
+}  // namespace
+
+const std::vector<KeySpec>& key_specs() {
+  static const std::vector<KeySpec> specs = build();
+  return specs;
+}
+
+}  // namespace drumseg::detail

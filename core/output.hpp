@@ -1,0 +1,36 @@
+// Snapshots of the fields: one HDF5 file per output time with an XDMF sidecar
+// that ParaView opens, plus snapshots.xmf, the time series of all of them.
+// Every file carries the resolved configuration (TOML text), code version,
+// time and step as attributes. Files are written to a temporary name and
+// renamed, so a crash never leaves a half-written snapshot.
+#pragma once
+
+#include <string>
+#include <vector>
+
+#include "setup.hpp"
+
+namespace drumseg {
+
+class SnapshotWriter {
+ public:
+  SnapshotWriter(const std::string& dir, const Problem& problem);
+  // Writes DIR/snapshot_NNNNNN.h5 and .xmf (NNNNNN = running index) and
+  // rewrites DIR/snapshots.xmf. Returns the path of the HDF5 file.
+  std::string write(const Problem& problem, double time, long step);
+
+ private:
+  std::string dir_;
+  std::string config_toml_;
+  struct Entry {
+    std::string h5_name;
+    double time;
+  };
+  std::vector<Entry> written_;
+  std::vector<std::string> phase_names_;
+};
+
+// Write `text` to `path` atomically (temporary file in the same folder, then rename).
+void write_file_atomic(const std::string& path, const std::string& text);
+
+}  // namespace drumseg

@@ -1,0 +1,19 @@
+// The subcommands of the drumseg executable.
+#pragma once
+
+#include <string>
+#include <vector>
+
+namespace drumseg {
+
+struct RunOptions {
+  std::string config_path;
+  std::string out_dir;  // empty: runs/<config file stem>
+  std::vector<std::string> overrides;
+};
+
+// Exit status: 0 success, 2 bad input, 1 the run failed.
+int run_command(const RunOptions& opt);
+int check_command(const RunOptions& opt);
+
+}  // namespace drumseg

@@ -1,0 +1,63 @@
+// drumseg: granular flow and size segregation in partly filled rotating drums.
+#include <CLI/CLI.hpp>
+#include <iostream>
+
+#include "commands.hpp"
+#include "config.hpp"
+#include "error.hpp"
+#include "runtime.hpp"
+
+int main(int argc, char** argv) {
+  using namespace drumseg;
+  CLI::App app{
+      "drumseg: granular flow and particle-size segregation in partly filled rotating drums.\n"
+      "Threads: OMP_NUM_THREADS. Exit status: 0 success, 2 bad input, 1 failed run.",
+      "drumseg"};
+  app.require_subcommand(0, 1);
+  bool show_version = false;
+  app.add_flag("--version", show_version, "print version, git hash, Kokkos backend and threads");
+
+  RunOptions opt;
+  auto* run = app.add_subcommand("run", "run the case of a configuration file");
+  run->add_option("config", opt.config_path, "configuration file (TOML)")->required();
+  run->add_option("--out", opt.out_dir, "output folder (default runs/<config name>)");
+  run->add_option("--set", opt.overrides, "override a key: --set section.key=value (repeatable)")
+;
+  auto* check = app.add_subcommand("check", "validate a configuration file and exit");
+  check->add_option("config", opt.config_path, "configuration file (TOML)")->required();
+  check->add_option("--set", opt.overrides, "override a key: --set section.key=value (repeatable)");
+  auto* keys = app.add_subcommand("keys", "list every configuration key with its default and unit");
+
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::CallForHelp& e) {
+    return app.exit(e);
+  } catch (const CLI::ParseError& e) {
+    app.exit(e);
+    return 2;
+  }
+  try {
+    if (show_version) {
+      Runtime rt;
+      std::cout << version_banner();
+      return 0;
+    }
+    if (keys->parsed()) {
+      std::cout << describe_keys();
+      return 0;
+    }
+    if (check->parsed()) return check_command(opt);
+    if (run->parsed()) {
+      Runtime rt;
+      return run_command(opt);
+    }
+    std::cout << app.help();
+    return 2;
+  } catch (const InputError& e) {
+    std::cerr << "drumseg: error: " << e.what() << "\n";
+    return 2;
+  } catch (const std::exception& e) {
+    std::cerr << "drumseg: run failed: " << e.what() << "\n";
+    return 1;
+  }
+}

@@ -1,0 +1,113 @@
+// Configuration: SPEC §3 defaults, round trip of the resolved TOML, overrides,
+// and rejection of bad input naming the key.
+#include <gtest/gtest.h>
+
+#include <cmath>
+
+#include "config.hpp"
+#include "error.hpp"
+
+using namespace drumseg;
+
+namespace {
+const double kDeg = M_PI / 180;
+}
+
+TEST(Config, DefaultsAreTheReferenceCase) {
+  const Config c = parse_config_string("", "empty");
+  EXPECT_EQ(c.drum.shape, DrumKind::Triangle);
+  EXPECT_DOUBLE_EQ(c.drum.side, 0.257);
+  EXPECT_DOUBLE_EQ(c.drum.fill, 0.7);
+  EXPECT_NEAR(c.omega(), -M_PI / 12, 1e-15);
+  EXPECT_NEAR(c.rheology.mu_s, std::tan(22 * kDeg), 1e-15);
+  EXPECT_NEAR(c.rheology.mu_d, std::tan(34 * kDeg), 1e-15);
+  EXPECT_NEAR(c.sidewall.friction, std::tan(15.5 * kDeg), 1e-15);
+  EXPECT_DOUBLE_EQ(c.mixture.intrinsic_density * c.mixture.packing_fraction, 1500);
+  EXPECT_EQ(c.species(), 2);
+  EXPECT_EQ(c.mixture.names[0], "small");
+  EXPECT_DOUBLE_EQ(c.mixture.diameters[1], 0.7e-3);
+}
+
+TEST(Config, ResolvedTomlReadsBackIdentically) {
+  const Config a = parse_config_string(
+      "[drum]\nshape = \"polygon\"\nsides = 5\nside = 0.2\norientation_deg = 12.5\n"
+      "[mixture]\ndiameters = [0.15e-3, 0.45e-3, 0.7e-3]\nfractions = [0.3, 0.4, 0.3]\n",
+      "a.toml");
+  const std::string text = to_toml(a);
+  const Config b = parse_config_string(text, "resolved");
+  EXPECT_EQ(to_toml(b), text);
+  EXPECT_EQ(b.drum.sides, 5);
+  EXPECT_DOUBLE_EQ(b.drum.orientation_deg, 12.5);
+  EXPECT_EQ(b.mixture.names, (std::vector<std::string>{"small", "medium", "large"}));
+  EXPECT_DOUBLE_EQ(b.mixture.fractions[1], 0.4);
+  // Values survive exactly (shortest round-trip formatting).
+  EXPECT_EQ(b.rheology.mu_s, a.rheology.mu_s);
+}
+
+TEST(Config, OverridesApplyAfterTheFileAndAreTyped) {
+  const Config c = parse_config_string("[drum]\nfill = 0.3\n", "f.toml",
+                                       {"drum.fill=0.5", "drum.shape=circle", "drum.radius = 0.12",
+                                        "sidewall.enabled=false", "numerics.cells_across=64"});
+  EXPECT_DOUBLE_EQ(c.drum.fill, 0.5);
+  EXPECT_EQ(c.drum.shape, DrumKind::Circle);
+  EXPECT_DOUBLE_EQ(c.drum.radius, 0.12);
+  EXPECT_FALSE(c.sidewall.enabled);
+  EXPECT_EQ(c.numerics.cells_across, 64);
+}
+
+TEST(Config, FractionsAreNormalisedExactly) {
+  const Config c = parse_config_string(
+      "[mixture]\nfractions = [0.1, 0.9]\n", "f.toml");
+  EXPECT_EQ(c.mixture.fractions[0] + c.mixture.fractions[1], 1.0);
+}
+
+struct Bad {
+  const char* toml;
+  std::vector<std::string> overrides;
+  const char* key;       // the key the message must name
+  const char* fragment;  // and a piece of the explanation
+};
+
+TEST(Config, BadInputIsRejectedNamingTheKey) {
+  const Bad cases[] = {
+      {"[drum]\nfill = 1.5\n", {}, "drum.fill", "(0, 1)"},
+      {"[drum]\nfil = 0.7\n", {}, "drum.fil", "did you mean 'drum.fill'"},
+      {"[drum]\nrotation = -2.5\n", {}, "drum.rotation", "drum.rotation_rpm"},
+      {"[mixture]\ndiameters = [-1e-3, 1e-3]\n", {}, "mixture.diameters", "> 0"},
+      {"[mixture]\nfractions = [0.5, 0.6]\n", {}, "mixture.fractions", "sum to 1"},
+      {"[numerics]\ncells_across = \"many\"\n", {}, "numerics.cells_across", "integer"},
+      {"[sidewall]\nenabled = 1\n", {}, "sidewall.enabled", "true or false"},
+      {"[rheology]\nlaw = \"bingham\"\n", {}, "rheology.law", "\"jop\""},
+      {"[drum]\nshape = \"polygon\"\nsides = 2\n", {}, "drum.sides", "[3, 64]"},
+      {"", {"drum.fill=2"}, "drum.fill", "--set"},
+      {"", {"drum.fills=0.5"}, "drum.fills", "drum.fill"},
+      {"[drum]\nshape = \"vertices\"\nvertices = [[0,0],[1,1],[1,0],[0,1]]\n", {}, "drum.vertices",
+       "convex"},
+      {"[frobnicate]\nx = 1\n", {}, "frobnicate.x", "unknown key"},
+  };
+  for (const auto& b : cases) {
+    try {
+      parse_config_string(b.toml, "bad.toml", b.overrides);
+      ADD_FAILURE() << "accepted: " << b.toml;
+    } catch (const InputError& e) {
+      EXPECT_EQ(e.key(), b.key) << e.what();
+      EXPECT_NE(std::string(e.what()).find(b.fragment), std::string::npos) << e.what();
+    }
+  }
+}
+
+TEST(Config, KeysOfAnotherShapeAreIgnoredWithAWarning) {
+  const Config c = parse_config_string("[drum]\nside = 0.2\n", "w.toml", {"drum.shape=circle"});
+  ASSERT_EQ(c.warnings.size(), 1u);
+  EXPECT_NE(c.warnings[0].find("w.toml:2: drum.side is ignored"), std::string::npos) << c.warnings[0];
+  EXPECT_EQ(to_toml(c).find("side ="), std::string::npos);
+}
+
+TEST(Config, SyntaxErrorNamesFileAndLine) {
+  try {
+    parse_config_string("[drum]\nfill = 0.7\nshape = triangle\n", "syntax.toml");
+    FAIL();
+  } catch (const InputError& e) {
+    EXPECT_NE(std::string(e.what()).find("syntax.toml:3"), std::string::npos) << e.what();
+  }
+}
