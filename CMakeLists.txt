@@ -58,6 +58,11 @@ add_library(drumseg_core STATIC
   core/setup.cpp
 )
 add_dependencies(drumseg_core drumseg_version_header)
+# Host-only sources (toml++ does not compile under nvcc): with Kokkos' nvcc_wrapper
+# as the compiler, hand them to the host compiler alone.
+if("CUDA" IN_LIST Kokkos_DEVICES)
+  set_source_files_properties(core/config.cpp core/config_schema.cpp PROPERTIES COMPILE_OPTIONS --host-only)
+endif()
 target_include_directories(drumseg_core PUBLIC ${CMAKE_SOURCE_DIR}/core ${CMAKE_SOURCE_DIR}/kernels
                                                ${CMAKE_BINARY_DIR}/generated)
 target_link_libraries(drumseg_core PUBLIC Kokkos::kokkos Eigen3::Eigen tomlplusplus::tomlplusplus

@@ -5,10 +5,17 @@ add_executable(drumseg_tests
   test_geometry.cpp
   test_config.cpp
   test_initial_state.cpp
+  test_cli.cpp
 )
 target_link_libraries(drumseg_tests PRIVATE drumseg_core GTest::gtest)
 target_compile_definitions(drumseg_tests PRIVATE
   DRUMSEG_SOURCE_DIR="${CMAKE_SOURCE_DIR}" DRUMSEG_BINARY="$<TARGET_FILE:drumseg>")
 add_dependencies(drumseg_tests drumseg)
 include(GoogleTest)
-gtest_discover_tests(drumseg_tests DISCOVERY_TIMEOUT 60 PROPERTIES ENVIRONMENT "OMP_NUM_THREADS=2")
+# Discover at test time, so a CUDA build compiles its tests on a machine without a GPU.
+gtest_discover_tests(drumseg_tests DISCOVERY_MODE PRE_TEST DISCOVERY_TIMEOUT 60
+                     PROPERTIES ENVIRONMENT "OMP_NUM_THREADS=2")
+
+add_test(NAME run_outputs
+         COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/run_outputs.sh $<TARGET_FILE:drumseg> ${CMAKE_SOURCE_DIR}
+                 ${CMAKE_CURRENT_BINARY_DIR}/run_outputs)
