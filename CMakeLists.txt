@@ -56,6 +56,9 @@ add_library(drumseg_core STATIC
   core/output.cpp
   core/runtime.cpp
   core/setup.cpp
+  kernels/multigrid.cpp
+  kernels/mg_pcg.cpp
+  kernels/projection.cpp
 )
 add_dependencies(drumseg_core drumseg_version_header)
 # Host-only sources (toml++ does not compile under nvcc): with Kokkos' nvcc_wrapper

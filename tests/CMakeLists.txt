@@ -6,6 +6,7 @@ add_executable(drumseg_tests
   test_config.cpp
   test_initial_state.cpp
   test_cli.cpp
+  test_multigrid.cpp
 )
 target_link_libraries(drumseg_tests PRIVATE drumseg_core GTest::gtest)
 target_compile_definitions(drumseg_tests PRIVATE

@@ -1,0 +1,319 @@
+#include "multigrid.hpp"
+
+#include <Eigen/SparseCholesky>
+#include <Eigen/SparseCore>
+#include <stdexcept>
+
+#include "parallel.hpp"
+
+namespace drumseg {
+
+RealArray2D mg_array(const MGLevel& lv, const char* name) {
+  return RealArray2D(std::string(name), lv.nz + 2, lv.nx + 2);
+}
+
+namespace {
+
+MGLevel make_level(int nx, int nz) {
+  MGLevel lv;
+  lv.nx = nx;
+  lv.nz = nz;
+  lv.diag = mg_array(lv, "mg_diag");
+  lv.cx = mg_array(lv, "mg_cx");
+  lv.cz = mg_array(lv, "mg_cz");
+  lv.x = mg_array(lv, "mg_x");
+  lv.b = mg_array(lv, "mg_b");
+  lv.r = mg_array(lv, "mg_r");
+  lv.w_x = mg_array(lv, "mg_w_x");
+  lv.w_z = mg_array(lv, "mg_w_z");
+  lv.w_xz = mg_array(lv, "mg_w_xz");
+  return lv;
+}
+
+// Sum of face coefficients and diagonal of cell (j, i): zero for inactive cells.
+KOKKOS_INLINE_FUNCTION Real total(const RealArray2D& d, const RealArray2D& cx, const RealArray2D& cz,
+                                  int j, int i) {
+  return d(j, i) + cx(j, i) + cx(j, i + 1) + cz(j, i) + cz(j + 1, i);
+}
+
+// a(j, i), or 0 beyond the array (the faces past an odd-sized level's edge).
+KOKKOS_INLINE_FUNCTION Real at(const RealArray2D& a, int j, int i) {
+  return (j < static_cast<int>(a.extent(0)) && i < static_cast<int>(a.extent(1))) ? a(j, i) : 0;
+}
+
+// Weight of coarse cell (J, I) in the interpolation to fine cell (j, i).
+KOKKOS_INLINE_FUNCTION Real interpolation_weight(const RealArray2D& wx, const RealArray2D& wz,
+                                                 const RealArray2D& wxz, int j, int i, int J,
+                                                 int I) {
+  const int PJ = (j + 1) / 2, PI = (i + 1) / 2;
+  const int sj = (j % 2) ? -1 : 1, si = (i % 2) ? -1 : 1;
+  if (J == PJ && I == PI) return 1 - wx(j, i) - wz(j, i) - wxz(j, i);
+  if (J == PJ && I == PI + si) return wx(j, i);
+  if (J == PJ + sj && I == PI) return wz(j, i);
+  if (J == PJ + sj && I == PI + si) return wxz(j, i);
+  return 0;
+}
+
+// Fraction of the way from the parent's centre to the neighbouring coarse
+// centre at which a child sits, measured in resistance along the fine faces:
+// child half cell (inner face) over inner half + crossing face + the
+// neighbour's inner half. 1/4 for smooth coefficients (bilinear); near 0 when
+// the neighbour is across a strong jump or a wall.
+KOKKOS_INLINE_FUNCTION Real resistance_fraction(Real c_inner, Real c_face, Real c_beyond) {
+  if (!(c_face > 0)) return 0;
+  const Real in = c_inner > 0 ? c_inner : c_face, beyond = c_beyond > 0 ? c_beyond : c_face;
+  const Real r_child = 0.5 / in;
+  return r_child / (r_child + 1 / c_face + 0.5 / beyond);
+}
+
+}  // namespace
+
+// Direct solve of the coarsest level (host, Eigen), regularised by a relative
+// 1e-10 on the diagonal so that the pure-Neumann (pressure) operator factorises.
+class CoarseSolver {
+ public:
+  explicit CoarseSolver(const MGLevel& lv) : nx_(lv.nx), nz_(lv.nz) {
+    auto d = Kokkos::create_mirror_view_and_copy(HostSpace(), lv.diag);
+    auto cx = Kokkos::create_mirror_view_and_copy(HostSpace(), lv.cx);
+    auto cz = Kokkos::create_mirror_view_and_copy(HostSpace(), lv.cz);
+    const int n = nx_ * nz_;
+    std::vector<Eigen::Triplet<double>> t;
+    auto id = [&](int j, int i) { return (j - 1) * nx_ + (i - 1); };
+    for (int j = 1; j <= nz_; ++j)
+      for (int i = 1; i <= nx_; ++i) {
+        const double s = d(j, i) + cx(j, i) + cx(j, i + 1) + cz(j, i) + cz(j + 1, i);
+        if (s <= 0) {
+          t.emplace_back(id(j, i), id(j, i), 1.0);
+          continue;
+        }
+        t.emplace_back(id(j, i), id(j, i), s * (1 + 1e-10));
+        if (i > 1 && cx(j, i) > 0) t.emplace_back(id(j, i), id(j, i - 1), -cx(j, i));
+        if (i < nx_ && cx(j, i + 1) > 0) t.emplace_back(id(j, i), id(j, i + 1), -cx(j, i + 1));
+        if (j > 1 && cz(j, i) > 0) t.emplace_back(id(j, i), id(j - 1, i), -cz(j, i));
+        if (j < nz_ && cz(j + 1, i) > 0) t.emplace_back(id(j, i), id(j + 1, i), -cz(j + 1, i));
+      }
+    Eigen::SparseMatrix<double> A(n, n);
+    A.setFromTriplets(t.begin(), t.end());
+    ldlt_.compute(A);
+    if (ldlt_.info() != Eigen::Success)
+      throw std::runtime_error("multigrid: coarsest-level factorisation failed");
+    b_host_ = Kokkos::create_mirror_view(lv.b);
+    x_host_ = Kokkos::create_mirror_view(lv.x);
+    rhs_.resize(n);
+  }
+
+  void solve(const MGLevel& lv) {
+    Kokkos::deep_copy(b_host_, lv.b);
+    for (int j = 1; j <= nz_; ++j)
+      for (int i = 1; i <= nx_; ++i) rhs_[(j - 1) * nx_ + (i - 1)] = b_host_(j, i);
+    const Eigen::VectorXd sol = ldlt_.solve(rhs_);
+    Kokkos::deep_copy(x_host_, 0);
+    for (int j = 1; j <= nz_; ++j)
+      for (int i = 1; i <= nx_; ++i) x_host_(j, i) = sol[(j - 1) * nx_ + (i - 1)];
+    Kokkos::deep_copy(lv.x, x_host_);
+  }
+
+ private:
+  int nx_, nz_;
+  Eigen::SimplicialLDLT<Eigen::SparseMatrix<double>> ldlt_;
+  RealArray2D::HostMirror b_host_, x_host_;
+  Eigen::VectorXd rhs_;
+};
+
+Multigrid::Multigrid(int nx, int nz) : Multigrid(nx, nz, Options()) {}
+
+Multigrid::Multigrid(int nx, int nz, Options opt) : opt_(opt) {
+  levels_.push_back(make_level(nx, nz));
+  while (levels_.back().nx * levels_.back().nz > opt_.coarsest_cells && levels_.back().nx > 2 &&
+         levels_.back().nz > 2) {
+    const auto& f = levels_.back();
+    levels_.push_back(make_level((f.nx + 1) / 2, (f.nz + 1) / 2));
+  }
+}
+
+Multigrid::~Multigrid() = default;
+
+void Multigrid::update_coarse_levels() {
+  for (size_t l = 1; l < levels_.size(); ++l) {
+    const MGLevel& f = levels_[l - 1];
+    const MGLevel& c = levels_[l];
+    const auto fd = f.diag, fcx = f.cx, fcz = f.cz;
+    const auto cd = c.diag, ccx = c.cx, ccz = c.cz;
+    const int fnx = f.nx, fnz = f.nz;
+    const int cnx = c.nx, cnz = c.nz;
+    par_for_2d("mg_coarsen", 1, cnz + 1, 1, cnx + 1, KOKKOS_LAMBDA(const int J, const int I) {
+      const int j = 2 * J - 1, i = 2 * I - 1;
+      if (J <= cnz && I <= cnx) {
+        Real s = 0;
+        for (int a = 0; a < 2; ++a)
+          for (int b = 0; b < 2; ++b)
+            if (j + a <= fnz && i + b <= fnx) s += fd(j + a, i + b);
+        cd(J, I) = s;
+      }
+      // Coarse face between coarse cells I−1 and I: per fine row, the path from
+      // one coarse centre to the next crosses half a fine cell, the fine face
+      // on the coarse face, and half a fine cell: conductances in series
+      // (resistance 1/(2C_in) + 1/C_face + 1/(2C_in')), the two rows in parallel.
+      // Equals the rediscretised coefficient for smooth coefficients and follows
+      // a density jump inside a coarse cell.
+      // A closed inner face (the fine cell beyond is outside the drum) leaves the
+      // half cell to the open fine cell: it takes the face's own conductance.
+      auto series = [](Real c_left, Real c_face, Real c_right) -> Real {
+        if (!(c_face > 0)) return 0;
+        const Real l = c_left > 0 ? c_left : c_face, r = c_right > 0 ? c_right : c_face;
+        return 1 / (0.5 / l + 1 / c_face + 0.5 / r);
+      };
+      // (A coarse cell of a single fine cell at an odd-sized edge has no inner
+      // face on that side: its half-cell takes the face's own conductance.)
+      if (J <= cnz) {
+        Real s = 0;
+        for (int a = 0; a < 2; ++a)
+          if (j + a <= fnz) {
+            const Real face = at(fcx, j + a, i);
+            s += series(at(fcx, j + a, i - 1), face, i + 1 <= fnx ? at(fcx, j + a, i + 1) : face);
+          }
+        ccx(J, I) = (I > 1 && I <= cnx) ? s : 0;
+      }
+      if (I <= cnx) {
+        Real s = 0;
+        for (int b = 0; b < 2; ++b)
+          if (i + b <= fnx) {
+            const Real face = at(fcz, j, i + b);
+            s += series(at(fcz, j - 1, i + b), face, j + 1 <= fnz ? at(fcz, j + 1, i + b) : face);
+          }
+        ccz(J, I) = (J > 1 && J <= cnz) ? s : 0;
+      }
+    });
+  }
+  for (size_t l = 0; l + 1 < levels_.size(); ++l) {
+    const MGLevel& f = levels_[l];
+    const MGLevel& c = levels_[l + 1];
+    const auto fcx = f.cx, fcz = f.cz, wx = f.w_x, wz = f.w_z, wxz = f.w_xz;
+    const auto cd = c.diag, ccx = c.cx, ccz = c.cz;
+    const int fnx = f.nx, fnz = f.nz, cnx = c.nx, cnz = c.nz;
+    par_for_2d("mg_weights", 1, fnz, 1, fnx, KOKKOS_LAMBDA(const int j, const int i) {
+      const int PJ = (j + 1) / 2, PI = (i + 1) / 2;
+      const bool left = i % 2, low = j % 2;  // first child in x / in z
+      const int sj = low ? -1 : 1, si = left ? -1 : 1;
+      auto active = [&](int J, int I) {
+        return J >= 1 && J <= cnz && I >= 1 && I <= cnx && total(cd, ccx, ccz, J, I) > 0;
+      };
+      // Faces (x): inner = towards the sibling, face = towards the neighbour,
+      // beyond = the neighbour's inner face in this row.
+      const Real fx = active(PJ, PI + si)
+                          ? resistance_fraction(at(fcx, j, left ? i + 1 : i), at(fcx, j, left ? i : i + 1),
+                                                at(fcx, j, left ? i - 1 : i + 2))
+                          : 0;
+      const Real fz = active(PJ + sj, PI)
+                          ? resistance_fraction(at(fcz, low ? j + 1 : j, i), at(fcz, low ? j : j + 1, i),
+                                                at(fcz, low ? j - 1 : j + 2, i))
+                          : 0;
+      const bool diagonal = active(PJ + sj, PI + si);
+      wx(j, i) = fx * (1 - fz);
+      wz(j, i) = (1 - fx) * fz;
+      wxz(j, i) = diagonal ? fx * fz : 0;
+    });
+  }
+  coarse_ = std::make_unique<CoarseSolver>(levels_.back());
+}
+
+void Multigrid::apply(const RealArray2D& x, const RealArray2D& y) const {
+  const MGLevel& lv = levels_[0];
+  const auto d = lv.diag, cx = lv.cx, cz = lv.cz;
+  par_for_2d("mg_apply", 1, lv.nz, 1, lv.nx, KOKKOS_LAMBDA(const int j, const int i) {
+    const Real xc = x(j, i);
+    y(j, i) = d(j, i) * xc + cx(j, i) * (xc - x(j, i - 1)) + cx(j, i + 1) * (xc - x(j, i + 1)) +
+              cz(j, i) * (xc - x(j - 1, i)) + cz(j + 1, i) * (xc - x(j + 1, i));
+  });
+}
+
+void Multigrid::residual(const RealArray2D& b, const RealArray2D& x, const RealArray2D& r) const {
+  const MGLevel& lv = levels_[0];
+  const auto d = lv.diag, cx = lv.cx, cz = lv.cz;
+  par_for_2d("mg_residual", 1, lv.nz, 1, lv.nx, KOKKOS_LAMBDA(const int j, const int i) {
+    const Real xc = x(j, i);
+    r(j, i) = b(j, i) - (d(j, i) * xc + cx(j, i) * (xc - x(j, i - 1)) +
+                         cx(j, i + 1) * (xc - x(j, i + 1)) + cz(j, i) * (xc - x(j - 1, i)) +
+                         cz(j + 1, i) * (xc - x(j + 1, i)));
+  });
+}
+
+void Multigrid::smooth(int l, int sweeps, bool red_first) {
+  const MGLevel& lv = levels_[l];
+  const auto d = lv.diag, cx = lv.cx, cz = lv.cz, x = lv.x, b = lv.b;
+  for (int s = 0; s < sweeps; ++s)
+    for (int half = 0; half < 2; ++half) {
+      const int color = (half == 0) == red_first ? 0 : 1;
+      par_for_2d("mg_smooth", 1, lv.nz, 1, lv.nx, KOKKOS_LAMBDA(const int j, const int i) {
+        if ((i + j) % 2 != color) return;
+        const Real den = total(d, cx, cz, j, i);
+        x(j, i) = den > 0 ? (b(j, i) + cx(j, i) * x(j, i - 1) + cx(j, i + 1) * x(j, i + 1) +
+                             cz(j, i) * x(j - 1, i) + cz(j + 1, i) * x(j + 1, i)) /
+                                den
+                          : Real(0);
+      });
+    }
+}
+
+void Multigrid::cycle(int l) {
+  MGLevel& lv = levels_[l];
+  if (l + 1 == static_cast<int>(levels_.size())) {
+    coarse_->solve(lv);
+    return;
+  }
+  Kokkos::deep_copy(lv.x, 0);
+  smooth(l, opt_.pre_smooth, true);
+  {  // residual of this level
+    const auto d = lv.diag, cx = lv.cx, cz = lv.cz, x = lv.x, b = lv.b, r = lv.r;
+    par_for_2d("mg_level_residual", 1, lv.nz, 1, lv.nx, KOKKOS_LAMBDA(const int j, const int i) {
+      const Real xc = x(j, i);
+      r(j, i) = b(j, i) - (d(j, i) * xc + cx(j, i) * (xc - x(j, i - 1)) +
+                           cx(j, i + 1) * (xc - x(j, i + 1)) + cz(j, i) * (xc - x(j - 1, i)) +
+                           cz(j + 1, i) * (xc - x(j + 1, i)));
+    });
+  }
+  MGLevel& c = levels_[l + 1];
+  const int fnx = lv.nx, fnz = lv.nz, cnx = c.nx, cnz = c.nz;
+  const auto cd = c.diag, ccx = c.cx, ccz = c.cz;
+  const auto wx = lv.w_x, wz = lv.w_z, wxz = lv.w_xz;
+  {  // restriction: transpose of the prolongation (a gather, deterministic)
+    const auto r = lv.r, cb = c.b;
+    par_for_2d("mg_restrict", 1, cnz, 1, cnx, KOKKOS_LAMBDA(const int J, const int I) {
+      Real s = 0;
+      if (!(total(cd, ccx, ccz, J, I) > 0)) {  // inactive coarse cell: no correction
+        cb(J, I) = 0;
+        return;
+      }
+      for (int j = 2 * J - 2; j <= 2 * J + 1; ++j)
+        for (int i = 2 * I - 2; i <= 2 * I + 1; ++i)
+          if (j >= 1 && j <= fnz && i >= 1 && i <= fnx)
+            s += interpolation_weight(wx, wz, wxz, j, i, J, I) * r(j, i);
+      cb(J, I) = s;
+    });
+  }
+  cycle(l + 1);
+  {  // prolongation: x_f += P x_c
+    const auto x = lv.x, cxv = c.x;
+    par_for_2d("mg_prolong", 1, fnz, 1, fnx, KOKKOS_LAMBDA(const int j, const int i) {
+      const int PJ = (j + 1) / 2, PI = (i + 1) / 2;
+      const int sj = (j % 2) ? -1 : 1, si = (i % 2) ? -1 : 1;
+      Real s = 0;
+      for (int a = 0; a < 2; ++a)
+        for (int b = 0; b < 2; ++b) {
+          const int J = PJ + a * sj, I = PI + b * si;
+          if (J >= 1 && J <= cnz && I >= 1 && I <= cnx)
+            s += interpolation_weight(wx, wz, wxz, j, i, J, I) * cxv(J, I);
+        }
+      x(j, i) += s;
+    });
+  }
+  smooth(l, opt_.post_smooth, false);
+}
+
+void Multigrid::vcycle(const RealArray2D& b, const RealArray2D& x) {
+  Kokkos::deep_copy(levels_[0].b, b);
+  cycle(0);
+  Kokkos::deep_copy(x, levels_[0].x);
+}
+
+}  // namespace drumseg

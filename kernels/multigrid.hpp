@@ -1,0 +1,80 @@
+// Geometric multigrid for one generic, symmetric, variable-coefficient,
+// cell-centred operator (STYLE: written once, used by the pressure projection
+// and the implicit viscous solve):
+//
+//   (A x)(j,i) = D(j,i) x(j,i) + Σ_faces C_f (x(j,i) − x(neighbour))
+//
+// with D >= 0 (e.g. ρκh²/Δt) and C_f >= 0 (e.g. aperture/ρ_f). The equations
+// are area-integrated, so residuals restrict by summation. Cells with D + ΣC = 0
+// are inactive (outside the drum) and stay 0.
+//
+// Every level stores (nz + 2) × (nx + 2) arrays with one zero ghost layer;
+// cells are j = 1..nz, i = 1..nx; cx(j, i) is the face between cells (j, i−1)
+// and (j, i), cz(j, i) the face between (j−1, i) and (j, i). Coarsening: 2×2
+// cells (odd sizes: the last coarse cell covers one row/column), coarse face
+// coefficient = mean of the two fine faces it covers, coarse D = sum of the
+// four. Smoother: red–black Gauss–Seidel, pre (red, black) and post (black,
+// red) so that the V-cycle is a symmetric preconditioner; operator-dependent
+// bilinear prolongation (weights from the fine conductances, so a correction
+// does not leak across the 1500:1 density jump) with its transpose as
+// restriction; the coarsest level is solved directly on the host with Eigen.
+#pragma once
+
+#include <memory>
+#include <vector>
+
+#include "drumseg.hpp"
+
+namespace drumseg {
+
+struct MGLevel {
+  int nx = 0, nz = 0;
+  RealArray2D diag, cx, cz;  // operator
+  RealArray2D x, b, r;       // solution, right-hand side, residual
+  // Prolongation weights to each cell of this level from the coarse cells
+  // beside its parent in x, in z and diagonally (the parent gets the rest).
+  RealArray2D w_x, w_z, w_xz;
+};
+
+class CoarseSolver;  // Eigen factorisation of the coarsest level (multigrid.cpp)
+
+class Multigrid {
+ public:
+  struct Options {
+    int pre_smooth = 2;       // red–black sweeps before restriction
+    int post_smooth = 2;      // and after prolongation
+    int coarsest_cells = 1024;  // solve directly at or below this many cells
+  };
+
+  Multigrid(int nx, int nz, Options opt);
+  Multigrid(int nx, int nz);
+  ~Multigrid();
+
+  // The fine operator: fill these (level-0 layout, ghosts zero), then call
+  // update_coarse_levels() to build the hierarchy and factorise the coarsest level.
+  MGLevel& fine() { return levels_[0]; }
+  const MGLevel& fine() const { return levels_[0]; }
+  void update_coarse_levels();
+
+  // x ≈ A⁻¹ b by one V-cycle from x = 0 (the preconditioner of MG-PCG).
+  void vcycle(const RealArray2D& b, const RealArray2D& x);
+
+  // y = A x and r = b − A x on the fine level.
+  void apply(const RealArray2D& x, const RealArray2D& y) const;
+  void residual(const RealArray2D& b, const RealArray2D& x, const RealArray2D& r) const;
+
+  int levels() const { return static_cast<int>(levels_.size()); }
+  const MGLevel& level(int l) const { return levels_[l]; }
+
+ private:
+  void cycle(int l);
+  void smooth(int l, int sweeps, bool red_first);
+  Options opt_;
+  std::vector<MGLevel> levels_;
+  std::unique_ptr<CoarseSolver> coarse_;
+};
+
+// Array with the level layout, zero-initialised.
+RealArray2D mg_array(const MGLevel& lv, const char* name);
+
+}  // namespace drumseg

@@ -1,0 +1,40 @@
+// Pressure projection on the cut-cell MAC grid (SPEC §6.5): solves
+//   Σ_f a_f/ρ_f (p_c − p_nb) = −(h/Δt) Σ_f a_f u*_f·n_f
+// by MG-PCG and corrects u = u* − (Δt/ρ_f) ∇p on every open face, so that the
+// discrete divergence Σ_f a_f u_f·n_f vanishes to the solver tolerance.
+// Faces with aperture 0 are walls: u = 0 there.
+#pragma once
+
+#include "cutcell.hpp"
+#include "mg_pcg.hpp"
+
+namespace drumseg {
+
+class Projection {
+ public:
+  Projection(const Grid& grid, const CutCells& cut);
+
+  // Face coefficients a_f/ρ_f from the cell densities (field layout, kg/m^3);
+  // ρ_f is the mean of the two cells. Rebuilds the multigrid hierarchy.
+  void set_density(const RealArray2D& rho);
+
+  // Project (u, w) (field layout, m/s) with time step dt, pressure p (Pa, field
+  // layout, also the initial guess). Returns the MG-PCG statistics.
+  PcgResult project(const RealArray2D& u, const RealArray2D& w, const RealArray2D& p, double dt,
+                    double rel_tol = 1e-12, int max_iterations = 100);
+
+  // max over cells of |Σ_f a_f u_f·n_f| / h (1/s): the discrete divergence.
+  double max_divergence(const RealArray2D& u, const RealArray2D& w) const;
+
+  Multigrid& multigrid() { return mg_; }
+
+ private:
+  Grid grid_;
+  CutCells cut_;
+  Multigrid mg_;
+  MgPcg pcg_;
+  RealArray2D inv_rho_x_, inv_rho_z_;  // 1/ρ_f on the faces, field layout
+  RealArray2D rhs_, sol_;              // multigrid layout
+};
+
+}  // namespace drumseg

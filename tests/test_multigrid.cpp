@@ -1,0 +1,137 @@
+// Multigrid and MG-PCG (SPEC §6.5): V-cycle contraction on a constant-coefficient
+// square, grid-independent MG-PCG iteration counts on the filled triangle with
+// the 1500:1 density jump, and a projection whose divergence is at round-off.
+#include <gtest/gtest.h>
+
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+
+#include "config.hpp"
+#include "parallel.hpp"
+#include "projection.hpp"
+#include "setup.hpp"
+
+using namespace drumseg;
+
+namespace {
+
+// Deterministic pseudo-random value in [-1, 1] from two indices.
+KOKKOS_INLINE_FUNCTION Real noise(int j, int i, int salt) {
+  unsigned h = static_cast<unsigned>(j) * 73856093u ^ static_cast<unsigned>(i) * 19349663u ^
+               static_cast<unsigned>(salt) * 83492791u;
+  h ^= h >> 13;
+  h *= 0x5bd1e995u;
+  h ^= h >> 15;
+  return Real(h % 20001u) / 10000 - 1;
+}
+
+double norm(const RealArray2D& a, int nx, int nz) {
+  double s = 0;
+  par_sum_2d("norm", 1, nz, 1, nx, KOKKOS_LAMBDA(int j, int i, double& acc) { acc += a(j, i) * a(j, i); }, s);
+  return std::sqrt(s);
+}
+
+// Constant-coefficient square: C = 1 on interior faces, closed boundary, D given.
+void constant_square(Multigrid& mg, Real diag) {
+  MGLevel& f = mg.fine();
+  const int nx = f.nx, nz = f.nz;
+  const auto d = f.diag, cx = f.cx, cz = f.cz;
+  par_for_2d("square", 1, nz + 1, 1, nx + 1, KOKKOS_LAMBDA(int j, int i) {
+    if (j <= nz) cx(j, i) = (i > 1 && i <= nx) ? 1 : 0;
+    if (i <= nx) cz(j, i) = (j > 1 && j <= nz) ? 1 : 0;
+    if (j <= nz && i <= nx) d(j, i) = diag;
+  });
+  mg.update_coarse_levels();
+}
+
+double one_vcycle_reduction(int n, Real diag) {
+  Multigrid mg(n, n);
+  constant_square(mg, diag);
+  const MGLevel& f = mg.fine();
+  RealArray2D b = mg_array(f, "b"), x = mg_array(f, "x"), r = mg_array(f, "r");
+  par_for_2d("rhs", 1, n, 1, n, KOKKOS_LAMBDA(int j, int i) { b(j, i) = noise(j, i, 1); });
+  if (diag == 0) {  // pure Neumann: consistent right-hand side
+    double s = 0;
+    par_sum_2d("sum", 1, n, 1, n, KOKKOS_LAMBDA(int j, int i, double& acc) { acc += b(j, i); }, s);
+    const Real mean = s / (n * n);
+    par_for_2d("zero_mean", 1, n, 1, n, KOKKOS_LAMBDA(int j, int i) { b(j, i) -= mean; });
+  }
+  mg.vcycle(b, x);
+  mg.residual(b, x, r);
+  return norm(b, n, n) / norm(r, n, n);
+}
+
+}  // namespace
+
+TEST(Multigrid, OneVCycleCutsTheResidualTenfoldOnAConstantCoefficientSquare) {
+  for (int n : {64, 127, 256}) {
+    const double neumann = one_vcycle_reduction(n, 0);
+    const double helmholtz = one_vcycle_reduction(n, 0.01);
+    std::printf("V-cycle residual reduction, %d^2: Neumann %.1f, with D = 0.01: %.1f\n", n, neumann,
+                helmholtz);
+    EXPECT_GE(neumann, 10.0) << n;
+    EXPECT_GE(helmholtz, 10.0) << n;
+  }
+}
+
+namespace {
+
+struct ProjectionRun {
+  PcgResult loose, tight;
+  double div_before, div_after, umax, dx, seconds_per_solve;
+};
+
+ProjectionRun project_random_field(int cells_across) {
+  const Config cfg = parse_config_string("", "test", {"numerics.cells_across=" + std::to_string(cells_across)});
+  Problem p = make_problem(cfg);
+  const IndexRange r = p.grid.range;
+  // Mixture density ρ = φ^g ρ^g + φ^a ρ^a: 1500 in the grains, 1 in the air.
+  RealArray2D rho("rho", r.cells_z(), r.cells_x());
+  const auto phi = p.fields.phase_fraction;
+  const int air = p.fields.air();
+  par_for_2d("rho", 0, r.cells_z() - 1, 0, r.cells_x() - 1, KOKKOS_LAMBDA(int j, int i) {
+    rho(j, i) = (1 - phi(air, j, i)) * 1500 + phi(air, j, i) * 1;
+  });
+  Projection proj(p.grid, p.cut);
+  proj.set_density(rho);
+  const auto u = p.fields.velocity_x, w = p.fields.velocity_z, pr = p.fields.pressure;
+  const auto ax = p.cut.aperture_x, az = p.cut.aperture_z;
+  auto fill = [&]() {
+    par_for_2d("random_u", 0, r.cells_z(), 0, r.cells_x(), KOKKOS_LAMBDA(int j, int i) {
+      if (j < r.cells_z()) u(j, i) = ax(j, i) > 0 ? 0.1 * noise(j, i, 2) : 0;
+      if (i < r.cells_x()) w(j, i) = az(j, i) > 0 ? 0.1 * noise(j, i, 3) : 0;
+    });
+    Kokkos::deep_copy(pr, 0);
+  };
+  ProjectionRun out;
+  out.dx = p.grid.dx;
+  out.umax = 0.1;
+  fill();
+  out.div_before = proj.max_divergence(u, w);
+  const auto t0 = std::chrono::steady_clock::now();
+  out.loose = proj.project(u, w, pr, 1e-3, 1e-8, 50);
+  Kokkos::fence();
+  out.seconds_per_solve =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  fill();
+  out.tight = proj.project(u, w, pr, 1e-3, 1e-13, 100);
+  out.div_after = proj.max_divergence(u, w);
+  return out;
+}
+
+}  // namespace
+
+TEST(Projection, MgPcgIterationsAreGridIndependentAndDivergenceIsRoundOff) {
+  for (int n : {256, 1024}) {
+    const ProjectionRun run = project_random_field(n);
+    std::printf("MG-PCG %d cells across: %d iterations to 1e-8 (%.3g s), %d to 1e-13; "
+                "max div %.3g -> %.3g 1/s (|u|max/dx = %.3g)\n",
+                n, run.loose.iterations, run.seconds_per_solve, run.tight.iterations,
+                run.div_before, run.div_after, run.umax / run.dx);
+    EXPECT_TRUE(run.loose.converged);
+    EXPECT_LE(run.loose.iterations, 20) << n;
+    EXPECT_TRUE(run.tight.converged);
+    EXPECT_LE(run.div_after, 1e-10 * run.umax / run.dx) << n;
+  }
+}
