@@ -101,18 +101,20 @@ std::string xdmf_grid(const std::string& h5, const Problem& p, double time,
   const auto& r = p.grid.range;
   std::ostringstream s;
   s.precision(17);
-  const std::string dims = std::to_string(r.nz) + " " + std::to_string(r.nx);
+  const std::string dims = "1 " + std::to_string(r.nz) + " " + std::to_string(r.nx);
   s << indent << "<Grid Name=\"drum\" GridType=\"Uniform\">\n"
     << indent << "  <Time Value=\"" << time << "\"/>\n"
-    << indent << "  <Topology TopologyType=\"2DCoRectMesh\" Dimensions=\"" << r.nz + 1 << " "
+    // A one-cell-thick 3-D mesh (orders slowest first: Z Y X), so that ParaView
+    // shows drum x, z as its X, Y (a 2DCoRectMesh lands in ParaView's Y–Z plane).
+    << indent << "  <Topology TopologyType=\"3DCoRectMesh\" Dimensions=\"2 " << r.nz + 1 << " "
     << r.nx + 1 << "\"/>\n"
-    << indent << "  <Geometry GeometryType=\"ORIGIN_DXDY\">\n"
-    << indent << "    <DataItem Dimensions=\"2\" NumberType=\"Float\" Precision=\"8\" "
-                 "Format=\"XML\">"
+    << indent << "  <Geometry GeometryType=\"ORIGIN_DXDYDZ\">\n"
+    << indent << "    <DataItem Dimensions=\"3\" NumberType=\"Float\" Precision=\"8\" "
+                 "Format=\"XML\">0 "
     << p.grid.z0 << " " << p.grid.x0 << "</DataItem>\n"
-    << indent << "    <DataItem Dimensions=\"2\" NumberType=\"Float\" Precision=\"8\" "
+    << indent << "    <DataItem Dimensions=\"3\" NumberType=\"Float\" Precision=\"8\" "
                  "Format=\"XML\">"
-    << p.grid.dx << " " << p.grid.dx << "</DataItem>\n"
+    << p.grid.dx << " " << p.grid.dx << " " << p.grid.dx << "</DataItem>\n"
     << indent << "  </Geometry>\n";
   for (const auto& name : scalars)
     s << indent << "  <Attribute Name=\"" << name << "\" AttributeType=\"Scalar\" Center=\"Cell\">\n"

@@ -1,6 +1,6 @@
 """Check XDMF files written by drumseg: well-formed XML, and every HDF DataItem
 names an existing dataset whose shape matches the DataItem's Dimensions, on a
-2DCoRectMesh whose cell count matches the attributes."""
+one-node-thick 3DCoRectMesh whose cell count matches the attributes."""
 import os
 import sys
 import xml.etree.ElementTree as ET
@@ -15,9 +15,10 @@ def check(path):
     assert grids, f"{path}: no uniform grid"
     for g in grids:
         topo = g.find("Topology")
-        assert topo.get("TopologyType") == "2DCoRectMesh"
+        assert topo.get("TopologyType") == "3DCoRectMesh"
         nodes = [int(v) for v in topo.get("Dimensions").split()]
-        cells = [n - 1 for n in nodes]
+        assert nodes[0] == 1, "one node thick in Z"
+        cells = [n - 1 for n in nodes[1:]]
         for attr in g.findall("Attribute"):
             item = attr.find("DataItem")
             dims = [int(v) for v in item.get("Dimensions").split()]
