@@ -12,8 +12,15 @@ struct RunOptions {
   std::vector<std::string> overrides;
 };
 
+struct BenchOptions {
+  std::vector<int> cells_across{256, 1024};
+  int repeat = 5;
+  double tolerance = 1e-8;
+};
+
 // Exit status: 0 success, 2 bad input, 1 the run failed.
 int run_command(const RunOptions& opt);
 int check_command(const RunOptions& opt);
+int bench_command(const BenchOptions& opt);
 
 }  // namespace drumseg

@@ -27,6 +27,14 @@ int main(int argc, char** argv) {
   check->add_option("config", opt.config_path, "configuration file (TOML)")->required();
   check->add_option("--set", opt.overrides, "override a key: --set section.key=value (repeatable)");
   auto* keys = app.add_subcommand("keys", "list every configuration key with its default and unit");
+  BenchOptions bench_opt;
+  auto* bench = app.add_subcommand("bench", "time the MG-PCG pressure solve next to a triad bandwidth");
+  bench->add_option("--cells-across", bench_opt.cells_across, "grid sizes (default 256 1024)")
+      ->check(CLI::Range(8, 16384));
+  bench->add_option("--repeat", bench_opt.repeat, "timed solves per size (default 5)")
+      ->check(CLI::Range(1, 1000));
+  bench->add_option("--tolerance", bench_opt.tolerance, "relative residual (default 1e-8)")
+      ->check(CLI::Range(1e-15, 1e-1));
 
   try {
     app.parse(argc, argv);
@@ -47,6 +55,10 @@ int main(int argc, char** argv) {
       return 0;
     }
     if (check->parsed()) return check_command(opt);
+    if (bench->parsed()) {
+      Runtime rt;
+      return bench_command(bench_opt);
+    }
     if (run->parsed()) {
       Runtime rt;
       return run_command(opt);
