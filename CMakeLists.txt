@@ -17,7 +17,8 @@ find_package(Kokkos REQUIRED)
 if(NOT ("OPENMP" IN_LIST Kokkos_DEVICES OR "CUDA" IN_LIST Kokkos_DEVICES))
   message(FATAL_ERROR
     "drumseg needs a Kokkos with the OpenMP or CUDA backend, but the Kokkos found at "
-    "${Kokkos_DIR} has only: ${Kokkos_DEVICES}. Debian's libkokkos-dev is Serial-only; "
+    "${Kokkos_DIR} has only: ${Kokkos_DEVICES}. Debian's own Kokkos (libtrilinos-kokkos-dev) is "
+    "Serial-only; "
     "run tools/setup.sh (builds Kokkos with OpenMP under .deps/) or pass -DKokkos_ROOT=<prefix> "
     "of a Kokkos built with -DKokkos_ENABLE_OPENMP=ON or -DKokkos_ENABLE_CUDA=ON.")
 endif()

@@ -241,11 +241,14 @@ void Multigrid::residual(const RealArray2D& b, const RealArray2D& x, const RealA
 void Multigrid::smooth(int l, int sweeps, bool red_first) {
   const MGLevel& lv = levels_[l];
   const auto d = lv.diag, cx = lv.cx, cz = lv.cz, x = lv.x, b = lv.b;
+  const int nx = lv.nx, half_nx = (lv.nx + 1) / 2;
   for (int s = 0; s < sweeps; ++s)
     for (int half = 0; half < 2; ++half) {
       const int color = (half == 0) == red_first ? 0 : 1;
-      par_for_2d("mg_smooth", 1, lv.nz, 1, lv.nx, KOKKOS_LAMBDA(const int j, const int i) {
-        if ((i + j) % 2 != color) return;
+      // One thread per cell of this colour: i = 2k + 1 + ((j + 1 + color) mod 2).
+      par_for_2d("mg_smooth", 1, lv.nz, 0, half_nx - 1, KOKKOS_LAMBDA(const int j, const int k) {
+        const int i = 2 * k + 1 + ((j + 1 + color) & 1);
+        if (i > nx) return;
         const Real den = total(d, cx, cz, j, i);
         x(j, i) = den > 0 ? (b(j, i) + cx(j, i) * x(j, i - 1) + cx(j, i + 1) * x(j, i + 1) +
                              cz(j, i) * x(j - 1, i) + cz(j + 1, i) * x(j + 1, i)) /
