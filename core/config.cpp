@@ -15,7 +15,9 @@
 
 namespace drumseg {
 
-double Config::omega() const { return drum.rotation_rpm * 2.0 * M_PI / 60.0; }
+double Config::omega() const {
+  return drum.rotation_rpm * 2.0 * M_PI / 60.0;
+}
 
 namespace detail {
 
@@ -59,8 +61,8 @@ std::string show(const toml::node& n) {
 
 namespace {
 
-using detail::KeySpec;
 using detail::key_specs;
+using detail::KeySpec;
 
 size_t edit_distance(const std::string& a, const std::string& b) {
   std::vector<size_t> prev(b.size() + 1), cur(b.size() + 1);
@@ -105,8 +107,7 @@ void apply_override(toml::table& root, const std::string& text,
                     std::map<std::string, std::string>& source_of) {
   const std::string src = "--set " + text;
   const auto eq = text.find('=');
-  if (eq == std::string::npos)
-    throw InputError(src, "", "expected section.key=value");
+  if (eq == std::string::npos) throw InputError(src, "", "expected section.key=value");
   std::string name = text.substr(0, eq);
   const std::string value = text.substr(eq + 1);
   name.erase(std::remove_if(name.begin(), name.end(), ::isspace), name.end());
@@ -152,11 +153,13 @@ void cross_validate(Config& c, const std::set<std::string>& given) {
   for (size_t i = 1; i < n; ++i)
     if (!(m.diameters[i] > m.diameters[i - 1]))
       fail(c, "mixture.diameters",
-           "mixture.diameters = " + join(m.diameters) + ": must be strictly increasing (smallest first)");
+           "mixture.diameters = " + join(m.diameters) +
+               ": must be strictly increasing (smallest first)");
   if (m.fractions.size() != n)
     fail(c, "mixture.fractions",
          "mixture.fractions = " + join(m.fractions) + ": needs one fraction per diameter (" +
-             std::to_string(n) + " diameters, " + std::to_string(m.fractions.size()) + " fractions)");
+             std::to_string(n) + " diameters, " + std::to_string(m.fractions.size()) +
+             " fractions)");
   double sum = 0;
   for (double f : m.fractions) sum += f;
   if (std::fabs(sum - 1) > 1e-9)
@@ -165,9 +168,12 @@ void cross_validate(Config& c, const std::set<std::string>& given) {
              std::to_string(sum) + ")");
   for (double& f : m.fractions) f /= sum;  // exact partition of the grains
   if (!given.count("mixture.names")) {
-    if (n == 1) m.names = {"grains"};
-    else if (n == 2) m.names = {"small", "large"};
-    else if (n == 3) m.names = {"small", "medium", "large"};
+    if (n == 1)
+      m.names = {"grains"};
+    else if (n == 2)
+      m.names = {"small", "large"};
+    else if (n == 3)
+      m.names = {"small", "medium", "large"};
     else {
       m.names.clear();
       for (size_t i = 0; i < n; ++i) m.names.push_back("species" + std::to_string(i + 1));
@@ -182,8 +188,8 @@ void cross_validate(Config& c, const std::set<std::string>& given) {
       if (m.names[i] == m.names[j]) fail(c, "mixture.names", "duplicate name '" + m.names[i] + "'");
   if (!(c.rheology.mu_d > c.rheology.mu_s))
     fail(c, "rheology.mu_d",
-         "rheology.mu_d = " + std::to_string(c.rheology.mu_d) + ": must exceed rheology.mu_s = " +
-             std::to_string(c.rheology.mu_s));
+         "rheology.mu_d = " + std::to_string(c.rheology.mu_d) +
+             ": must exceed rheology.mu_s = " + std::to_string(c.rheology.mu_s));
   if (c.drum.shape == DrumKind::Vertices) {
     const auto& v = c.drum.vertices;
     if (!given.count("drum.vertices"))
@@ -312,8 +318,8 @@ std::string describe_keys() {
     toml::table t;
     k.write(defaults, t);
     const auto* node = t.get(k.name.substr(k.name.find('.') + 1));
-    s << k.name << " (" << k.type << ", " << k.allowed
-      << "; default " << (node ? detail::show(*node) : "none") << ")\n    " << k.doc << "\n";
+    s << k.name << " (" << k.type << ", " << k.allowed << "; default "
+      << (node ? detail::show(*node) : "none") << ")\n    " << k.doc << "\n";
   }
   return s.str();
 }

@@ -19,30 +19,30 @@ enum class RheologyLaw { PartiallyRegularised, Jop };
 
 struct DrumConfig {
   DrumKind shape = DrumKind::Triangle;
-  double side = 0.257;                         // m, triangle and regular polygon
-  int sides = 3;                               // regular polygon
-  std::vector<std::array<double, 2>> vertices; // m, explicit convex polygon (x, z)
-  double radius = 0.1;                         // m, circle
-  double orientation_deg = 0;                  // rotation of the shape about its centroid
-  double fill = 0.7;                           // fraction of the drum area filled with grains
-  double rotation_rpm = -2.5;                  // Ω in rev/min, positive anticlockwise
-  double gravity = 9.81;                       // |g|, m/s^2
+  double side = 0.257;                          // m, triangle and regular polygon
+  int sides = 3;                                // regular polygon
+  std::vector<std::array<double, 2>> vertices;  // m, explicit convex polygon (x, z)
+  double radius = 0.1;                          // m, circle
+  double orientation_deg = 0;                   // rotation of the shape about its centroid
+  double fill = 0.7;                            // fraction of the drum area filled with grains
+  double rotation_rpm = -2.5;                   // Ω in rev/min, positive anticlockwise
+  double gravity = 9.81;                        // |g|, m/s^2
 };
 
 struct MixtureConfig {
   std::vector<std::string> names{"small", "large"};
   std::vector<double> diameters{0.35e-3, 0.7e-3};  // m
-  std::vector<double> fractions{0.5, 0.5};         // mean volume fraction of each species in the grains
-  double intrinsic_density = 2500;                 // ρ*, kg/m^3
-  double packing_fraction = 0.6;                   // Φ; bulk grain density ρ^g = Φ ρ*
-  double air_density = 1;                          // ρ^a, kg/m^3
-  double air_viscosity = 1e-3;                     // η^a, Pa s
+  std::vector<double> fractions{0.5, 0.5};  // mean volume fraction of each species in the grains
+  double intrinsic_density = 2500;          // ρ*, kg/m^3
+  double packing_fraction = 0.6;            // Φ; bulk grain density ρ^g = Φ ρ*
+  double air_density = 1;                   // ρ^a, kg/m^3
+  double air_viscosity = 1e-3;              // η^a, Pa s
 };
 
 struct RheologyConfig {
   RheologyLaw law = RheologyLaw::PartiallyRegularised;
-  double mu_s = 0.4040262258351568;   // tan 22°
-  double mu_d = 0.6745085168424267;   // tan 34°
+  double mu_s = 0.4040262258351568;  // tan 22°
+  double mu_d = 0.6745085168424267;  // tan 34°
   double I0 = 0.249;
   double mu_inf = 0.04;
   double alpha = 1.9;
@@ -51,26 +51,26 @@ struct RheologyConfig {
 
 struct SegregationConfig {
   bool enabled = true;
-  double diffusion_A = 0.04;     // 𝒜
-  double velocity_B = 0.7125;    // 𝓑
-  double pressure_C = 0.2712;    // 𝒞
-  double packing_E = 2.0957;     // 𝓔
-  double packing_a = 9;          // a
-  double critical_small = 0.2;   // φ_c^s
-  double air_velocity = 5;       // f_ag, m/s
+  double diffusion_A = 0.04;    // 𝒜
+  double velocity_B = 0.7125;   // 𝓑
+  double pressure_C = 0.2712;   // 𝒞
+  double packing_E = 2.0957;    // 𝓔
+  double packing_a = 9;         // a
+  double critical_small = 0.2;  // φ_c^s
+  double air_velocity = 5;      // f_ag, m/s
 };
 
 struct SidewallConfig {
   bool enabled = true;
-  double friction = 0.2773245440598385;   // μ_W = tan 15.5°
-  double gap = 3e-3;                      // W, m
+  double friction = 0.2773245440598385;  // μ_W = tan 15.5°
+  double gap = 3e-3;                     // W, m
 };
 
 struct NumericsConfig {
   int cells_across = 128;  // cells across the drum's width (x extent in the drum frame)
   double cfl = 0.5;
-  double eta_max = 1e4;    // viscosity cap, Pa s
-  double max_dt = 1e-2;    // s
+  double eta_max = 1e4;  // viscosity cap, Pa s
+  double max_dt = 1e-2;  // s
 };
 
 struct RunConfig {
@@ -78,8 +78,8 @@ struct RunConfig {
 };
 
 struct OutputConfig {
-  double snapshot_interval = 1;      // s, HDF5 fields
-  double diagnostics_interval = 0.1; // s, time series
+  double snapshot_interval = 1;       // s, HDF5 fields
+  double diagnostics_interval = 0.1;  // s, time series
 };
 
 struct Config {

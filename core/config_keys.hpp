@@ -2,11 +2,11 @@
 // parsing machinery, and config_schema.cpp, the table of keys).
 #pragma once
 
+#include <toml++/toml.h>
+
 #include <functional>
 #include <string>
 #include <vector>
-
-#include <toml++/toml.h>
 
 #include "config.hpp"
 

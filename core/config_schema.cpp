@@ -22,13 +22,20 @@ std::string fmt(double x) {
 
 std::string type_name(const toml::node& n) {
   switch (n.type()) {
-    case toml::node_type::string: return "a string";
-    case toml::node_type::integer: return "an integer";
-    case toml::node_type::floating_point: return "a float";
-    case toml::node_type::boolean: return "a boolean";
-    case toml::node_type::array: return "an array";
-    case toml::node_type::table: return "a table";
-    default: return "a date/time";
+    case toml::node_type::string:
+      return "a string";
+    case toml::node_type::integer:
+      return "an integer";
+    case toml::node_type::floating_point:
+      return "a float";
+    case toml::node_type::boolean:
+      return "a boolean";
+    case toml::node_type::array:
+      return "an array";
+    case toml::node_type::table:
+      return "a table";
+    default:
+      return "a date/time";
   }
 }
 
@@ -56,7 +63,9 @@ const Range kOpenUnit{0, 1, true, true};
 const Range kUnit{0, 1, false, false};
 const Range kHalfOpenUnit{0, 1, true, false};  // (0, 1]
 
-bool always(const Config&) { return true; }
+bool always(const Config&) {
+  return true;
+}
 
 double as_real(const std::string& key, const toml::node& n) {
   if (auto v = n.as_floating_point()) return v->get();
@@ -74,7 +83,8 @@ KeySpec real(std::string name, Get get, Range r, std::string doc,
   k.doc = std::move(doc);
   k.read = [name, get, r](Config& c, const toml::node& n) {
     const double x = as_real(name, n);
-    if (!r.contains(x)) reject(name, n, "must be " + (r.text()[0] == '>' ? r.text() : "in " + r.text()));
+    if (!r.contains(x))
+      reject(name, n, "must be " + (r.text()[0] == '>' ? r.text() : "in " + r.text()));
     get(c) = x;
   };
   k.write = [name, get](const Config& c, toml::table& t) {
@@ -99,8 +109,7 @@ KeySpec integer(std::string name, Get get, long lo, long hi, std::string doc,
     get(c) = static_cast<int>(v->get());
   };
   k.write = [name, get](const Config& c, toml::table& t) {
-    t.insert_or_assign(name.substr(name.find('.') + 1),
-                       static_cast<int64_t>(get(c)));
+    t.insert_or_assign(name.substr(name.find('.') + 1), static_cast<int64_t>(get(c)));
   };
   k.applies = std::move(applies);
   return k;
@@ -166,8 +175,9 @@ KeySpec real_list(std::string name, Get get, Range r, std::string doc) {
     for (auto& e : *arr) {
       const double x = as_real(name, e);
       if (!r.contains(x))
-        reject(name, n, "every entry must be " + (r.text()[0] == '>' ? r.text() : "in " + r.text()) +
-                            ", found " + fmt(x));
+        reject(name, n,
+               "every entry must be " + (r.text()[0] == '>' ? r.text() : "in " + r.text()) +
+                   ", found " + fmt(x));
       out.push_back(x);
     }
     if (out.empty()) reject(name, n, "must not be empty");
@@ -187,8 +197,9 @@ KeySpec species_names() {
   k.name = "mixture.names";
   k.type = "array of strings";
   k.allowed = "distinct, non-empty";
-  k.doc = "name of each grain species, smallest first (default by count: small/large, "
-          "small/medium/large)";
+  k.doc =
+      "name of each grain species, smallest first (default by count: small/large, "
+      "small/medium/large)";
   k.read = [](Config& c, const toml::node& n) {
     auto arr = n.as_array();
     if (!arr) reject("mixture.names", n, "expected an array of strings, got " + type_name(n));
@@ -239,8 +250,12 @@ KeySpec drum_vertices() {
 bool regular_polygon(const Config& c) {
   return c.drum.shape == DrumKind::Triangle || c.drum.shape == DrumKind::Polygon;
 }
-bool polygon_sides(const Config& c) { return c.drum.shape == DrumKind::Polygon; }
-bool circle(const Config& c) { return c.drum.shape == DrumKind::Circle; }
+bool polygon_sides(const Config& c) {
+  return c.drum.shape == DrumKind::Polygon;
+}
+bool circle(const Config& c) {
+  return c.drum.shape == DrumKind::Circle;
+}
 bool partially_regularised(const Config& c) {
   return c.rheology.law == RheologyLaw::PartiallyRegularised;
 }
@@ -255,106 +270,130 @@ std::vector<KeySpec> build() {
        {"vertices", DrumKind::Vertices},
        {"circle", DrumKind::Circle}},
       "equilateral triangle, regular polygon, explicit convex polygon or circle"));
-  k.push_back(real("drum.side", [](auto& c) -> auto& { return c.drum.side; }, kPositive,
-                   "m, side length (triangle, polygon)", regular_polygon));
-  k.push_back(integer("drum.sides", [](auto& c) -> auto& { return c.drum.sides; }, 3,
-                      kMaxDrumSides, "number of sides (polygon)", polygon_sides));
+  k.push_back(real(
+      "drum.side", [](auto& c) -> auto& { return c.drum.side; }, kPositive,
+      "m, side length (triangle, polygon)", regular_polygon));
+  k.push_back(integer(
+      "drum.sides", [](auto& c) -> auto& { return c.drum.sides; }, 3, kMaxDrumSides,
+      "number of sides (polygon)", polygon_sides));
   k.push_back(drum_vertices());
-  k.push_back(real("drum.radius", [](auto& c) -> auto& { return c.drum.radius; }, kPositive,
-                   "m, radius (circle)", circle));
-  k.push_back(real("drum.orientation_deg", [](auto& c) -> auto& { return c.drum.orientation_deg; },
-                   Range{-360, 360}, "degrees, anticlockwise rotation of the shape at t = 0"));
-  k.push_back(real("drum.fill", [](auto& c) -> auto& { return c.drum.fill; }, kOpenUnit,
-                   "fraction of the drum area filled with grains at t = 0"));
-  k.push_back(real("drum.rotation_rpm", [](auto& c) -> auto& { return c.drum.rotation_rpm; },
-                   Range{-600, 600}, "rev/min, rotation rate, positive anticlockwise"));
-  k.push_back(real("drum.gravity", [](auto& c) -> auto& { return c.drum.gravity; }, kNonNegative,
-                   "m/s^2, |g|, downwards in the laboratory"));
+  k.push_back(real(
+      "drum.radius", [](auto& c) -> auto& { return c.drum.radius; }, kPositive,
+      "m, radius (circle)", circle));
+  k.push_back(real(
+      "drum.orientation_deg", [](auto& c) -> auto& { return c.drum.orientation_deg; },
+      Range{-360, 360}, "degrees, anticlockwise rotation of the shape at t = 0"));
+  k.push_back(real(
+      "drum.fill", [](auto& c) -> auto& { return c.drum.fill; }, kOpenUnit,
+      "fraction of the drum area filled with grains at t = 0"));
+  k.push_back(real(
+      "drum.rotation_rpm", [](auto& c) -> auto& { return c.drum.rotation_rpm; }, Range{-600, 600},
+      "rev/min, rotation rate, positive anticlockwise"));
+  k.push_back(real(
+      "drum.gravity", [](auto& c) -> auto& { return c.drum.gravity; }, kNonNegative,
+      "m/s^2, |g|, downwards in the laboratory"));
   // [mixture]
   k.push_back(species_names());
-  k.push_back(real_list("mixture.diameters", [](auto& c) -> auto& { return c.mixture.diameters; },
-                        kPositive, "m, grain diameter of each species, strictly increasing"));
-  k.push_back(real_list("mixture.fractions", [](auto& c) -> auto& { return c.mixture.fractions; },
-                        kUnit, "mean volume fraction of each species within the grains, sum 1"));
-  k.push_back(real("mixture.intrinsic_density",
-                   [](auto& c) -> auto& { return c.mixture.intrinsic_density; }, kPositive,
-                   "kg/m^3, rho*, density of the grain material"));
-  k.push_back(real("mixture.packing_fraction",
-                   [](auto& c) -> auto& { return c.mixture.packing_fraction; }, kHalfOpenUnit,
-                   "Phi, solids fraction of the packed grains (rho^g = Phi rho*)"));
-  k.push_back(real("mixture.air_density", [](auto& c) -> auto& { return c.mixture.air_density; },
-                   kPositive, "kg/m^3, rho^a"));
-  k.push_back(real("mixture.air_viscosity",
-                   [](auto& c) -> auto& { return c.mixture.air_viscosity; }, kPositive,
-                   "Pa s, eta^a"));
+  k.push_back(real_list(
+      "mixture.diameters", [](auto& c) -> auto& { return c.mixture.diameters; }, kPositive,
+      "m, grain diameter of each species, strictly increasing"));
+  k.push_back(real_list(
+      "mixture.fractions", [](auto& c) -> auto& { return c.mixture.fractions; }, kUnit,
+      "mean volume fraction of each species within the grains, sum 1"));
+  k.push_back(real(
+      "mixture.intrinsic_density", [](auto& c) -> auto& { return c.mixture.intrinsic_density; },
+      kPositive, "kg/m^3, rho*, density of the grain material"));
+  k.push_back(real(
+      "mixture.packing_fraction", [](auto& c) -> auto& { return c.mixture.packing_fraction; },
+      kHalfOpenUnit, "Phi, solids fraction of the packed grains (rho^g = Phi rho*)"));
+  k.push_back(real(
+      "mixture.air_density", [](auto& c) -> auto& { return c.mixture.air_density; }, kPositive,
+      "kg/m^3, rho^a"));
+  k.push_back(real(
+      "mixture.air_viscosity", [](auto& c) -> auto& { return c.mixture.air_viscosity; }, kPositive,
+      "Pa s, eta^a"));
   // [rheology]
   k.push_back(choice<RheologyLaw>(
       "rheology.law", [](auto& c) -> auto& { return c.rheology.law; },
       {{"partially_regularised", RheologyLaw::PartiallyRegularised}, {"jop", RheologyLaw::Jop}},
       "mu(I) law: Barker & Gray 2017 (default) or classical Jop et al. 2005"));
-  k.push_back(real("rheology.mu_s", [](auto& c) -> auto& { return c.rheology.mu_s; }, kPositive,
-                   "static friction coefficient (tan 22 deg)"));
-  k.push_back(real("rheology.mu_d", [](auto& c) -> auto& { return c.rheology.mu_d; }, kPositive,
-                   "dynamic friction coefficient (tan 34 deg), > mu_s"));
-  k.push_back(real("rheology.I0", [](auto& c) -> auto& { return c.rheology.I0; }, kPositive,
-                   "inertial-number scale I0"));
-  k.push_back(real("rheology.mu_inf", [](auto& c) -> auto& { return c.rheology.mu_inf; },
-                   kNonNegative, "mu_inf of the partially regularised law", partially_regularised));
-  k.push_back(real("rheology.alpha", [](auto& c) -> auto& { return c.rheology.alpha; }, kPositive,
-                   "alpha of the partially regularised law", partially_regularised));
-  k.push_back(real("rheology.I1N", [](auto& c) -> auto& { return c.rheology.I1N; }, kPositive,
-                   "I_1^N, switch of the partially regularised law", partially_regularised));
+  k.push_back(real(
+      "rheology.mu_s", [](auto& c) -> auto& { return c.rheology.mu_s; }, kPositive,
+      "static friction coefficient (tan 22 deg)"));
+  k.push_back(real(
+      "rheology.mu_d", [](auto& c) -> auto& { return c.rheology.mu_d; }, kPositive,
+      "dynamic friction coefficient (tan 34 deg), > mu_s"));
+  k.push_back(real(
+      "rheology.I0", [](auto& c) -> auto& { return c.rheology.I0; }, kPositive,
+      "inertial-number scale I0"));
+  k.push_back(real(
+      "rheology.mu_inf", [](auto& c) -> auto& { return c.rheology.mu_inf; }, kNonNegative,
+      "mu_inf of the partially regularised law", partially_regularised));
+  k.push_back(real(
+      "rheology.alpha", [](auto& c) -> auto& { return c.rheology.alpha; }, kPositive,
+      "alpha of the partially regularised law", partially_regularised));
+  k.push_back(real(
+      "rheology.I1N", [](auto& c) -> auto& { return c.rheology.I1N; }, kPositive,
+      "I_1^N, switch of the partially regularised law", partially_regularised));
   // [segregation]
-  k.push_back(boolean("segregation.enabled", [](auto& c) -> auto& { return c.segregation.enabled; },
-                      "segregation and diffusion fluxes on/off"));
-  k.push_back(real("segregation.diffusion_A",
-                   [](auto& c) -> auto& { return c.segregation.diffusion_A; }, kNonNegative,
-                   "A in D = 2 A ||D|| dbar^2"));
-  k.push_back(real("segregation.velocity_B",
-                   [](auto& c) -> auto& { return c.segregation.velocity_B; }, kNonNegative,
-                   "B of the segregation velocity (Trewhela et al. 2021)"));
-  k.push_back(real("segregation.pressure_C",
-                   [](auto& c) -> auto& { return c.segregation.pressure_C; }, kNonNegative,
-                   "C of the segregation velocity"));
-  k.push_back(real("segregation.packing_E",
-                   [](auto& c) -> auto& { return c.segregation.packing_E; }, kNonNegative,
-                   "E, packing term of F(R, c)"));
-  k.push_back(real("segregation.packing_a",
-                   [](auto& c) -> auto& { return c.segregation.packing_a; }, kNonNegative,
-                   "a, denominator term of F(R, c)"));
-  k.push_back(real("segregation.critical_small",
-                   [](auto& c) -> auto& { return c.segregation.critical_small; }, kHalfOpenUnit,
-                   "phi_c^s in Lambda(c) = max(0, 1 - c/phi_c^s)"));
-  k.push_back(real("segregation.air_velocity",
-                   [](auto& c) -> auto& { return c.segregation.air_velocity; }, kNonNegative,
-                   "m/s, f_ag, grain settling / air expulsion velocity"));
+  k.push_back(boolean(
+      "segregation.enabled", [](auto& c) -> auto& { return c.segregation.enabled; },
+      "segregation and diffusion fluxes on/off"));
+  k.push_back(real(
+      "segregation.diffusion_A", [](auto& c) -> auto& { return c.segregation.diffusion_A; },
+      kNonNegative, "A in D = 2 A ||D|| dbar^2"));
+  k.push_back(real(
+      "segregation.velocity_B", [](auto& c) -> auto& { return c.segregation.velocity_B; },
+      kNonNegative, "B of the segregation velocity (Trewhela et al. 2021)"));
+  k.push_back(real(
+      "segregation.pressure_C", [](auto& c) -> auto& { return c.segregation.pressure_C; },
+      kNonNegative, "C of the segregation velocity"));
+  k.push_back(real(
+      "segregation.packing_E", [](auto& c) -> auto& { return c.segregation.packing_E; },
+      kNonNegative, "E, packing term of F(R, c)"));
+  k.push_back(real(
+      "segregation.packing_a", [](auto& c) -> auto& { return c.segregation.packing_a; },
+      kNonNegative, "a, denominator term of F(R, c)"));
+  k.push_back(real(
+      "segregation.critical_small", [](auto& c) -> auto& { return c.segregation.critical_small; },
+      kHalfOpenUnit, "phi_c^s in Lambda(c) = max(0, 1 - c/phi_c^s)"));
+  k.push_back(real(
+      "segregation.air_velocity", [](auto& c) -> auto& { return c.segregation.air_velocity; },
+      kNonNegative, "m/s, f_ag, grain settling / air expulsion velocity"));
   // [sidewall]
-  k.push_back(boolean("sidewall.enabled", [](auto& c) -> auto& { return c.sidewall.enabled; },
-                      "Coulomb friction of the two sidewalls on/off"));
-  k.push_back(real("sidewall.friction", [](auto& c) -> auto& { return c.sidewall.friction; },
-                   kNonNegative, "mu_W, sidewall friction coefficient (tan 15.5 deg)"));
-  k.push_back(real("sidewall.gap", [](auto& c) -> auto& { return c.sidewall.gap; }, kPositive,
-                   "m, W, distance between the sidewalls"));
+  k.push_back(boolean(
+      "sidewall.enabled", [](auto& c) -> auto& { return c.sidewall.enabled; },
+      "Coulomb friction of the two sidewalls on/off"));
+  k.push_back(real(
+      "sidewall.friction", [](auto& c) -> auto& { return c.sidewall.friction; }, kNonNegative,
+      "mu_W, sidewall friction coefficient (tan 15.5 deg)"));
+  k.push_back(real(
+      "sidewall.gap", [](auto& c) -> auto& { return c.sidewall.gap; }, kPositive,
+      "m, W, distance between the sidewalls"));
   // [numerics]
-  k.push_back(integer("numerics.cells_across",
-                      [](auto& c) -> auto& { return c.numerics.cells_across; }, 8, 16384,
-                      "grid cells across the drum's width (its x extent at t = 0)"));
-  k.push_back(real("numerics.cfl", [](auto& c) -> auto& { return c.numerics.cfl; },
-                   kHalfOpenUnit, "advective Courant number of the time step"));
-  k.push_back(real("numerics.eta_max", [](auto& c) -> auto& { return c.numerics.eta_max; },
-                   kPositive, "Pa s, cap of the granular viscosity"));
-  k.push_back(real("numerics.max_dt", [](auto& c) -> auto& { return c.numerics.max_dt; },
-                   kPositive, "s, largest time step"));
+  k.push_back(integer(
+      "numerics.cells_across", [](auto& c) -> auto& { return c.numerics.cells_across; }, 8, 16384,
+      "grid cells across the drum's width (its x extent at t = 0)"));
+  k.push_back(real(
+      "numerics.cfl", [](auto& c) -> auto& { return c.numerics.cfl; }, kHalfOpenUnit,
+      "advective Courant number of the time step"));
+  k.push_back(real(
+      "numerics.eta_max", [](auto& c) -> auto& { return c.numerics.eta_max; }, kPositive,
+      "Pa s, cap of the granular viscosity"));
+  k.push_back(real(
+      "numerics.max_dt", [](auto& c) -> auto& { return c.numerics.max_dt; }, kPositive,
+      "s, largest time step"));
   // [run]
-  k.push_back(real("run.end_time", [](auto& c) -> auto& { return c.run.end_time; }, kNonNegative,
-                   "s, simulated time at which the run stops"));
+  k.push_back(real(
+      "run.end_time", [](auto& c) -> auto& { return c.run.end_time; }, kNonNegative,
+      "s, simulated time at which the run stops"));
   // [output]
-  k.push_back(real("output.snapshot_interval",
-                   [](auto& c) -> auto& { return c.output.snapshot_interval; }, kPositive,
-                   "s, simulated time between HDF5 snapshots"));
-  k.push_back(real("output.diagnostics_interval",
-                   [](auto& c) -> auto& { return c.output.diagnostics_interval; }, kPositive,
-                   "s, simulated time between diagnostics rows"));
+  k.push_back(real(
+      "output.snapshot_interval", [](auto& c) -> auto& { return c.output.snapshot_interval; },
+      kPositive, "s, simulated time between HDF5 snapshots"));
+  k.push_back(real(
+      "output.diagnostics_interval", [](auto& c) -> auto& { return c.output.diagnostics_interval; },
+      kPositive, "s, simulated time between diagnostics rows"));
   return k;
 }
 

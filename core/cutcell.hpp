@@ -10,10 +10,10 @@ namespace drumseg {
 
 struct CutCells {
   RealArray2D volume_fraction;  // κ, (j, i), cells_z × cells_x
-  RealArray2D aperture_x;       // x-faces: face i is the left face of cell i, cells_z × (cells_x + 1)
-  RealArray2D aperture_z;       // z-faces: face j is the bottom face of cell j, (cells_z + 1) × cells_x
-  RealArray2D wall_length;      // m, length of drum wall inside the cell
-  RealArray3D wall_normal;      // m, (component x/z, j, i): ∫ n ds over the wall inside the cell
+  RealArray2D aperture_x;  // x-faces: face i is the left face of cell i, cells_z × (cells_x + 1)
+  RealArray2D aperture_z;  // z-faces: face j is the bottom face of cell j, (cells_z + 1) × cells_x
+  RealArray2D wall_length;  // m, length of drum wall inside the cell
+  RealArray3D wall_normal;  // m, (component x/z, j, i): ∫ n ds over the wall inside the cell
 };
 
 CutCells make_cut_cells(const Grid& grid, const DrumShape& drum);

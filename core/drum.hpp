@@ -65,9 +65,13 @@ struct DrumShape {
 
   // Coordinate Dir (0: x, 1: z) of a point, and the other one.
   template <int Dir>
-  KOKKOS_INLINE_FUNCTION static double across(const Vec2& p) { return Dir == 0 ? p.x : p.z; }
+  KOKKOS_INLINE_FUNCTION static double across(const Vec2& p) {
+    return Dir == 0 ? p.x : p.z;
+  }
   template <int Dir>
-  KOKKOS_INLINE_FUNCTION static double along(const Vec2& p) { return Dir == 0 ? p.z : p.x; }
+  KOKKOS_INLINE_FUNCTION static double along(const Vec2& p) {
+    return Dir == 0 ? p.z : p.x;
+  }
 
   // Where polygon edge k (traversed v[k] → v[k+1]) crosses the grid line
   // {coordinate Dir = c}: the other coordinate. Faces and the wall pieces that
@@ -79,8 +83,8 @@ struct DrumShape {
     const Vec2& b = v[(k + 1) % n];
     if (across<Dir>(a) == c) return along<Dir>(a);
     if (across<Dir>(b) == c) return along<Dir>(b);
-    return along<Dir>(a) +
-           (c - across<Dir>(a)) * (along<Dir>(b) - along<Dir>(a)) / (across<Dir>(b) - across<Dir>(a));
+    return along<Dir>(a) + (c - across<Dir>(a)) * (along<Dir>(b) - along<Dir>(a)) /
+                               (across<Dir>(b) - across<Dir>(a));
   }
 
   // The interval [lo, hi] of the grid line {coordinate Dir = c} inside the

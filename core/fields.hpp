@@ -8,11 +8,11 @@
 namespace drumseg {
 
 struct Fields {
-  int species = 0;              // grain species n; phases = n + 1 (air last)
-  RealArray3D phase_fraction;   // φ, (phase, j, i), cells
-  RealArray2D velocity_x;       // m/s relative to the drum, x-faces, cells_z × (cells_x + 1)
-  RealArray2D velocity_z;       // m/s relative to the drum, z-faces, (cells_z + 1) × cells_x
-  RealArray2D pressure;         // Pa, cells
+  int species = 0;             // grain species n; phases = n + 1 (air last)
+  RealArray3D phase_fraction;  // φ, (phase, j, i), cells
+  RealArray2D velocity_x;      // m/s relative to the drum, x-faces, cells_z × (cells_x + 1)
+  RealArray2D velocity_z;      // m/s relative to the drum, z-faces, (cells_z + 1) × cells_x
+  RealArray2D pressure;        // Pa, cells
 
   int phases() const { return species + 1; }
   int air() const { return species; }

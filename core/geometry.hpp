@@ -14,8 +14,12 @@ struct Vec2 {
   double x = 0, z = 0;
 };
 
-KOKKOS_INLINE_FUNCTION double cross(const Vec2& a, const Vec2& b) { return a.x * b.z - a.z * b.x; }
-KOKKOS_INLINE_FUNCTION double dot(const Vec2& a, const Vec2& b) { return a.x * b.x + a.z * b.z; }
+KOKKOS_INLINE_FUNCTION double cross(const Vec2& a, const Vec2& b) {
+  return a.x * b.z - a.z * b.x;
+}
+KOKKOS_INLINE_FUNCTION double dot(const Vec2& a, const Vec2& b) {
+  return a.x * b.x + a.z * b.z;
+}
 
 // Most vertices a drum polygon may have; a clipped cell has at most 4 more.
 inline constexpr int kMaxDrumVertices = 64;

@@ -8,8 +8,8 @@ namespace drumseg {
 
 struct Grid {
   IndexRange range;
-  double dx = 0;         // cell size (dx = dz)
-  double x0 = 0, z0 = 0; // lower-left corner of interior cell (is, js)
+  double dx = 0;          // cell size (dx = dz)
+  double x0 = 0, z0 = 0;  // lower-left corner of interior cell (is, js)
 
   // Coordinates of the left/bottom face of cell i/j and of cell centres; valid
   // for ghost indices too.

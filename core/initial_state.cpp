@@ -18,22 +18,23 @@ void set_initial_state(Fields& f, const Grid& grid, const CutCells& cut, const D
   const double hs = surface_height, h = g.dx;
   auto phi = f.phase_fraction;
   auto kappa = cut.volume_fraction;
-  par_for_2d("initial_state", 0, cz - 1, 0, cx - 1, KOKKOS_LAMBDA(const int j, const int i) {
-    double grains = 0;
-    if (kappa(j, i) > 0) {
-      const double x0 = g.x_face(i), z0 = g.z_face(j);
-      if (z0 + h <= hs) {
-        grains = 1;
-      } else if (z0 < hs) {
-        // Cell-local square cut at the free surface, then by the drum.
-        const double below = d.area_inside(rectangle(0, h, 0, hs - z0), Vec2{x0, z0});
-        grains = below / (kappa(j, i) * h * h);
-        grains = grains > 1 ? 1 : grains;
-      }
-    }
-    for (int s = 0; s < n; ++s) phi(s, j, i) = grains * cbar(s);
-    phi(n, j, i) = 1 - grains;
-  });
+  par_for_2d(
+      "initial_state", 0, cz - 1, 0, cx - 1, KOKKOS_LAMBDA(const int j, const int i) {
+        double grains = 0;
+        if (kappa(j, i) > 0) {
+          const double x0 = g.x_face(i), z0 = g.z_face(j);
+          if (z0 + h <= hs) {
+            grains = 1;
+          } else if (z0 < hs) {
+            // Cell-local square cut at the free surface, then by the drum.
+            const double below = d.area_inside(rectangle(0, h, 0, hs - z0), Vec2{x0, z0});
+            grains = below / (kappa(j, i) * h * h);
+            grains = grains > 1 ? 1 : grains;
+          }
+        }
+        for (int s = 0; s < n; ++s) phi(s, j, i) = grains * cbar(s);
+        phi(n, j, i) = 1 - grains;
+      });
   Kokkos::deep_copy(f.velocity_x, 0);
   Kokkos::deep_copy(f.velocity_z, 0);
   Kokkos::deep_copy(f.pressure, 0);

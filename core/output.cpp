@@ -80,9 +80,9 @@ void dataset(hid_t loc, const std::string& name, const std::vector<hsize_t>& dim
   check(H5Pset_chunk(plist, static_cast<int>(chunk.size()), chunk.data()), "chunk " + name);
   check(H5Pset_shuffle(plist), "shuffle " + name);
   check(H5Pset_deflate(plist, 1), "deflate " + name);
-  H5Handle d(H5Dcreate2(loc, name.c_str(), H5T_NATIVE_DOUBLE, space, H5P_DEFAULT, plist,
-                        H5P_DEFAULT),
-             H5Dclose, "create dataset " + name);
+  H5Handle d(
+      H5Dcreate2(loc, name.c_str(), H5T_NATIVE_DOUBLE, space, H5P_DEFAULT, plist, H5P_DEFAULT),
+      H5Dclose, "create dataset " + name);
   check(H5Dwrite(d, H5T_NATIVE_DOUBLE, H5S_ALL, H5S_ALL, H5P_DEFAULT, data.data()),
         "write dataset " + name);
 }
@@ -103,21 +103,25 @@ std::string xdmf_grid(const std::string& h5, const Problem& p, double time,
   s.precision(17);
   const std::string dims = "1 " + std::to_string(r.nz) + " " + std::to_string(r.nx);
   s << indent << "<Grid Name=\"drum\" GridType=\"Uniform\">\n"
-    << indent << "  <Time Value=\"" << time << "\"/>\n"
+    << indent << "  <Time Value=\"" << time
+    << "\"/>\n"
     // A one-cell-thick 3-D mesh (orders slowest first: Z Y X), so that ParaView
     // shows drum x, z as its X, Y (a 2DCoRectMesh lands in ParaView's Y–Z plane).
     << indent << "  <Topology TopologyType=\"3DCoRectMesh\" Dimensions=\"2 " << r.nz + 1 << " "
     << r.nx + 1 << "\"/>\n"
     << indent << "  <Geometry GeometryType=\"ORIGIN_DXDYDZ\">\n"
-    << indent << "    <DataItem Dimensions=\"3\" NumberType=\"Float\" Precision=\"8\" "
-                 "Format=\"XML\">0 "
+    << indent
+    << "    <DataItem Dimensions=\"3\" NumberType=\"Float\" Precision=\"8\" "
+       "Format=\"XML\">0 "
     << p.grid.z0 << " " << p.grid.x0 << "</DataItem>\n"
-    << indent << "    <DataItem Dimensions=\"3\" NumberType=\"Float\" Precision=\"8\" "
-                 "Format=\"XML\">"
+    << indent
+    << "    <DataItem Dimensions=\"3\" NumberType=\"Float\" Precision=\"8\" "
+       "Format=\"XML\">"
     << p.grid.dx << " " << p.grid.dx << " " << p.grid.dx << "</DataItem>\n"
     << indent << "  </Geometry>\n";
   for (const auto& name : scalars)
-    s << indent << "  <Attribute Name=\"" << name << "\" AttributeType=\"Scalar\" Center=\"Cell\">\n"
+    s << indent << "  <Attribute Name=\"" << name
+      << "\" AttributeType=\"Scalar\" Center=\"Cell\">\n"
       << indent << "    <DataItem Dimensions=\"" << dims
       << "\" NumberType=\"Float\" Precision=\"8\" Format=\"HDF\">" << h5 << ":/fields/" << name
       << "</DataItem>\n"

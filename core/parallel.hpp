@@ -24,9 +24,8 @@ void par_for_2d(const std::string& name, int jb, int je, int ib, int ie, const F
     const int ni = ie - ib + 1;
     const int n = ni * (je - jb + 1);
     Kokkos::parallel_for(
-        name, Kokkos::RangePolicy<ExecSpace>(0, n), KOKKOS_LAMBDA(const int idx) {
-          f(jb + idx / ni, ib + idx % ni);
-        });
+        name, Kokkos::RangePolicy<ExecSpace>(0, n),
+        KOKKOS_LAMBDA(const int idx) { f(jb + idx / ni, ib + idx % ni); });
   } else {
     Kokkos::parallel_for(
         name, Kokkos::MDRangePolicy<ExecSpace, Kokkos::Rank<2>>({jb, ib}, {je + 1, ie + 1}), f);

@@ -21,7 +21,8 @@ KOKKOS_INLINE_FUNCTION Real strain_rate_norm(Real dudx, Real dudz, Real dwdx, Re
 struct FrictionLaw {
   bool partially_regularised = true;
   Real mu_s = 0, mu_d = 0, I0 = 0, mu_inf = 0, alpha = 0, I1N = 0;
-  Real A = 0;  // matches the two branches at I1N: A = I1N exp(α (I0+I1N)² / (μ_s I0 + μ_d I1N + μ_∞ I1N²)²)
+  Real A = 0;  // matches the two branches at I1N: A = I1N exp(α (I0+I1N)² / (μ_s I0 + μ_d I1N + μ_∞
+               // I1N²)²)
 
   static FrictionLaw from(const RheologyConfig& c) {
     FrictionLaw f;

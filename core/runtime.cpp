@@ -17,10 +17,16 @@ Runtime::Runtime() {
 #endif
 }
 
-Runtime::~Runtime() { Kokkos::finalize(); }
+Runtime::~Runtime() {
+  Kokkos::finalize();
+}
 
-std::string version() { return DRUMSEG_VERSION; }
-std::string git_hash() { return DRUMSEG_GIT_HASH; }
+std::string version() {
+  return DRUMSEG_VERSION;
+}
+std::string git_hash() {
+  return DRUMSEG_GIT_HASH;
+}
 
 std::string kokkos_version() {
   const int v = KOKKOS_VERSION;
@@ -28,9 +34,13 @@ std::string kokkos_version() {
          std::to_string(v % 100);
 }
 
-std::string backend() { return ExecSpace::name(); }
+std::string backend() {
+  return ExecSpace::name();
+}
 
-int concurrency() { return ExecSpace().concurrency(); }
+int concurrency() {
+  return ExecSpace().concurrency();
+}
 
 std::string version_banner() {
   std::ostringstream s;

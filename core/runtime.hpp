@@ -16,11 +16,11 @@ class Runtime {
   Runtime& operator=(const Runtime&) = delete;
 };
 
-std::string version();          // "0.1.0"
-std::string git_hash();         // short hash at build time, "-dirty" if modified
-std::string kokkos_version();   // "3.4.1"
-std::string backend();          // execution space name, e.g. "OpenMP" or "Cuda"
-int concurrency();              // threads (host) or the device's concurrency
-std::string version_banner();   // the full --version text
+std::string version();         // "0.1.0"
+std::string git_hash();        // short hash at build time, "-dirty" if modified
+std::string kokkos_version();  // "3.4.1"
+std::string backend();         // execution space name, e.g. "OpenMP" or "Cuda"
+int concurrency();             // threads (host) or the device's concurrency
+std::string version_banner();  // the full --version text
 
 }  // namespace drumseg

@@ -58,24 +58,27 @@ int bench_command(const BenchOptions& opt) {
   std::printf("%8s %12s %6s %8s %10s %10s %12s %10s\n", "across", "cells", "levels", "iters",
               "ms/solve", "ms/Vcycle", "Mcell-it/s", "BW/triad");
   for (int n : opt.cells_across) {
-    const Config cfg = parse_config_string("", "bench", {"numerics.cells_across=" + std::to_string(n)});
+    const Config cfg =
+        parse_config_string("", "bench", {"numerics.cells_across=" + std::to_string(n)});
     Problem p = make_problem(cfg);
     const IndexRange r = p.grid.range;
     const Mixture mix = Mixture::from(cfg.mixture);
     RealArray2D rho("rho", r.cells_z(), r.cells_x());
     const auto phi = p.fields.phase_fraction;
     const int air = p.fields.air();
-    par_for_2d("rho", 0, r.cells_z() - 1, 0, r.cells_x() - 1,
-               KOKKOS_LAMBDA(int j, int i) { rho(j, i) = mix.density(1 - phi(air, j, i)); });
+    par_for_2d(
+        "rho", 0, r.cells_z() - 1, 0, r.cells_x() - 1,
+        KOKKOS_LAMBDA(int j, int i) { rho(j, i) = mix.density(1 - phi(air, j, i)); });
     Projection proj(p.grid, p.cut);
     proj.set_density(rho);
     const auto u = p.fields.velocity_x, w = p.fields.velocity_z, pr = p.fields.pressure;
     const auto ax = p.cut.aperture_x, az = p.cut.aperture_z;
     auto fill = [&](int salt) {
-      par_for_2d("random_velocity", 0, r.cells_z(), 0, r.cells_x(), KOKKOS_LAMBDA(int j, int i) {
-        if (j < r.cells_z()) u(j, i) = ax(j, i) > 0 ? 0.1 * hash_noise(j, i, salt) : 0;
-        if (i < r.cells_x()) w(j, i) = az(j, i) > 0 ? 0.1 * hash_noise(j, i, salt + 1) : 0;
-      });
+      par_for_2d(
+          "random_velocity", 0, r.cells_z(), 0, r.cells_x(), KOKKOS_LAMBDA(int j, int i) {
+            if (j < r.cells_z()) u(j, i) = ax(j, i) > 0 ? 0.1 * hash_noise(j, i, salt) : 0;
+            if (i < r.cells_x()) w(j, i) = az(j, i) > 0 ? 0.1 * hash_noise(j, i, salt + 1) : 0;
+          });
       Kokkos::deep_copy(pr, 0);
     };
     fill(0);
@@ -111,10 +114,11 @@ int bench_command(const BenchOptions& opt) {
     std::printf("%8d %12.0f %6d %8.1f %10.2f %10.2f %12.1f %10.2f\n", n, cells, mg.levels(), its,
                 solve * 1e3, vcycle * 1e3, cells * its / solve / 1e6, bytes / vcycle / 1e9 / triad);
   }
-  std::printf("\nms/solve: MG-PCG to relative residual %.0e (random divergence, 0.1 m/s)\n"
-              "Mcell-it/s: cells x iterations per second; BW/triad: modelled V-cycle traffic per "
-              "second over the triad bandwidth\n",
-              opt.tolerance);
+  std::printf(
+      "\nms/solve: MG-PCG to relative residual %.0e (random divergence, 0.1 m/s)\n"
+      "Mcell-it/s: cells x iterations per second; BW/triad: modelled V-cycle traffic per "
+      "second over the triad bandwidth\n",
+      opt.tolerance);
   return 0;
 }
 

@@ -21,14 +21,14 @@ int main(int argc, char** argv) {
   auto* run = app.add_subcommand("run", "run the case of a configuration file");
   run->add_option("config", opt.config_path, "configuration file (TOML)")->required();
   run->add_option("--out", opt.out_dir, "output folder (default runs/<config name>)");
-  run->add_option("--set", opt.overrides, "override a key: --set section.key=value (repeatable)")
-;
+  run->add_option("--set", opt.overrides, "override a key: --set section.key=value (repeatable)");
   auto* check = app.add_subcommand("check", "validate a configuration file and exit");
   check->add_option("config", opt.config_path, "configuration file (TOML)")->required();
   check->add_option("--set", opt.overrides, "override a key: --set section.key=value (repeatable)");
   auto* keys = app.add_subcommand("keys", "list every configuration key with its default and unit");
   BenchOptions bench_opt;
-  auto* bench = app.add_subcommand("bench", "time the MG-PCG pressure solve next to a triad bandwidth");
+  auto* bench =
+      app.add_subcommand("bench", "time the MG-PCG pressure solve next to a triad bandwidth");
   bench->add_option("--cells-across", bench_opt.cells_across, "grid sizes (default 256 1024)")
       ->check(CLI::Range(8, 16384));
   bench->add_option("--repeat", bench_opt.repeat, "timed solves per size (default 5)")

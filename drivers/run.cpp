@@ -19,10 +19,14 @@ namespace {
 
 const char* shape_name(DrumKind k) {
   switch (k) {
-    case DrumKind::Triangle: return "triangle";
-    case DrumKind::Polygon: return "regular polygon";
-    case DrumKind::Vertices: return "polygon";
-    case DrumKind::Circle: return "circle";
+    case DrumKind::Triangle:
+      return "triangle";
+    case DrumKind::Polygon:
+      return "regular polygon";
+    case DrumKind::Vertices:
+      return "polygon";
+    case DrumKind::Circle:
+      return "circle";
   }
   return "?";
 }
@@ -78,17 +82,18 @@ int run_command(const RunOptions& opt) {
   std::printf("grid: %d x %d cells (+%d ghost), dx = %.4g m\n", r.nx, r.nz, r.ng, p.grid.dx);
   std::printf("grains: area %.10g m^2 = %.12f of the drum\n", grain_area(p), grain_area(p) / area);
 
-  write_file_atomic(dir + "/config.toml",
-                    "# Resolved configuration of this run (drumseg " + version() + ", git " +
-                        git_hash() + "); `drumseg run` reads it back.\n" + to_toml(cfg));
+  write_file_atomic(dir + "/config.toml", "# Resolved configuration of this run (drumseg " +
+                                              version() + ", git " + git_hash() +
+                                              "); `drumseg run` reads it back.\n" + to_toml(cfg));
   SnapshotWriter writer(dir, p);
   const std::string snap = writer.write(p, 0.0, 0);
   std::printf("wrote %s/config.toml, %s (+ .xmf), %s/snapshots.xmf\n", dir.c_str(), snap.c_str(),
               dir.c_str());
   if (cfg.run.end_time > 0)
-    std::printf("note: time integration is not part of this build yet; only the initial state "
-                "(t = 0) was written, run.end_time = %g s was not simulated\n",
-                cfg.run.end_time);
+    std::printf(
+        "note: time integration is not part of this build yet; only the initial state "
+        "(t = 0) was written, run.end_time = %g s was not simulated\n",
+        cfg.run.end_time);
   return 0;
 }
 

@@ -18,8 +18,9 @@ MgPcg::MgPcg(Multigrid& mg) : mg_(mg) {
 double MgPcg::dot(const RealArray2D& a, const RealArray2D& b) const {
   const MGLevel& lv = mg_.fine();
   double s = 0;
-  par_sum_2d("pcg_dot", 1, lv.nz, 1, lv.nx,
-             KOKKOS_LAMBDA(int j, int i, double& acc) { acc += a(j, i) * b(j, i); }, s);
+  par_sum_2d(
+      "pcg_dot", 1, lv.nz, 1, lv.nx,
+      KOKKOS_LAMBDA(int j, int i, double& acc) { acc += a(j, i) * b(j, i); }, s);
   return s;
 }
 
@@ -27,22 +28,26 @@ void MgPcg::remove_mean(const RealArray2D& a) const {
   const MGLevel& lv = mg_.fine();
   const auto act = active_;
   double s = 0;
-  par_sum_2d("pcg_sum", 1, lv.nz, 1, lv.nx,
-             KOKKOS_LAMBDA(int j, int i, double& acc) { acc += act(j, i) * a(j, i); }, s);
+  par_sum_2d(
+      "pcg_sum", 1, lv.nz, 1, lv.nx,
+      KOKKOS_LAMBDA(int j, int i, double& acc) { acc += act(j, i) * a(j, i); }, s);
   const Real mean = active_cells_ > 0 ? s / active_cells_ : 0;
-  par_for_2d("pcg_remove_mean", 1, lv.nz, 1, lv.nx,
-             KOKKOS_LAMBDA(int j, int i) { a(j, i) -= act(j, i) * mean; });
+  par_for_2d(
+      "pcg_remove_mean", 1, lv.nz, 1, lv.nx,
+      KOKKOS_LAMBDA(int j, int i) { a(j, i) -= act(j, i) * mean; });
 }
 
 PcgResult MgPcg::solve(const RealArray2D& b, const RealArray2D& x, double rel_tol,
                        int max_iterations, bool singular) {
   const MGLevel& lv = mg_.fine();
   const auto d = lv.diag, cx = lv.cx, cz = lv.cz, act = active_;
-  par_for_2d("pcg_active", 1, lv.nz, 1, lv.nx, KOKKOS_LAMBDA(int j, int i) {
-    act(j, i) = (d(j, i) + cx(j, i) + cx(j, i + 1) + cz(j, i) + cz(j + 1, i)) > 0 ? 1 : 0;
-  });
-  par_sum_2d("pcg_count", 1, lv.nz, 1, lv.nx,
-             KOKKOS_LAMBDA(int j, int i, double& acc) { acc += act(j, i); }, active_cells_);
+  par_for_2d(
+      "pcg_active", 1, lv.nz, 1, lv.nx, KOKKOS_LAMBDA(int j, int i) {
+        act(j, i) = (d(j, i) + cx(j, i) + cx(j, i + 1) + cz(j, i) + cz(j + 1, i)) > 0 ? 1 : 0;
+      });
+  par_sum_2d(
+      "pcg_count", 1, lv.nz, 1, lv.nx,
+      KOKKOS_LAMBDA(int j, int i, double& acc) { acc += act(j, i); }, active_cells_);
   if (singular) remove_mean(b);
 
   PcgResult res;
@@ -67,10 +72,11 @@ PcgResult MgPcg::solve(const RealArray2D& b, const RealArray2D& x, double rel_to
   for (int it = 1; it <= max_iterations; ++it) {
     mg_.apply(p_, ap_);
     const Real alpha = rz / dot(p_, ap_);
-    par_for_2d("pcg_update", 1, lv.nz, 1, lv.nx, KOKKOS_LAMBDA(int j, int i) {
-      x(j, i) += alpha * p(j, i);
-      r(j, i) -= alpha * ap(j, i);
-    });
+    par_for_2d(
+        "pcg_update", 1, lv.nz, 1, lv.nx, KOKKOS_LAMBDA(int j, int i) {
+          x(j, i) += alpha * p(j, i);
+          r(j, i) -= alpha * ap(j, i);
+        });
     rnorm = std::sqrt(dot(r_, r_));
     res.iterations = it;
     res.relative_residual = rnorm / bnorm;
@@ -83,8 +89,9 @@ PcgResult MgPcg::solve(const RealArray2D& b, const RealArray2D& x, double rel_to
     const double rz_new = dot(r_, z_);
     const Real beta = rz_new / rz;
     rz = rz_new;
-    par_for_2d("pcg_direction", 1, lv.nz, 1, lv.nx,
-               KOKKOS_LAMBDA(int j, int i) { p(j, i) = z(j, i) + beta * p(j, i); });
+    par_for_2d(
+        "pcg_direction", 1, lv.nz, 1, lv.nx,
+        KOKKOS_LAMBDA(int j, int i) { p(j, i) = z(j, i) + beta * p(j, i); });
   }
   if (singular) remove_mean(x);
   return res;

@@ -31,8 +31,8 @@ MGLevel make_level(int nx, int nz) {
 }
 
 // Sum of face coefficients and diagonal of cell (j, i): zero for inactive cells.
-KOKKOS_INLINE_FUNCTION Real total(const RealArray2D& d, const RealArray2D& cx, const RealArray2D& cz,
-                                  int j, int i) {
+KOKKOS_INLINE_FUNCTION Real total(const RealArray2D& d, const RealArray2D& cx,
+                                  const RealArray2D& cz, int j, int i) {
   return d(j, i) + cx(j, i) + cx(j, i + 1) + cz(j, i) + cz(j + 1, i);
 }
 
@@ -141,49 +141,52 @@ void Multigrid::update_coarse_levels() {
     const auto cd = c.diag, ccx = c.cx, ccz = c.cz;
     const int fnx = f.nx, fnz = f.nz;
     const int cnx = c.nx, cnz = c.nz;
-    par_for_2d("mg_coarsen", 1, cnz + 1, 1, cnx + 1, KOKKOS_LAMBDA(const int J, const int I) {
-      const int j = 2 * J - 1, i = 2 * I - 1;
-      if (J <= cnz && I <= cnx) {
-        Real s = 0;
-        for (int a = 0; a < 2; ++a)
-          for (int b = 0; b < 2; ++b)
-            if (j + a <= fnz && i + b <= fnx) s += fd(j + a, i + b);
-        cd(J, I) = s;
-      }
-      // Coarse face between coarse cells I−1 and I: per fine row, the path from
-      // one coarse centre to the next crosses half a fine cell, the fine face
-      // on the coarse face, and half a fine cell: conductances in series
-      // (resistance 1/(2C_in) + 1/C_face + 1/(2C_in')), the two rows in parallel.
-      // Equals the rediscretised coefficient for smooth coefficients and follows
-      // a density jump inside a coarse cell.
-      // A closed inner face (the fine cell beyond is outside the drum) leaves the
-      // half cell to the open fine cell: it takes the face's own conductance.
-      auto series = [](Real c_left, Real c_face, Real c_right) -> Real {
-        if (!(c_face > 0)) return 0;
-        const Real l = c_left > 0 ? c_left : c_face, r = c_right > 0 ? c_right : c_face;
-        return 1 / (0.5 / l + 1 / c_face + 0.5 / r);
-      };
-      // (A coarse cell of a single fine cell at an odd-sized edge has no inner
-      // face on that side: its half-cell takes the face's own conductance.)
-      if (J <= cnz) {
-        Real s = 0;
-        for (int a = 0; a < 2; ++a)
-          if (j + a <= fnz) {
-            const Real face = at(fcx, j + a, i);
-            s += series(at(fcx, j + a, i - 1), face, i + 1 <= fnx ? at(fcx, j + a, i + 1) : face);
+    par_for_2d(
+        "mg_coarsen", 1, cnz + 1, 1, cnx + 1, KOKKOS_LAMBDA(const int J, const int I) {
+          const int j = 2 * J - 1, i = 2 * I - 1;
+          if (J <= cnz && I <= cnx) {
+            Real s = 0;
+            for (int a = 0; a < 2; ++a)
+              for (int b = 0; b < 2; ++b)
+                if (j + a <= fnz && i + b <= fnx) s += fd(j + a, i + b);
+            cd(J, I) = s;
           }
-        ccx(J, I) = (I > 1 && I <= cnx) ? s : 0;
-      }
-      if (I <= cnx) {
-        Real s = 0;
-        for (int b = 0; b < 2; ++b)
-          if (i + b <= fnx) {
-            const Real face = at(fcz, j, i + b);
-            s += series(at(fcz, j - 1, i + b), face, j + 1 <= fnz ? at(fcz, j + 1, i + b) : face);
+          // Coarse face between coarse cells I−1 and I: per fine row, the path from
+          // one coarse centre to the next crosses half a fine cell, the fine face
+          // on the coarse face, and half a fine cell: conductances in series
+          // (resistance 1/(2C_in) + 1/C_face + 1/(2C_in')), the two rows in parallel.
+          // Equals the rediscretised coefficient for smooth coefficients and follows
+          // a density jump inside a coarse cell.
+          // A closed inner face (the fine cell beyond is outside the drum) leaves the
+          // half cell to the open fine cell: it takes the face's own conductance.
+          auto series = [](Real c_left, Real c_face, Real c_right) -> Real {
+            if (!(c_face > 0)) return 0;
+            const Real l = c_left > 0 ? c_left : c_face, r = c_right > 0 ? c_right : c_face;
+            return 1 / (0.5 / l + 1 / c_face + 0.5 / r);
+          };
+          // (A coarse cell of a single fine cell at an odd-sized edge has no inner
+          // face on that side: its half-cell takes the face's own conductance.)
+          if (J <= cnz) {
+            Real s = 0;
+            for (int a = 0; a < 2; ++a)
+              if (j + a <= fnz) {
+                const Real face = at(fcx, j + a, i);
+                s += series(at(fcx, j + a, i - 1), face,
+                            i + 1 <= fnx ? at(fcx, j + a, i + 1) : face);
+              }
+            ccx(J, I) = (I > 1 && I <= cnx) ? s : 0;
           }
-        ccz(J, I) = (J > 1 && J <= cnz) ? s : 0;
-      }
-    });
+          if (I <= cnx) {
+            Real s = 0;
+            for (int b = 0; b < 2; ++b)
+              if (i + b <= fnx) {
+                const Real face = at(fcz, j, i + b);
+                s += series(at(fcz, j - 1, i + b), face,
+                            j + 1 <= fnz ? at(fcz, j + 1, i + b) : face);
+              }
+            ccz(J, I) = (J > 1 && J <= cnz) ? s : 0;
+          }
+        });
   }
   for (size_t l = 0; l + 1 < levels_.size(); ++l) {
     const MGLevel& f = levels_[l];
@@ -191,28 +194,30 @@ void Multigrid::update_coarse_levels() {
     const auto fcx = f.cx, fcz = f.cz, wx = f.w_x, wz = f.w_z, wxz = f.w_xz;
     const auto cd = c.diag, ccx = c.cx, ccz = c.cz;
     const int fnx = f.nx, fnz = f.nz, cnx = c.nx, cnz = c.nz;
-    par_for_2d("mg_weights", 1, fnz, 1, fnx, KOKKOS_LAMBDA(const int j, const int i) {
-      const int PJ = (j + 1) / 2, PI = (i + 1) / 2;
-      const bool left = i % 2, low = j % 2;  // first child in x / in z
-      const int sj = low ? -1 : 1, si = left ? -1 : 1;
-      auto active = [&](int J, int I) {
-        return J >= 1 && J <= cnz && I >= 1 && I <= cnx && total(cd, ccx, ccz, J, I) > 0;
-      };
-      // Faces (x): inner = towards the sibling, face = towards the neighbour,
-      // beyond = the neighbour's inner face in this row.
-      const Real fx = active(PJ, PI + si)
-                          ? resistance_fraction(at(fcx, j, left ? i + 1 : i), at(fcx, j, left ? i : i + 1),
-                                                at(fcx, j, left ? i - 1 : i + 2))
-                          : 0;
-      const Real fz = active(PJ + sj, PI)
-                          ? resistance_fraction(at(fcz, low ? j + 1 : j, i), at(fcz, low ? j : j + 1, i),
-                                                at(fcz, low ? j - 1 : j + 2, i))
-                          : 0;
-      const bool diagonal = active(PJ + sj, PI + si);
-      wx(j, i) = fx * (1 - fz);
-      wz(j, i) = (1 - fx) * fz;
-      wxz(j, i) = diagonal ? fx * fz : 0;
-    });
+    par_for_2d(
+        "mg_weights", 1, fnz, 1, fnx, KOKKOS_LAMBDA(const int j, const int i) {
+          const int PJ = (j + 1) / 2, PI = (i + 1) / 2;
+          const bool left = i % 2, low = j % 2;  // first child in x / in z
+          const int sj = low ? -1 : 1, si = left ? -1 : 1;
+          auto active = [&](int J, int I) {
+            return J >= 1 && J <= cnz && I >= 1 && I <= cnx && total(cd, ccx, ccz, J, I) > 0;
+          };
+          // Faces (x): inner = towards the sibling, face = towards the neighbour,
+          // beyond = the neighbour's inner face in this row.
+          const Real fx =
+              active(PJ, PI + si)
+                  ? resistance_fraction(at(fcx, j, left ? i + 1 : i), at(fcx, j, left ? i : i + 1),
+                                        at(fcx, j, left ? i - 1 : i + 2))
+                  : 0;
+          const Real fz = active(PJ + sj, PI) ? resistance_fraction(at(fcz, low ? j + 1 : j, i),
+                                                                    at(fcz, low ? j : j + 1, i),
+                                                                    at(fcz, low ? j - 1 : j + 2, i))
+                                              : 0;
+          const bool diagonal = active(PJ + sj, PI + si);
+          wx(j, i) = fx * (1 - fz);
+          wz(j, i) = (1 - fx) * fz;
+          wxz(j, i) = diagonal ? fx * fz : 0;
+        });
   }
   coarse_ = std::make_unique<CoarseSolver>(levels_.back());
 }
@@ -220,22 +225,24 @@ void Multigrid::update_coarse_levels() {
 void Multigrid::apply(const RealArray2D& x, const RealArray2D& y) const {
   const MGLevel& lv = levels_[0];
   const auto d = lv.diag, cx = lv.cx, cz = lv.cz;
-  par_for_2d("mg_apply", 1, lv.nz, 1, lv.nx, KOKKOS_LAMBDA(const int j, const int i) {
-    const Real xc = x(j, i);
-    y(j, i) = d(j, i) * xc + cx(j, i) * (xc - x(j, i - 1)) + cx(j, i + 1) * (xc - x(j, i + 1)) +
-              cz(j, i) * (xc - x(j - 1, i)) + cz(j + 1, i) * (xc - x(j + 1, i));
-  });
+  par_for_2d(
+      "mg_apply", 1, lv.nz, 1, lv.nx, KOKKOS_LAMBDA(const int j, const int i) {
+        const Real xc = x(j, i);
+        y(j, i) = d(j, i) * xc + cx(j, i) * (xc - x(j, i - 1)) + cx(j, i + 1) * (xc - x(j, i + 1)) +
+                  cz(j, i) * (xc - x(j - 1, i)) + cz(j + 1, i) * (xc - x(j + 1, i));
+      });
 }
 
 void Multigrid::residual(const RealArray2D& b, const RealArray2D& x, const RealArray2D& r) const {
   const MGLevel& lv = levels_[0];
   const auto d = lv.diag, cx = lv.cx, cz = lv.cz;
-  par_for_2d("mg_residual", 1, lv.nz, 1, lv.nx, KOKKOS_LAMBDA(const int j, const int i) {
-    const Real xc = x(j, i);
-    r(j, i) = b(j, i) - (d(j, i) * xc + cx(j, i) * (xc - x(j, i - 1)) +
-                         cx(j, i + 1) * (xc - x(j, i + 1)) + cz(j, i) * (xc - x(j - 1, i)) +
-                         cz(j + 1, i) * (xc - x(j + 1, i)));
-  });
+  par_for_2d(
+      "mg_residual", 1, lv.nz, 1, lv.nx, KOKKOS_LAMBDA(const int j, const int i) {
+        const Real xc = x(j, i);
+        r(j, i) = b(j, i) - (d(j, i) * xc + cx(j, i) * (xc - x(j, i - 1)) +
+                             cx(j, i + 1) * (xc - x(j, i + 1)) + cz(j, i) * (xc - x(j - 1, i)) +
+                             cz(j + 1, i) * (xc - x(j + 1, i)));
+      });
 }
 
 void Multigrid::smooth(int l, int sweeps, bool red_first) {
@@ -246,15 +253,16 @@ void Multigrid::smooth(int l, int sweeps, bool red_first) {
     for (int half = 0; half < 2; ++half) {
       const int color = (half == 0) == red_first ? 0 : 1;
       // One thread per cell of this colour: i = 2k + 1 + ((j + 1 + color) mod 2).
-      par_for_2d("mg_smooth", 1, lv.nz, 0, half_nx - 1, KOKKOS_LAMBDA(const int j, const int k) {
-        const int i = 2 * k + 1 + ((j + 1 + color) & 1);
-        if (i > nx) return;
-        const Real den = total(d, cx, cz, j, i);
-        x(j, i) = den > 0 ? (b(j, i) + cx(j, i) * x(j, i - 1) + cx(j, i + 1) * x(j, i + 1) +
-                             cz(j, i) * x(j - 1, i) + cz(j + 1, i) * x(j + 1, i)) /
-                                den
-                          : Real(0);
-      });
+      par_for_2d(
+          "mg_smooth", 1, lv.nz, 0, half_nx - 1, KOKKOS_LAMBDA(const int j, const int k) {
+            const int i = 2 * k + 1 + ((j + 1 + color) & 1);
+            if (i > nx) return;
+            const Real den = total(d, cx, cz, j, i);
+            x(j, i) = den > 0 ? (b(j, i) + cx(j, i) * x(j, i - 1) + cx(j, i + 1) * x(j, i + 1) +
+                                 cz(j, i) * x(j - 1, i) + cz(j + 1, i) * x(j + 1, i)) /
+                                    den
+                              : Real(0);
+          });
     }
 }
 
@@ -268,12 +276,13 @@ void Multigrid::cycle(int l) {
   smooth(l, opt_.pre_smooth, true);
   {  // residual of this level
     const auto d = lv.diag, cx = lv.cx, cz = lv.cz, x = lv.x, b = lv.b, r = lv.r;
-    par_for_2d("mg_level_residual", 1, lv.nz, 1, lv.nx, KOKKOS_LAMBDA(const int j, const int i) {
-      const Real xc = x(j, i);
-      r(j, i) = b(j, i) - (d(j, i) * xc + cx(j, i) * (xc - x(j, i - 1)) +
-                           cx(j, i + 1) * (xc - x(j, i + 1)) + cz(j, i) * (xc - x(j - 1, i)) +
-                           cz(j + 1, i) * (xc - x(j + 1, i)));
-    });
+    par_for_2d(
+        "mg_level_residual", 1, lv.nz, 1, lv.nx, KOKKOS_LAMBDA(const int j, const int i) {
+          const Real xc = x(j, i);
+          r(j, i) = b(j, i) - (d(j, i) * xc + cx(j, i) * (xc - x(j, i - 1)) +
+                               cx(j, i + 1) * (xc - x(j, i + 1)) + cz(j, i) * (xc - x(j - 1, i)) +
+                               cz(j + 1, i) * (xc - x(j + 1, i)));
+        });
   }
   MGLevel& c = levels_[l + 1];
   const int fnx = lv.nx, fnz = lv.nz, cnx = c.nx, cnz = c.nz;
@@ -281,34 +290,36 @@ void Multigrid::cycle(int l) {
   const auto wx = lv.w_x, wz = lv.w_z, wxz = lv.w_xz;
   {  // restriction: transpose of the prolongation (a gather, deterministic)
     const auto r = lv.r, cb = c.b;
-    par_for_2d("mg_restrict", 1, cnz, 1, cnx, KOKKOS_LAMBDA(const int J, const int I) {
-      Real s = 0;
-      if (!(total(cd, ccx, ccz, J, I) > 0)) {  // inactive coarse cell: no correction
-        cb(J, I) = 0;
-        return;
-      }
-      for (int j = 2 * J - 2; j <= 2 * J + 1; ++j)
-        for (int i = 2 * I - 2; i <= 2 * I + 1; ++i)
-          if (j >= 1 && j <= fnz && i >= 1 && i <= fnx)
-            s += interpolation_weight(wx, wz, wxz, j, i, J, I) * r(j, i);
-      cb(J, I) = s;
-    });
+    par_for_2d(
+        "mg_restrict", 1, cnz, 1, cnx, KOKKOS_LAMBDA(const int J, const int I) {
+          Real s = 0;
+          if (!(total(cd, ccx, ccz, J, I) > 0)) {  // inactive coarse cell: no correction
+            cb(J, I) = 0;
+            return;
+          }
+          for (int j = 2 * J - 2; j <= 2 * J + 1; ++j)
+            for (int i = 2 * I - 2; i <= 2 * I + 1; ++i)
+              if (j >= 1 && j <= fnz && i >= 1 && i <= fnx)
+                s += interpolation_weight(wx, wz, wxz, j, i, J, I) * r(j, i);
+          cb(J, I) = s;
+        });
   }
   cycle(l + 1);
   {  // prolongation: x_f += P x_c
     const auto x = lv.x, cxv = c.x;
-    par_for_2d("mg_prolong", 1, fnz, 1, fnx, KOKKOS_LAMBDA(const int j, const int i) {
-      const int PJ = (j + 1) / 2, PI = (i + 1) / 2;
-      const int sj = (j % 2) ? -1 : 1, si = (i % 2) ? -1 : 1;
-      Real s = 0;
-      for (int a = 0; a < 2; ++a)
-        for (int b = 0; b < 2; ++b) {
-          const int J = PJ + a * sj, I = PI + b * si;
-          if (J >= 1 && J <= cnz && I >= 1 && I <= cnx)
-            s += interpolation_weight(wx, wz, wxz, j, i, J, I) * cxv(J, I);
-        }
-      x(j, i) += s;
-    });
+    par_for_2d(
+        "mg_prolong", 1, fnz, 1, fnx, KOKKOS_LAMBDA(const int j, const int i) {
+          const int PJ = (j + 1) / 2, PI = (i + 1) / 2;
+          const int sj = (j % 2) ? -1 : 1, si = (i % 2) ? -1 : 1;
+          Real s = 0;
+          for (int a = 0; a < 2; ++a)
+            for (int b = 0; b < 2; ++b) {
+              const int J = PJ + a * sj, I = PI + b * si;
+              if (J >= 1 && J <= cnz && I >= 1 && I <= cnx)
+                s += interpolation_weight(wx, wz, wxz, j, i, J, I) * cxv(J, I);
+            }
+          x(j, i) += s;
+        });
   }
   smooth(l, opt_.post_smooth, false);
 }

@@ -41,8 +41,8 @@ class CoarseSolver;  // Eigen factorisation of the coarsest level (multigrid.cpp
 class Multigrid {
  public:
   struct Options {
-    int pre_smooth = 2;       // red–black sweeps before restriction
-    int post_smooth = 2;      // and after prolongation
+    int pre_smooth = 2;         // red–black sweeps before restriction
+    int post_smooth = 2;        // and after prolongation
     int coarsest_cells = 1024;  // solve directly at or below this many cells
   };
 

@@ -20,24 +20,25 @@ void Projection::set_density(const RealArray2D& rho) {
   const MGLevel& lv = mg_.fine();
   const auto cxm = lv.cx, czm = lv.cz, dm = lv.diag;
   // Interior faces of the interior cells; MG index = field index − is + 1.
-  par_for_2d("projection_coefficients", r.js, r.je + 1, r.is, r.ie + 1,
-             KOKKOS_LAMBDA(const int j, const int i) {
-               const int jm = j - r.js + 1, im = i - r.is + 1;
-               if (j <= r.je) {
-                 const Real a = ax(j, i);
-                 const Real inv = a > 0 ? 2 / (rho(j, i - 1) + rho(j, i)) : 0;
-                 irx(j, i) = inv;
-                 // Faces on the outer boundary of the interior stay closed.
-                 cxm(jm, im) = (i > r.is && i <= r.ie) ? a * inv : 0;
-               }
-               if (i <= r.ie) {
-                 const Real a = az(j, i);
-                 const Real inv = a > 0 ? 2 / (rho(j - 1, i) + rho(j, i)) : 0;
-                 irz(j, i) = inv;
-                 czm(jm, im) = (j > r.js && j <= r.je) ? a * inv : 0;
-               }
-               if (j <= r.je && i <= r.ie) dm(jm, im) = 0;
-             });
+  par_for_2d(
+      "projection_coefficients", r.js, r.je + 1, r.is, r.ie + 1,
+      KOKKOS_LAMBDA(const int j, const int i) {
+        const int jm = j - r.js + 1, im = i - r.is + 1;
+        if (j <= r.je) {
+          const Real a = ax(j, i);
+          const Real inv = a > 0 ? 2 / (rho(j, i - 1) + rho(j, i)) : 0;
+          irx(j, i) = inv;
+          // Faces on the outer boundary of the interior stay closed.
+          cxm(jm, im) = (i > r.is && i <= r.ie) ? a * inv : 0;
+        }
+        if (i <= r.ie) {
+          const Real a = az(j, i);
+          const Real inv = a > 0 ? 2 / (rho(j - 1, i) + rho(j, i)) : 0;
+          irz(j, i) = inv;
+          czm(jm, im) = (j > r.js && j <= r.je) ? a * inv : 0;
+        }
+        if (j <= r.je && i <= r.ie) dm(jm, im) = 0;
+      });
   mg_.update_coarse_levels();
 }
 
@@ -47,35 +48,37 @@ PcgResult Projection::project(const RealArray2D& u, const RealArray2D& w, const 
   const Real h = grid_.dx;
   const auto ax = cut_.aperture_x, az = cut_.aperture_z;
   const auto b = rhs_, x = sol_;
-  par_for_2d("projection_rhs", r.js, r.je, r.is, r.ie, KOKKOS_LAMBDA(const int j, const int i) {
-    const Real outflow = ax(j, i + 1) * u(j, i + 1) - ax(j, i) * u(j, i) +
-                         az(j + 1, i) * w(j + 1, i) - az(j, i) * w(j, i);
-    const int jm = j - r.js + 1, im = i - r.is + 1;
-    // Unknown Δt·p: A (Δt p) = −h Σ a u*·n.
-    b(jm, im) = -h * outflow;
-    x(jm, im) = p(j, i) * dt;
-  });
+  par_for_2d(
+      "projection_rhs", r.js, r.je, r.is, r.ie, KOKKOS_LAMBDA(const int j, const int i) {
+        const Real outflow = ax(j, i + 1) * u(j, i + 1) - ax(j, i) * u(j, i) +
+                             az(j + 1, i) * w(j + 1, i) - az(j, i) * w(j, i);
+        const int jm = j - r.js + 1, im = i - r.is + 1;
+        // Unknown Δt·p: A (Δt p) = −h Σ a u*·n.
+        b(jm, im) = -h * outflow;
+        x(jm, im) = p(j, i) * dt;
+      });
   const PcgResult res = pcg_.solve(rhs_, sol_, rel_tol, max_iterations, true);
   // Correct the open faces; closed faces are walls.
   const auto irx = inv_rho_x_, irz = inv_rho_z_;
   const Real inv_dt = 1 / dt;
-  par_for_2d("projection_correct", r.js, r.je + 1, r.is, r.ie + 1,
-             KOKKOS_LAMBDA(const int j, const int i) {
-               const int jm = j - r.js + 1, im = i - r.is + 1;
-               if (j <= r.je) {
-                 if (ax(j, i) > 0 && i > r.is && i <= r.ie)
-                   u(j, i) -= irx(j, i) * (x(jm, im) - x(jm, im - 1)) / h;
-                 else
-                   u(j, i) = 0;
-               }
-               if (i <= r.ie) {
-                 if (az(j, i) > 0 && j > r.js && j <= r.je)
-                   w(j, i) -= irz(j, i) * (x(jm, im) - x(jm - 1, im)) / h;
-                 else
-                   w(j, i) = 0;
-               }
-               if (j <= r.je && i <= r.ie) p(j, i) = x(jm, im) * inv_dt;
-             });
+  par_for_2d(
+      "projection_correct", r.js, r.je + 1, r.is, r.ie + 1,
+      KOKKOS_LAMBDA(const int j, const int i) {
+        const int jm = j - r.js + 1, im = i - r.is + 1;
+        if (j <= r.je) {
+          if (ax(j, i) > 0 && i > r.is && i <= r.ie)
+            u(j, i) -= irx(j, i) * (x(jm, im) - x(jm, im - 1)) / h;
+          else
+            u(j, i) = 0;
+        }
+        if (i <= r.ie) {
+          if (az(j, i) > 0 && j > r.js && j <= r.je)
+            w(j, i) -= irz(j, i) * (x(jm, im) - x(jm - 1, im)) / h;
+          else
+            w(j, i) = 0;
+        }
+        if (j <= r.je && i <= r.ie) p(j, i) = x(jm, im) * inv_dt;
+      });
   return res;
 }
 
@@ -89,7 +92,8 @@ double Projection::max_divergence(const RealArray2D& u, const RealArray2D& w) co
       Kokkos::MDRangePolicy<ExecSpace, Kokkos::Rank<2>>({r.js, r.is}, {r.je + 1, r.ie + 1}),
       KOKKOS_LAMBDA(const int j, const int i, double& acc) {
         const double div = (ax(j, i + 1) * u(j, i + 1) - ax(j, i) * u(j, i) +
-                            az(j + 1, i) * w(j + 1, i) - az(j, i) * w(j, i)) / h;
+                            az(j + 1, i) * w(j + 1, i) - az(j, i) * w(j, i)) /
+                           h;
         const double a = div < 0 ? -div : div;
         if (a > acc) acc = a;
       },

@@ -84,9 +84,9 @@ TEST(Cli, InvalidConfigurationsExitTwoNamingTheKey) {
 }
 
 TEST(Cli, BadArgumentsExitTwo) {
-  EXPECT_EQ(run("run").status, 2);                                // missing CONFIG
-  EXPECT_EQ(run("frobnicate").status, 2);                         // unknown subcommand
-  EXPECT_EQ(run("check /nonexistent/x.toml").status, 2);          // unreadable file
+  EXPECT_EQ(run("run").status, 2);                        // missing CONFIG
+  EXPECT_EQ(run("frobnicate").status, 2);                 // unknown subcommand
+  EXPECT_EQ(run("check /nonexistent/x.toml").status, 2);  // unreadable file
   const Result r = run("check " + std::string(DRUMSEG_SOURCE_DIR) +
                        "/configs/triangle_fill70_small50.toml --set drum.fill");
   EXPECT_EQ(r.status, 2);

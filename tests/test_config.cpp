@@ -56,8 +56,7 @@ TEST(Config, OverridesApplyAfterTheFileAndAreTyped) {
 }
 
 TEST(Config, FractionsAreNormalisedExactly) {
-  const Config c = parse_config_string(
-      "[mixture]\nfractions = [0.1, 0.9]\n", "f.toml");
+  const Config c = parse_config_string("[mixture]\nfractions = [0.1, 0.9]\n", "f.toml");
   EXPECT_EQ(c.mixture.fractions[0] + c.mixture.fractions[1], 1.0);
 }
 
@@ -81,7 +80,9 @@ TEST(Config, BadInputIsRejectedNamingTheKey) {
       {"[drum]\nshape = \"polygon\"\nsides = 2\n", {}, "drum.sides", "[3, 64]"},
       {"", {"drum.fill=2"}, "drum.fill", "--set"},
       {"", {"drum.fills=0.5"}, "drum.fills", "drum.fill"},
-      {"[drum]\nshape = \"vertices\"\nvertices = [[0,0],[1,1],[1,0],[0,1]]\n", {}, "drum.vertices",
+      {"[drum]\nshape = \"vertices\"\nvertices = [[0,0],[1,1],[1,0],[0,1]]\n",
+       {},
+       "drum.vertices",
        "convex"},
       {"[frobnicate]\nx = 1\n", {}, "frobnicate.x", "unknown key"},
   };
@@ -99,7 +100,8 @@ TEST(Config, BadInputIsRejectedNamingTheKey) {
 TEST(Config, KeysOfAnotherShapeAreIgnoredWithAWarning) {
   const Config c = parse_config_string("[drum]\nside = 0.2\n", "w.toml", {"drum.shape=circle"});
   ASSERT_EQ(c.warnings.size(), 1u);
-  EXPECT_NE(c.warnings[0].find("w.toml:2: drum.side is ignored"), std::string::npos) << c.warnings[0];
+  EXPECT_NE(c.warnings[0].find("w.toml:2: drum.side is ignored"), std::string::npos)
+      << c.warnings[0];
   EXPECT_EQ(to_toml(c).find("side ="), std::string::npos);
 }
 

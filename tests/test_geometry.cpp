@@ -31,8 +31,9 @@ DrumConfig circle(double radius) {
 double covered_area(const Grid& g, const CutCells& cut) {
   auto kappa = cut.volume_fraction;
   double a = 0;
-  par_sum_2d("covered", 0, g.range.cells_z() - 1, 0, g.range.cells_x() - 1,
-             KOKKOS_LAMBDA(int j, int i, double& acc) { acc += kappa(j, i); }, a);
+  par_sum_2d(
+      "covered", 0, g.range.cells_z() - 1, 0, g.range.cells_x() - 1,
+      KOKKOS_LAMBDA(int j, int i, double& acc) { acc += kappa(j, i); }, a);
   return a * g.cell_area();
 }
 
@@ -58,8 +59,9 @@ double worst_cell_closure(const Grid& g, const CutCells& cut, int& cut_cells) {
 double total_wall_length(const CutCells& cut) {
   auto wl = cut.wall_length;
   double s = 0;
-  par_sum_2d("wall", 0, static_cast<int>(wl.extent(0)) - 1, 0, static_cast<int>(wl.extent(1)) - 1,
-             KOKKOS_LAMBDA(int j, int i, double& acc) { acc += wl(j, i); }, s);
+  par_sum_2d(
+      "wall", 0, static_cast<int>(wl.extent(0)) - 1, 0, static_cast<int>(wl.extent(1)) - 1,
+      KOKKOS_LAMBDA(int j, int i, double& acc) { acc += wl(j, i); }, s);
   return s;
 }
 
@@ -111,8 +113,10 @@ TEST(CutCells, GridAlignedSquareHasOnlyFullCells) {
   int full = 0, partial = 0;
   for (int j = 0; j < g.range.cells_z(); ++j)
     for (int i = 0; i < g.range.cells_x(); ++i) {
-      if (kappa(j, i) > 1 - 1e-12) ++full;
-      else if (kappa(j, i) > 1e-12) ++partial;
+      if (kappa(j, i) > 1 - 1e-12)
+        ++full;
+      else if (kappa(j, i) > 1e-12)
+        ++partial;
     }
   EXPECT_EQ(full, n * n);
   EXPECT_EQ(partial, 0);
@@ -141,7 +145,7 @@ TEST(CutCells, TriangleCutCellValuesAgainstHandComputation) {
   auto ax = Kokkos::create_mirror_view_and_copy(HostSpace(), cut.aperture_x);
   auto az = Kokkos::create_mirror_view_and_copy(HostSpace(), cut.aperture_z);
   EXPECT_NEAR(kappa(j, i), 1 - 1 / (2 * std::sqrt(3.0)), 1e-12);
-  EXPECT_NEAR(ax(j, i), 0.0, 1e-12);                      // left face touches the vertex only
-  EXPECT_NEAR(ax(j, i + 1), 1.0, 1e-12);                  // right face fully open
+  EXPECT_NEAR(ax(j, i), 0.0, 1e-12);                         // left face touches the vertex only
+  EXPECT_NEAR(ax(j, i + 1), 1.0, 1e-12);                     // right face fully open
   EXPECT_NEAR(az(j + 1, i), 1 - 1 / std::sqrt(3.0), 1e-12);  // top face cut by the 60° edge
 }

@@ -20,9 +20,9 @@ double grain_area(const Problem& p) {
   auto kappa = p.cut.volume_fraction;
   const int air = p.fields.air();
   double a = 0;
-  par_sum_2d("grains", 0, p.grid.range.cells_z() - 1, 0, p.grid.range.cells_x() - 1,
-             KOKKOS_LAMBDA(int j, int i, double& acc) { acc += (1 - phi(air, j, i)) * kappa(j, i); },
-             a);
+  par_sum_2d(
+      "grains", 0, p.grid.range.cells_z() - 1, 0, p.grid.range.cells_x() - 1,
+      KOKKOS_LAMBDA(int j, int i, double& acc) { acc += (1 - phi(air, j, i)) * kappa(j, i); }, a);
   return a * p.grid.cell_area();
 }
 
@@ -59,9 +59,9 @@ TEST(InitialState, FreeSurfaceHeightMatchesGeometry) {
 }
 
 TEST(InitialState, FractionsAreBoundedSumToOneAndCarryTheComposition) {
-  const Problem p = make_problem(config({"mixture.diameters=[0.15e-3, 0.45e-3, 0.7e-3]",
-                                         "mixture.fractions=[0.3, 0.4, 0.3]",
-                                         "numerics.cells_across=80"}));
+  const Problem p =
+      make_problem(config({"mixture.diameters=[0.15e-3, 0.45e-3, 0.7e-3]",
+                           "mixture.fractions=[0.3, 0.4, 0.3]", "numerics.cells_across=80"}));
   auto phi = Kokkos::create_mirror_view_and_copy(HostSpace(), p.fields.phase_fraction);
   auto kappa = Kokkos::create_mirror_view_and_copy(HostSpace(), p.cut.volume_fraction);
   const double cbar[3] = {0.3, 0.4, 0.3};

@@ -28,7 +28,9 @@ KOKKOS_INLINE_FUNCTION Real noise(int j, int i, int salt) {
 
 double norm(const RealArray2D& a, int nx, int nz) {
   double s = 0;
-  par_sum_2d("norm", 1, nz, 1, nx, KOKKOS_LAMBDA(int j, int i, double& acc) { acc += a(j, i) * a(j, i); }, s);
+  par_sum_2d(
+      "norm", 1, nz, 1, nx, KOKKOS_LAMBDA(int j, int i, double& acc) { acc += a(j, i) * a(j, i); },
+      s);
   return std::sqrt(s);
 }
 
@@ -37,11 +39,12 @@ void constant_square(Multigrid& mg, Real diag) {
   MGLevel& f = mg.fine();
   const int nx = f.nx, nz = f.nz;
   const auto d = f.diag, cx = f.cx, cz = f.cz;
-  par_for_2d("square", 1, nz + 1, 1, nx + 1, KOKKOS_LAMBDA(int j, int i) {
-    if (j <= nz) cx(j, i) = (i > 1 && i <= nx) ? 1 : 0;
-    if (i <= nx) cz(j, i) = (j > 1 && j <= nz) ? 1 : 0;
-    if (j <= nz && i <= nx) d(j, i) = diag;
-  });
+  par_for_2d(
+      "square", 1, nz + 1, 1, nx + 1, KOKKOS_LAMBDA(int j, int i) {
+        if (j <= nz) cx(j, i) = (i > 1 && i <= nx) ? 1 : 0;
+        if (i <= nx) cz(j, i) = (j > 1 && j <= nz) ? 1 : 0;
+        if (j <= nz && i <= nx) d(j, i) = diag;
+      });
   mg.update_coarse_levels();
 }
 
@@ -50,12 +53,15 @@ double one_vcycle_reduction(int n, Real diag) {
   constant_square(mg, diag);
   const MGLevel& f = mg.fine();
   RealArray2D b = mg_array(f, "b"), x = mg_array(f, "x"), r = mg_array(f, "r");
-  par_for_2d("rhs", 1, n, 1, n, KOKKOS_LAMBDA(int j, int i) { b(j, i) = noise(j, i, 1); });
+  par_for_2d(
+      "rhs", 1, n, 1, n, KOKKOS_LAMBDA(int j, int i) { b(j, i) = noise(j, i, 1); });
   if (diag == 0) {  // pure Neumann: consistent right-hand side
     double s = 0;
-    par_sum_2d("sum", 1, n, 1, n, KOKKOS_LAMBDA(int j, int i, double& acc) { acc += b(j, i); }, s);
+    par_sum_2d(
+        "sum", 1, n, 1, n, KOKKOS_LAMBDA(int j, int i, double& acc) { acc += b(j, i); }, s);
     const Real mean = s / (n * n);
-    par_for_2d("zero_mean", 1, n, 1, n, KOKKOS_LAMBDA(int j, int i) { b(j, i) -= mean; });
+    par_for_2d(
+        "zero_mean", 1, n, 1, n, KOKKOS_LAMBDA(int j, int i) { b(j, i) -= mean; });
   }
   mg.vcycle(b, x);
   mg.residual(b, x, r);
@@ -83,25 +89,28 @@ struct ProjectionRun {
 };
 
 ProjectionRun project_random_field(int cells_across) {
-  const Config cfg = parse_config_string("", "test", {"numerics.cells_across=" + std::to_string(cells_across)});
+  const Config cfg =
+      parse_config_string("", "test", {"numerics.cells_across=" + std::to_string(cells_across)});
   Problem p = make_problem(cfg);
   const IndexRange r = p.grid.range;
   // Mixture density ρ = φ^g ρ^g + φ^a ρ^a: 1500 in the grains, 1 in the air.
   RealArray2D rho("rho", r.cells_z(), r.cells_x());
   const auto phi = p.fields.phase_fraction;
   const int air = p.fields.air();
-  par_for_2d("rho", 0, r.cells_z() - 1, 0, r.cells_x() - 1, KOKKOS_LAMBDA(int j, int i) {
-    rho(j, i) = (1 - phi(air, j, i)) * 1500 + phi(air, j, i) * 1;
-  });
+  par_for_2d(
+      "rho", 0, r.cells_z() - 1, 0, r.cells_x() - 1, KOKKOS_LAMBDA(int j, int i) {
+        rho(j, i) = (1 - phi(air, j, i)) * 1500 + phi(air, j, i) * 1;
+      });
   Projection proj(p.grid, p.cut);
   proj.set_density(rho);
   const auto u = p.fields.velocity_x, w = p.fields.velocity_z, pr = p.fields.pressure;
   const auto ax = p.cut.aperture_x, az = p.cut.aperture_z;
   auto fill = [&]() {
-    par_for_2d("random_u", 0, r.cells_z(), 0, r.cells_x(), KOKKOS_LAMBDA(int j, int i) {
-      if (j < r.cells_z()) u(j, i) = ax(j, i) > 0 ? 0.1 * noise(j, i, 2) : 0;
-      if (i < r.cells_x()) w(j, i) = az(j, i) > 0 ? 0.1 * noise(j, i, 3) : 0;
-    });
+    par_for_2d(
+        "random_u", 0, r.cells_z(), 0, r.cells_x(), KOKKOS_LAMBDA(int j, int i) {
+          if (j < r.cells_z()) u(j, i) = ax(j, i) > 0 ? 0.1 * noise(j, i, 2) : 0;
+          if (i < r.cells_x()) w(j, i) = az(j, i) > 0 ? 0.1 * noise(j, i, 3) : 0;
+        });
     Kokkos::deep_copy(pr, 0);
   };
   ProjectionRun out;
@@ -125,10 +134,11 @@ ProjectionRun project_random_field(int cells_across) {
 TEST(Projection, MgPcgIterationsAreGridIndependentAndDivergenceIsRoundOff) {
   for (int n : {256, 1024}) {
     const ProjectionRun run = project_random_field(n);
-    std::printf("MG-PCG %d cells across: %d iterations to 1e-8 (%.3g s), %d to 1e-13; "
-                "max div %.3g -> %.3g 1/s (|u|max/dx = %.3g)\n",
-                n, run.loose.iterations, run.seconds_per_solve, run.tight.iterations,
-                run.div_before, run.div_after, run.umax / run.dx);
+    std::printf(
+        "MG-PCG %d cells across: %d iterations to 1e-8 (%.3g s), %d to 1e-13; "
+        "max div %.3g -> %.3g 1/s (|u|max/dx = %.3g)\n",
+        n, run.loose.iterations, run.seconds_per_solve, run.tight.iterations, run.div_before,
+        run.div_after, run.umax / run.dx);
     EXPECT_TRUE(run.loose.converged);
     EXPECT_LE(run.loose.iterations, 20) << n;
     EXPECT_TRUE(run.tight.converged);
