@@ -57,6 +57,8 @@ add_library(drumseg_core STATIC
   core/output.cpp
   core/runtime.cpp
   core/setup.cpp
+  core/synthetic_fields.cpp
+  kernels/materials.cpp
   kernels/multigrid.cpp
   kernels/mg_pcg.cpp
   kernels/projection.cpp

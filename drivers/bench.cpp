@@ -8,9 +8,9 @@
 #include "config.hpp"
 #include "parallel.hpp"
 #include "projection.hpp"
-#include "rheology.hpp"
 #include "runtime.hpp"
 #include "setup.hpp"
+#include "synthetic_fields.hpp"
 
 namespace drumseg {
 
@@ -19,15 +19,6 @@ namespace {
 using Clock = std::chrono::steady_clock;
 double seconds_since(Clock::time_point t0) {
   return std::chrono::duration<double>(Clock::now() - t0).count();
-}
-
-KOKKOS_INLINE_FUNCTION Real hash_noise(int j, int i, int salt) {
-  unsigned h = static_cast<unsigned>(j) * 73856093u ^ static_cast<unsigned>(i) * 19349663u ^
-               static_cast<unsigned>(salt) * 83492791u;
-  h ^= h >> 13;
-  h *= 0x5bd1e995u;
-  h ^= h >> 15;
-  return Real(h % 20001u) / 10000 - 1;
 }
 
 // Best of `repeat` triads a = b + s c over n doubles: GB/s counting 3 arrays.
@@ -61,26 +52,10 @@ int bench_command(const BenchOptions& opt) {
     const Config cfg =
         parse_config_string("", "bench", {"numerics.cells_across=" + std::to_string(n)});
     Problem p = make_problem(cfg);
+    Projection proj(p);  // density 1500 in the grains, 1 in the air
     const IndexRange r = p.grid.range;
-    const Mixture mix = Mixture::from(cfg.mixture);
-    RealArray2D rho("rho", r.cells_z(), r.cells_x());
-    const auto phi = p.fields.phase_fraction;
-    const int air = p.fields.air();
-    par_for_2d(
-        "rho", 0, r.cells_z() - 1, 0, r.cells_x() - 1,
-        KOKKOS_LAMBDA(int j, int i) { rho(j, i) = mix.density(1 - phi(air, j, i)); });
-    Projection proj(p.grid, p.cut);
-    proj.set_density(rho);
     const auto u = p.fields.velocity_x, w = p.fields.velocity_z, pr = p.fields.pressure;
-    const auto ax = p.cut.aperture_x, az = p.cut.aperture_z;
-    auto fill = [&](int salt) {
-      par_for_2d(
-          "random_velocity", 0, r.cells_z(), 0, r.cells_x(), KOKKOS_LAMBDA(int j, int i) {
-            if (j < r.cells_z()) u(j, i) = ax(j, i) > 0 ? 0.1 * hash_noise(j, i, salt) : 0;
-            if (i < r.cells_x()) w(j, i) = az(j, i) > 0 ? 0.1 * hash_noise(j, i, salt + 1) : 0;
-          });
-      Kokkos::deep_copy(pr, 0);
-    };
+    auto fill = [&](int salt) { fill_random_velocity(p.fields, p.cut, 0.1, salt); };
     fill(0);
     proj.project(u, w, pr, 1e-3, opt.tolerance);  // warm-up
     double solve = 0;

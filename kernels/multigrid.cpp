@@ -222,27 +222,38 @@ void Multigrid::update_coarse_levels() {
   coarse_ = std::make_unique<CoarseSolver>(levels_.back());
 }
 
+namespace {
+
+// (A x)(j, i) on one level.
+KOKKOS_INLINE_FUNCTION Real apply_at(const RealArray2D& d, const RealArray2D& cx,
+                                     const RealArray2D& cz, const RealArray2D& x, int j, int i) {
+  const Real xc = x(j, i);
+  return d(j, i) * xc + cx(j, i) * (xc - x(j, i - 1)) + cx(j, i + 1) * (xc - x(j, i + 1)) +
+         cz(j, i) * (xc - x(j - 1, i)) + cz(j + 1, i) * (xc - x(j + 1, i));
+}
+
+// r = b − A x on one level.
+void level_residual(const MGLevel& lv, const RealArray2D& b, const RealArray2D& x,
+                    const RealArray2D& r) {
+  const auto d = lv.diag, cx = lv.cx, cz = lv.cz;
+  par_for_2d(
+      "mg_residual", 1, lv.nz, 1, lv.nx, KOKKOS_LAMBDA(const int j, const int i) {
+        r(j, i) = b(j, i) - apply_at(d, cx, cz, x, j, i);
+      });
+}
+
+}  // namespace
+
 void Multigrid::apply(const RealArray2D& x, const RealArray2D& y) const {
   const MGLevel& lv = levels_[0];
   const auto d = lv.diag, cx = lv.cx, cz = lv.cz;
   par_for_2d(
-      "mg_apply", 1, lv.nz, 1, lv.nx, KOKKOS_LAMBDA(const int j, const int i) {
-        const Real xc = x(j, i);
-        y(j, i) = d(j, i) * xc + cx(j, i) * (xc - x(j, i - 1)) + cx(j, i + 1) * (xc - x(j, i + 1)) +
-                  cz(j, i) * (xc - x(j - 1, i)) + cz(j + 1, i) * (xc - x(j + 1, i));
-      });
+      "mg_apply", 1, lv.nz, 1, lv.nx,
+      KOKKOS_LAMBDA(const int j, const int i) { y(j, i) = apply_at(d, cx, cz, x, j, i); });
 }
 
 void Multigrid::residual(const RealArray2D& b, const RealArray2D& x, const RealArray2D& r) const {
-  const MGLevel& lv = levels_[0];
-  const auto d = lv.diag, cx = lv.cx, cz = lv.cz;
-  par_for_2d(
-      "mg_residual", 1, lv.nz, 1, lv.nx, KOKKOS_LAMBDA(const int j, const int i) {
-        const Real xc = x(j, i);
-        r(j, i) = b(j, i) - (d(j, i) * xc + cx(j, i) * (xc - x(j, i - 1)) +
-                             cx(j, i + 1) * (xc - x(j, i + 1)) + cz(j, i) * (xc - x(j - 1, i)) +
-                             cz(j + 1, i) * (xc - x(j + 1, i)));
-      });
+  level_residual(levels_[0], b, x, r);
 }
 
 void Multigrid::smooth(int l, int sweeps, bool red_first) {
@@ -274,16 +285,7 @@ void Multigrid::cycle(int l) {
   }
   Kokkos::deep_copy(lv.x, 0);
   smooth(l, opt_.pre_smooth, true);
-  {  // residual of this level
-    const auto d = lv.diag, cx = lv.cx, cz = lv.cz, x = lv.x, b = lv.b, r = lv.r;
-    par_for_2d(
-        "mg_level_residual", 1, lv.nz, 1, lv.nx, KOKKOS_LAMBDA(const int j, const int i) {
-          const Real xc = x(j, i);
-          r(j, i) = b(j, i) - (d(j, i) * xc + cx(j, i) * (xc - x(j, i - 1)) +
-                               cx(j, i + 1) * (xc - x(j, i + 1)) + cz(j, i) * (xc - x(j - 1, i)) +
-                               cz(j + 1, i) * (xc - x(j + 1, i)));
-        });
-  }
+  level_residual(lv, lv.b, lv.x, lv.r);
   MGLevel& c = levels_[l + 1];
   const int fnx = lv.nx, fnz = lv.nz, cnx = c.nx, cnz = c.nz;
   const auto cd = c.diag, ccx = c.cx, ccz = c.cz;

@@ -1,5 +1,6 @@
 #include "projection.hpp"
 
+#include "materials.hpp"
 #include "parallel.hpp"
 
 namespace drumseg {
@@ -11,6 +12,12 @@ Projection::Projection(const Grid& grid, const CutCells& cut)
   inv_rho_z_ = RealArray2D("inv_rho_z", cz + 1, cx);
   rhs_ = mg_array(mg_.fine(), "projection_rhs");
   sol_ = mg_array(mg_.fine(), "projection_sol");
+}
+
+Projection::Projection(const Problem& p) : Projection(p.grid, p.cut) {
+  RealArray2D rho("rho", p.grid.range.cells_z(), p.grid.range.cells_x());
+  compute_density(p.fields, Mixture::from(p.config.mixture), rho);
+  set_density(rho);
 }
 
 void Projection::set_density(const RealArray2D& rho) {

@@ -7,12 +7,15 @@
 
 #include "cutcell.hpp"
 #include "mg_pcg.hpp"
+#include "setup.hpp"
 
 namespace drumseg {
 
 class Projection {
  public:
   Projection(const Grid& grid, const CutCells& cut);
+  // For a problem, with the density of its current phase fractions set.
+  explicit Projection(const Problem& p);
 
   // Face coefficients a_f/ρ_f from the cell densities (field layout, kg/m^3);
   // ρ_f is the mean of the two cells. Rebuilds the multigrid hierarchy.

@@ -11,20 +11,11 @@
 #include "parallel.hpp"
 #include "projection.hpp"
 #include "setup.hpp"
+#include "synthetic_fields.hpp"
 
 using namespace drumseg;
 
 namespace {
-
-// Deterministic pseudo-random value in [-1, 1] from two indices.
-KOKKOS_INLINE_FUNCTION Real noise(int j, int i, int salt) {
-  unsigned h = static_cast<unsigned>(j) * 73856093u ^ static_cast<unsigned>(i) * 19349663u ^
-               static_cast<unsigned>(salt) * 83492791u;
-  h ^= h >> 13;
-  h *= 0x5bd1e995u;
-  h ^= h >> 15;
-  return Real(h % 20001u) / 10000 - 1;
-}
 
 double norm(const RealArray2D& a, int nx, int nz) {
   double s = 0;
@@ -54,7 +45,7 @@ double one_vcycle_reduction(int n, Real diag) {
   const MGLevel& f = mg.fine();
   RealArray2D b = mg_array(f, "b"), x = mg_array(f, "x"), r = mg_array(f, "r");
   par_for_2d(
-      "rhs", 1, n, 1, n, KOKKOS_LAMBDA(int j, int i) { b(j, i) = noise(j, i, 1); });
+      "rhs", 1, n, 1, n, KOKKOS_LAMBDA(int j, int i) { b(j, i) = hash_noise(j, i, 1); });
   if (diag == 0) {  // pure Neumann: consistent right-hand side
     double s = 0;
     par_sum_2d(
@@ -92,27 +83,9 @@ ProjectionRun project_random_field(int cells_across) {
   const Config cfg =
       parse_config_string("", "test", {"numerics.cells_across=" + std::to_string(cells_across)});
   Problem p = make_problem(cfg);
-  const IndexRange r = p.grid.range;
-  // Mixture density ρ = φ^g ρ^g + φ^a ρ^a: 1500 in the grains, 1 in the air.
-  RealArray2D rho("rho", r.cells_z(), r.cells_x());
-  const auto phi = p.fields.phase_fraction;
-  const int air = p.fields.air();
-  par_for_2d(
-      "rho", 0, r.cells_z() - 1, 0, r.cells_x() - 1, KOKKOS_LAMBDA(int j, int i) {
-        rho(j, i) = (1 - phi(air, j, i)) * 1500 + phi(air, j, i) * 1;
-      });
-  Projection proj(p.grid, p.cut);
-  proj.set_density(rho);
+  Projection proj(p);  // density 1500 in the grains, 1 in the air
   const auto u = p.fields.velocity_x, w = p.fields.velocity_z, pr = p.fields.pressure;
-  const auto ax = p.cut.aperture_x, az = p.cut.aperture_z;
-  auto fill = [&]() {
-    par_for_2d(
-        "random_u", 0, r.cells_z(), 0, r.cells_x(), KOKKOS_LAMBDA(int j, int i) {
-          if (j < r.cells_z()) u(j, i) = ax(j, i) > 0 ? 0.1 * noise(j, i, 2) : 0;
-          if (i < r.cells_x()) w(j, i) = az(j, i) > 0 ? 0.1 * noise(j, i, 3) : 0;
-        });
-    Kokkos::deep_copy(pr, 0);
-  };
+  auto fill = [&]() { fill_random_velocity(p.fields, p.cut, 0.1, 2); };
   ProjectionRun out;
   out.dx = p.grid.dx;
   out.umax = 0.1;
