@@ -62,6 +62,7 @@ add_library(drumseg_core STATIC
   kernels/multigrid.cpp
   kernels/mg_pcg.cpp
   kernels/projection.cpp
+  kernels/viscosity.cpp
 )
 add_dependencies(drumseg_core drumseg_version_header)
 # Host-only sources (toml++ does not compile under nvcc): with Kokkos' nvcc_wrapper

@@ -37,6 +37,18 @@ struct DrumShape {
     offset = dot(normal, a);
   }
 
+  // Whether point q lies strictly inside the drum.
+  KOKKOS_INLINE_FUNCTION bool contains(const Vec2& q) const {
+    if (kind == Kind::Circle) return dot(q, q) < radius * radius;
+    for (int k = 0; k < n; ++k) {
+      Vec2 nrm;
+      double off;
+      edge_plane(k, nrm, off);
+      if (!(dot(nrm, q) < off)) return false;
+    }
+    return true;
+  }
+
   // Area of (convex polygon p) ∩ drum, with p given in coordinates relative to
   // `origin` (a nearby point such as a cell corner), so that the area of a
   // small cell far from the axis keeps its full relative precision.

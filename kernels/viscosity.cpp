@@ -1,0 +1,324 @@
+#include "viscosity.hpp"
+
+#include <cmath>
+
+#include "parallel.hpp"
+
+namespace drumseg {
+
+namespace {
+
+// Largest ghost ratio: an inside point closer than h/100 to the wall is held
+// as if it were h/100 away.
+constexpr Real kMaxGhostRatio = 99;
+
+// Weights (a_lo, a_hi) of a difference a_hi x_hi − a_lo x_lo between two
+// points p_lo < p_hi on a grid line whose part inside the drum is [lo, hi].
+// Both open: (1, 1). One closed: it acts as the ghost value −g x_open, with g
+// from the wall position, so that the difference is the exact one-sided
+// gradient to a no-slip wall.
+// θ is the fluid fraction of the segment between the points (1/a of the open
+// point when one is a ghost): the term's weight, which makes the diagonal
+// W (1 + g) of Gibou et al. rather than W (1 + g)².
+KOKKOS_INLINE_FUNCTION void difference_weights(bool open_lo, bool open_hi, double p_lo, double p_hi,
+                                               double lo, double hi, Real& a_lo, Real& a_hi,
+                                               Real& theta) {
+  auto ratio = [](double a, double b) -> Real {
+    if (!(b > 0)) return kMaxGhostRatio;
+    const double g = a / b;
+    return g < 0 ? Real(0) : (g > kMaxGhostRatio ? kMaxGhostRatio : Real(g));
+  };
+  a_lo = a_hi = 0;
+  theta = 1;
+  if (open_lo && open_hi) {
+    a_lo = a_hi = 1;
+  } else if (open_hi) {  // wall at the low end of the fluid interval
+    a_hi = 1 + (hi > lo ? ratio(lo - p_lo, p_hi - lo) : kMaxGhostRatio);
+    theta = 1 / a_hi;
+  } else if (open_lo) {
+    a_lo = 1 + (hi > lo ? ratio(p_hi - hi, hi - p_lo) : kMaxGhostRatio);
+    theta = 1 / a_lo;
+  }
+}
+
+// Copy between field layout (offset j0, i0) and multigrid layout (offset 1).
+void to_mg(const RealArray2D& field, const RealArray2D& mg, int j0, int i0, int nz, int nx) {
+  par_for_2d(
+      "to_mg", 1, nz, 1, nx,
+      KOKKOS_LAMBDA(int j, int i) { mg(j, i) = field(j - 1 + j0, i - 1 + i0); });
+}
+void from_mg(const RealArray2D& mg, const RealArray2D& field, int j0, int i0, int nz, int nx) {
+  par_for_2d(
+      "from_mg", 1, nz, 1, nx,
+      KOKKOS_LAMBDA(int j, int i) { field(j - 1 + j0, i - 1 + i0) = mg(j, i); });
+}
+
+}  // namespace
+
+ViscousSolver::ViscousSolver(const Grid& grid, const CutCells& cut, const DrumShape& drum)
+    : grid_(grid),
+      cut_(cut),
+      mg_u_(grid.range.nx + 1, grid.range.nz),
+      mg_w_(grid.range.nx, grid.range.nz + 1) {
+  const IndexRange r = grid.range;
+  const int cx = r.cells_x(), cz = r.cells_z();
+  open_u_ = RealArray2D("visc_open_u", cz, cx + 1);
+  open_w_ = RealArray2D("visc_open_w", cz + 1, cx);
+  nx_w_ = RealArray3D("visc_nx_w", 3, cz, cx);
+  nz_w_ = RealArray3D("visc_nz_w", 3, cz, cx);
+  uz_w_ = RealArray3D("visc_uz_w", 3, cz + 1, cx + 1);
+  wx_w_ = RealArray3D("visc_wx_w", 3, cz + 1, cx + 1);
+  wc_ = RealArray2D("visc_wc", cz, cx);
+  wk_ = RealArray2D("visc_wk", cz + 1, cx + 1);
+  du_ = RealArray2D("visc_du", cz, cx + 1);
+  dw_ = RealArray2D("visc_dw", cz + 1, cx);
+  txx_ = RealArray2D("visc_txx", cz, cx);
+  tzz_ = RealArray2D("visc_tzz", cz, cx);
+  txz_ = RealArray2D("visc_txz", cz + 1, cx + 1);
+  for (RealArray2D* a : {&ru_, &zu_, &pu_, &qu_, &bu_}) *a = RealArray2D("visc_u_work", cz, cx + 1);
+  for (RealArray2D* a : {&rw_, &zw_, &pw_, &qw_, &bw_}) *a = RealArray2D("visc_w_work", cz + 1, cx);
+  mg_bu_ = mg_array(mg_u_.fine(), "visc_mg_bu");
+  mg_xu_ = mg_array(mg_u_.fine(), "visc_mg_xu");
+  mg_bw_ = mg_array(mg_w_.fine(), "visc_mg_bw");
+  mg_xw_ = mg_array(mg_w_.fine(), "visc_mg_xw");
+
+  const Grid g = grid;
+  const DrumShape d = drum;
+  const auto ou = open_u_, ow = open_w_;
+  const auto nxw = nx_w_, nzw = nz_w_, uzw = uz_w_, wxw = wx_w_;
+  par_for_2d(
+      "viscous_points", r.js, r.je + 1, r.is, r.ie + 1, KOKKOS_LAMBDA(const int j, const int i) {
+        if (j <= r.je) ou(j, i) = d.contains({g.x_face(i), g.z_centre(j)}) ? 1 : 0;
+        if (i <= r.ie) ow(j, i) = d.contains({g.x_centre(i), g.z_face(j)}) ? 1 : 0;
+      });
+  // Over corners (j, i) = lower-left corner of cell (j, i); the cell terms of
+  // that index are set where the cell is in the interior.
+  par_for_2d(
+      "viscous_geometry", r.js, r.je + 1, r.is, r.ie + 1, KOKKOS_LAMBDA(const int j, const int i) {
+        double lo, hi;
+        Real a_lo, a_hi, th, th2;
+        if (j <= r.je && i <= r.ie) {  // cell (j, i): normal terms
+          d.line_inside<1>(g.z_centre(j), lo, hi);
+          difference_weights(ou(j, i) > 0, ou(j, i + 1) > 0, g.x_face(i), g.x_face(i + 1), lo, hi,
+                             a_lo, a_hi, th);
+          nxw(0, j, i) = a_lo;
+          nxw(1, j, i) = a_hi;
+          nxw(2, j, i) = th;
+          d.line_inside<0>(g.x_centre(i), lo, hi);
+          difference_weights(ow(j, i) > 0, ow(j + 1, i) > 0, g.z_face(j), g.z_face(j + 1), lo, hi,
+                             a_lo, a_hi, th);
+          nzw(0, j, i) = a_lo;
+          nzw(1, j, i) = a_hi;
+          nzw(2, j, i) = th;
+        }
+        // Corner (j, i): shear terms ∂u/∂z (u-points (j−1, i), (j, i)) and ∂w/∂x
+        // (w-points (j, i−1), (j, i)); one weight, the smaller fluid fraction.
+        d.line_inside<0>(g.x_face(i), lo, hi);
+        difference_weights(ou(j - 1, i) > 0, ou(j, i) > 0, g.z_centre(j - 1), g.z_centre(j), lo, hi,
+                           a_lo, a_hi, th);
+        uzw(0, j, i) = a_lo;
+        uzw(1, j, i) = a_hi;
+        d.line_inside<1>(g.z_face(j), lo, hi);
+        difference_weights(ow(j, i - 1) > 0, ow(j, i) > 0, g.x_centre(i - 1), g.x_centre(i), lo, hi,
+                           a_lo, a_hi, th2);
+        wxw(0, j, i) = a_lo;
+        wxw(1, j, i) = a_hi;
+        uzw(2, j, i) = wxw(2, j, i) = th < th2 ? th : th2;
+      });
+  Kokkos::fence();
+}
+
+void ViscousSolver::set_coefficients(const RealArray2D& eta, const RealArray2D& rho, double dt) {
+  const IndexRange r = grid_.range;
+  const Real h2_dt = grid_.dx * grid_.dx / dt;
+  const auto kappa = cut_.volume_fraction;
+  const auto ou = open_u_, ow = open_w_, wc = wc_, wk = wk_, du = du_, dw = dw_;
+  par_for_2d(
+      "viscous_weights", r.js, r.je + 1, r.is, r.ie + 1, KOKKOS_LAMBDA(const int j, const int i) {
+        if (j <= r.je && i <= r.ie) wc(j, i) = kappa(j, i) > 0 ? 2 * eta(j, i) : 0;
+        // Corner viscosity: mean over the surrounding cells that hold fluid.
+        Real s = 0, n = 0;
+        for (int a = -1; a <= 0; ++a)
+          for (int b = -1; b <= 0; ++b)
+            if (kappa(j + a, i + b) > 0) s += eta(j + a, i + b), n += 1;
+        wk(j, i) = n > 0 ? s / n : Real(0);
+        if (j <= r.je)
+          du(j, i) = ou(j, i) > 0 ? Real(0.5) * (rho(j, i - 1) + rho(j, i)) * h2_dt : 0;
+        if (i <= r.ie)
+          dw(j, i) = ow(j, i) > 0 ? Real(0.5) * (rho(j - 1, i) + rho(j, i)) * h2_dt : 0;
+      });
+  // Diagonal blocks in multigrid form D x + Σ C (x − x_nb): a term
+  // ½W(a_hi x_hi − a_lo x_lo)² couples with C = W a_hi a_lo and adds
+  // W a_hi (a_hi − a_lo) to D_hi, W a_lo (a_lo − a_hi) to D_lo.
+  const auto nxw = nx_w_, nzw = nz_w_, uzw = uz_w_, wxw = wx_w_;
+  {
+    MGLevel& m = mg_u_.fine();
+    const auto D = m.diag, C_x = m.cx, C_z = m.cz;
+    par_for_2d(
+        "viscous_block_u", r.js, r.je, r.is, r.ie + 1, KOKKOS_LAMBDA(const int j, const int i) {
+          const int jm = j - r.js + 1, im = i - r.is + 1;
+          if (!(ou(j, i) > 0)) {
+            D(jm, im) = C_x(jm, im) = C_z(jm, im) = 0;
+            return;
+          }
+          const Real wl = wc(j, i - 1) * nxw(2, j, i - 1), wr = wc(j, i) * nxw(2, j, i);
+          const Real wb = wk(j, i) * uzw(2, j, i), wt = wk(j + 1, i) * uzw(2, j + 1, i);
+          D(jm, im) = du(j, i) + wl * nxw(1, j, i - 1) * (nxw(1, j, i - 1) - nxw(0, j, i - 1)) +
+                      wr * nxw(0, j, i) * (nxw(0, j, i) - nxw(1, j, i)) +
+                      wb * uzw(1, j, i) * (uzw(1, j, i) - uzw(0, j, i)) +
+                      wt * uzw(0, j + 1, i) * (uzw(0, j + 1, i) - uzw(1, j + 1, i));
+          C_x(jm, im) = wl * nxw(0, j, i - 1) * nxw(1, j, i - 1);
+          C_z(jm, im) = wb * uzw(0, j, i) * uzw(1, j, i);
+        });
+  }
+  {
+    MGLevel& m = mg_w_.fine();
+    const auto D = m.diag, C_x = m.cx, C_z = m.cz;
+    par_for_2d(
+        "viscous_block_w", r.js, r.je + 1, r.is, r.ie, KOKKOS_LAMBDA(const int j, const int i) {
+          const int jm = j - r.js + 1, im = i - r.is + 1;
+          if (!(ow(j, i) > 0)) {
+            D(jm, im) = C_x(jm, im) = C_z(jm, im) = 0;
+            return;
+          }
+          const Real wb = wc(j - 1, i) * nzw(2, j - 1, i), wt = wc(j, i) * nzw(2, j, i);
+          const Real wl = wk(j, i) * wxw(2, j, i), wr = wk(j, i + 1) * wxw(2, j, i + 1);
+          D(jm, im) = dw(j, i) + wb * nzw(1, j - 1, i) * (nzw(1, j - 1, i) - nzw(0, j - 1, i)) +
+                      wt * nzw(0, j, i) * (nzw(0, j, i) - nzw(1, j, i)) +
+                      wl * wxw(1, j, i) * (wxw(1, j, i) - wxw(0, j, i)) +
+                      wr * wxw(0, j, i + 1) * (wxw(0, j, i + 1) - wxw(1, j, i + 1));
+          C_x(jm, im) = wl * wxw(0, j, i) * wxw(1, j, i);
+          C_z(jm, im) = wb * nzw(0, j - 1, i) * nzw(1, j - 1, i);
+        });
+  }
+  mg_u_.update_coarse_levels();
+  mg_w_.update_coarse_levels();
+}
+
+void ViscousSolver::apply(const RealArray2D& u, const RealArray2D& w, const RealArray2D& lu,
+                          const RealArray2D& lw) const {
+  const IndexRange r = grid_.range;
+  const auto nxw = nx_w_, nzw = nz_w_, uzw = uz_w_, wxw = wx_w_;
+  const auto wc = wc_, wk = wk_, du = du_, dw = dw_;
+  const auto txx = txx_, tzz = tzz_, txz = txz_;
+  // Stresses (times area) at cells and corners.
+  par_for_2d(
+      "viscous_stress", r.js, r.je + 1, r.is, r.ie + 1, KOKKOS_LAMBDA(const int j, const int i) {
+        if (j <= r.je && i <= r.ie) {
+          txx(j, i) =
+              wc(j, i) * nxw(2, j, i) * (nxw(1, j, i) * u(j, i + 1) - nxw(0, j, i) * u(j, i));
+          tzz(j, i) =
+              wc(j, i) * nzw(2, j, i) * (nzw(1, j, i) * w(j + 1, i) - nzw(0, j, i) * w(j, i));
+        }
+        txz(j, i) = wk(j, i) * uzw(2, j, i) *
+                    (uzw(1, j, i) * u(j, i) - uzw(0, j, i) * u(j - 1, i) + wxw(1, j, i) * w(j, i) -
+                     wxw(0, j, i) * w(j, i - 1));
+      });
+  // ∂E/∂u and ∂E/∂w on every face, plus inertia.
+  par_for_2d(
+      "viscous_apply", r.js, r.je + 1, r.is, r.ie + 1, KOKKOS_LAMBDA(const int j, const int i) {
+        if (j <= r.je)
+          lu(j, i) = du(j, i) * u(j, i) + nxw(1, j, i - 1) * txx(j, i - 1) -
+                     nxw(0, j, i) * txx(j, i) + uzw(1, j, i) * txz(j, i) -
+                     uzw(0, j + 1, i) * txz(j + 1, i);
+        if (i <= r.ie)
+          lw(j, i) = dw(j, i) * w(j, i) + nzw(1, j - 1, i) * tzz(j - 1, i) -
+                     nzw(0, j, i) * tzz(j, i) + wxw(1, j, i) * txz(j, i) -
+                     wxw(0, j, i + 1) * txz(j, i + 1);
+      });
+}
+
+double ViscousSolver::dot(const RealArray2D& au, const RealArray2D& aw, const RealArray2D& bu,
+                          const RealArray2D& bw) const {
+  const IndexRange r = grid_.range;
+  double s = 0;
+  par_sum_2d(
+      "viscous_dot", r.js, r.je + 1, r.is, r.ie + 1,
+      KOKKOS_LAMBDA(int j, int i, double& acc) {
+        if (j <= r.je) acc += au(j, i) * bu(j, i);
+        if (i <= r.ie) acc += aw(j, i) * bw(j, i);
+      },
+      s);
+  return s;
+}
+
+void ViscousSolver::precondition(const RealArray2D& ru, const RealArray2D& rw,
+                                 const RealArray2D& zu, const RealArray2D& zw) {
+  const IndexRange r = grid_.range;
+  to_mg(ru, mg_bu_, r.js, r.is, r.nz, r.nx + 1);
+  mg_u_.vcycle(mg_bu_, mg_xu_);
+  from_mg(mg_xu_, zu, r.js, r.is, r.nz, r.nx + 1);
+  to_mg(rw, mg_bw_, r.js, r.is, r.nz + 1, r.nx);
+  mg_w_.vcycle(mg_bw_, mg_xw_);
+  from_mg(mg_xw_, zw, r.js, r.is, r.nz + 1, r.nx);
+}
+
+PcgResult ViscousSolver::solve(const RealArray2D& u, const RealArray2D& w, double rel_tol,
+                               int max_iterations) {
+  const IndexRange r = grid_.range;
+  const auto du = du_, dw = dw_, bu = bu_, bw = bw_;
+  par_for_2d(
+      "viscous_rhs", r.js, r.je + 1, r.is, r.ie + 1, KOKKOS_LAMBDA(const int j, const int i) {
+        if (j <= r.je) bu(j, i) = du(j, i) * u(j, i);
+        if (i <= r.ie) bw(j, i) = dw(j, i) * w(j, i);
+      });
+  return solve_with_rhs(bu_, bw_, u, w, rel_tol, max_iterations);
+}
+
+PcgResult ViscousSolver::solve_with_rhs(const RealArray2D& bu, const RealArray2D& bw,
+                                        const RealArray2D& u, const RealArray2D& w, double rel_tol,
+                                        int max_iterations) {
+  const IndexRange r = grid_.range;
+  PcgResult res;
+  const double bnorm = std::sqrt(dot(bu, bw, bu, bw));
+  if (bnorm == 0) {
+    Kokkos::deep_copy(u, 0);
+    Kokkos::deep_copy(w, 0);
+    res.converged = true;
+    return res;
+  }
+  const auto ru = ru_, rw = rw_, zu = zu_, zw = zw_, pu = pu_, pw = pw_, qu = qu_, qw = qw_;
+  apply(u, w, qu_, qw_);
+  par_for_2d(
+      "viscous_r0", r.js, r.je + 1, r.is, r.ie + 1, KOKKOS_LAMBDA(const int j, const int i) {
+        if (j <= r.je) ru(j, i) = bu(j, i) - qu(j, i);
+        if (i <= r.ie) rw(j, i) = bw(j, i) - qw(j, i);
+      });
+  res.relative_residual = std::sqrt(dot(ru_, rw_, ru_, rw_)) / bnorm;
+  if (res.relative_residual <= rel_tol) {
+    res.converged = true;
+    return res;
+  }
+  precondition(ru_, rw_, zu_, zw_);
+  Kokkos::deep_copy(pu_, zu_);
+  Kokkos::deep_copy(pw_, zw_);
+  double rz = dot(ru_, rw_, zu_, zw_);
+  for (int it = 1; it <= max_iterations; ++it) {
+    apply(pu_, pw_, qu_, qw_);
+    const Real alpha = rz / dot(pu_, pw_, qu_, qw_);
+    par_for_2d(
+        "viscous_update", r.js, r.je + 1, r.is, r.ie + 1, KOKKOS_LAMBDA(const int j, const int i) {
+          if (j <= r.je) u(j, i) += alpha * pu(j, i), ru(j, i) -= alpha * qu(j, i);
+          if (i <= r.ie) w(j, i) += alpha * pw(j, i), rw(j, i) -= alpha * qw(j, i);
+        });
+    res.iterations = it;
+    res.relative_residual = std::sqrt(dot(ru_, rw_, ru_, rw_)) / bnorm;
+    if (res.relative_residual <= rel_tol) {
+      res.converged = true;
+      break;
+    }
+    precondition(ru_, rw_, zu_, zw_);
+    const double rz_new = dot(ru_, rw_, zu_, zw_);
+    const Real beta = rz_new / rz;
+    rz = rz_new;
+    par_for_2d(
+        "viscous_direction", r.js, r.je + 1, r.is, r.ie + 1,
+        KOKKOS_LAMBDA(const int j, const int i) {
+          if (j <= r.je) pu(j, i) = zu(j, i) + beta * pu(j, i);
+          if (i <= r.ie) pw(j, i) = zw(j, i) + beta * pw(j, i);
+        });
+  }
+  return res;
+}
+
+}  // namespace drumseg

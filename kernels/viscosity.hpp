@@ -1,0 +1,79 @@
+// Implicit viscous step (SPEC §2, ∇·(2ηD) with D = ½(∇u + ∇uᵀ)) on the cut-cell
+// MAC grid, so that Δt is not bound by η Δt/(ρ Δx²):
+//
+//   ρ_f (u − u*)/Δt h² = −∂E/∂u,   E = Σ_cells η_c [(Δu)² + (Δw)²]
+//                                    + ½ Σ_corners η_k (Δ_z u + Δ_x w)²
+//
+// (Δ: differences between neighbouring velocity points). E is the discrete
+// dissipation, so the operator is symmetric positive definite; u and w couple
+// only through the corner (shear) terms. The unknowns are the velocity points
+// inside the drum. No-slip walls follow Gibou et al. (J. Comput. Phys. 176,
+// 2002): a point outside the drum next to an inside one is a ghost, −g u_in,
+// with g from the exact wall position on the line between them (the linear
+// profile that vanishes on the wall), the term weighted by the fluid fraction
+// θ = 1/(1 + g) of that segment: the matrix stays symmetric and the wall flux
+// is η u/d with d the true distance. Faces whose velocity point lies outside
+// the drum are not unknowns here and keep their values.
+//
+// Solved by conjugate gradients on the coupled (u, w) system, preconditioned
+// by one multigrid V-cycle per component on the u–u and w–w blocks (the
+// generic Multigrid of the pressure projection).
+#pragma once
+
+#include "cutcell.hpp"
+#include "drum.hpp"
+#include "mg_pcg.hpp"
+
+namespace drumseg {
+
+class ViscousSolver {
+ public:
+  ViscousSolver(const Grid& grid, const CutCells& cut, const DrumShape& drum);
+
+  // Coefficients for cell viscosities η (Pa s), densities ρ (kg/m^3) and Δt;
+  // rebuilds the two multigrid hierarchies.
+  void set_coefficients(const RealArray2D& eta, const RealArray2D& rho, double dt);
+
+  // Solve (D + ∂²E)(u, w) = D (u*, w*), D = ρ_f h²/Δt: u, w hold u* on
+  // entry and the result on exit (field layout).
+  PcgResult solve(const RealArray2D& u, const RealArray2D& w, double rel_tol = 1e-10,
+                  int max_iterations = 200);
+  // The same with a given area-integrated right-hand side (bu, bw); u, w are
+  // the initial guess.
+  PcgResult solve_with_rhs(const RealArray2D& bu, const RealArray2D& bw, const RealArray2D& u,
+                           const RealArray2D& w, double rel_tol, int max_iterations);
+
+  // (Lu, Lw) = (D + ∂²E)(u, w), field layout.
+  void apply(const RealArray2D& u, const RealArray2D& w, const RealArray2D& lu,
+             const RealArray2D& lw) const;
+
+  // The inertia coefficients D of the u- and w-faces (field layout).
+  const RealArray2D& inertia_u() const { return du_; }
+  const RealArray2D& inertia_w() const { return dw_; }
+  int multigrid_levels() const { return mg_u_.levels(); }
+
+ private:
+  void precondition(const RealArray2D& ru, const RealArray2D& rw, const RealArray2D& zu,
+                    const RealArray2D& zw);
+  double dot(const RealArray2D& au, const RealArray2D& aw, const RealArray2D& bu,
+             const RealArray2D& bw) const;
+
+  Grid grid_;
+  CutCells cut_;
+  // Geometry (static): which velocity points are unknowns (inside the drum),
+  // and the difference weights (a_lo, a_hi) of each term: normal terms per
+  // cell (x: u, z: w), shear terms per corner (z-difference of u, x-difference
+  // of w).
+  RealArray2D open_u_, open_w_;
+  RealArray3D nx_w_, nz_w_, uz_w_, wx_w_;  // (0: a_lo, 1: a_hi, 2: θ, j, i)
+  // Per step: term weights and inertia.
+  RealArray2D wc_, wk_;  // 2 η_c per cell, η_k per corner
+  RealArray2D du_, dw_;
+  // Work arrays (field layout) and the multigrids of the two diagonal blocks.
+  RealArray2D txx_, tzz_, txz_;
+  RealArray2D ru_, rw_, zu_, zw_, pu_, pw_, qu_, qw_, bu_, bw_;
+  Multigrid mg_u_, mg_w_;
+  RealArray2D mg_bu_, mg_xu_, mg_bw_, mg_xw_;
+};
+
+}  // namespace drumseg

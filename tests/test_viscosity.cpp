@@ -1,0 +1,171 @@
+// Implicit viscous operator (SPEC §2): symmetric positive definite, second-order
+// accurate against a manufactured no-slip flow in a circle, and solvable by
+// block-multigrid-preconditioned CG with the 1e5 : 1e-3 viscosity contrast.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <cstdio>
+
+#include "config.hpp"
+#include "materials.hpp"
+#include "parallel.hpp"
+#include "setup.hpp"
+#include "synthetic_fields.hpp"
+#include "viscosity.hpp"
+
+using namespace drumseg;
+
+namespace {
+
+Problem problem(const std::vector<std::string>& overrides) {
+  return make_problem(parse_config_string("", "test", overrides));
+}
+
+// η: eta_grains where there are grains, eta_air elsewhere; ρ from the mixture.
+void properties(const Problem& p, Real eta_grains, Real eta_air, RealArray2D& eta,
+                RealArray2D& rho) {
+  const IndexRange r = p.grid.range;
+  eta = RealArray2D("eta", r.cells_z(), r.cells_x());
+  rho = RealArray2D("rho", r.cells_z(), r.cells_x());
+  compute_density(p.fields, Mixture::from(p.config.mixture), rho);
+  const auto phi = p.fields.phase_fraction;
+  const int air = p.fields.air();
+  par_for_2d(
+      "eta", 0, r.cells_z() - 1, 0, r.cells_x() - 1, KOKKOS_LAMBDA(int j, int i) {
+        const Real g = 1 - phi(air, j, i);
+        eta(j, i) = g * eta_grains + (1 - g) * eta_air;
+      });
+}
+
+}  // namespace
+
+TEST(Viscosity, OperatorIsSymmetricPositiveDefiniteOnCutCells) {
+  const Problem p = problem({"numerics.cells_across=64", "drum.orientation_deg=17"});
+  RealArray2D eta, rho;
+  properties(p, 1e5, 1e-3, eta, rho);
+  ViscousSolver vs(p.grid, p.cut, p.drum);
+  vs.set_coefficients(eta, rho, 1e-3);
+  Fields a = make_fields(p.grid, 2), b = make_fields(p.grid, 2), la = make_fields(p.grid, 2),
+         lb = make_fields(p.grid, 2);
+  fill_random_velocity(a, p.cut, 1.0, 11);
+  fill_random_velocity(b, p.cut, 1.0, 21);
+  vs.apply(a.velocity_x, a.velocity_z, la.velocity_x, la.velocity_z);
+  vs.apply(b.velocity_x, b.velocity_z, lb.velocity_x, lb.velocity_z);
+  auto dot = [&](const Fields& x, const Fields& y) {
+    auto xu = Kokkos::create_mirror_view_and_copy(HostSpace(), x.velocity_x);
+    auto yu = Kokkos::create_mirror_view_and_copy(HostSpace(), y.velocity_x);
+    auto xw = Kokkos::create_mirror_view_and_copy(HostSpace(), x.velocity_z);
+    auto yw = Kokkos::create_mirror_view_and_copy(HostSpace(), y.velocity_z);
+    double s = 0, m = 0;
+    for (size_t j = 0; j < xu.extent(0); ++j)
+      for (size_t i = 0; i < xu.extent(1); ++i)
+        s += xu(j, i) * yu(j, i), m += std::fabs(xu(j, i) * yu(j, i));
+    for (size_t j = 0; j < xw.extent(0); ++j)
+      for (size_t i = 0; i < xw.extent(1); ++i)
+        s += xw(j, i) * yw(j, i), m += std::fabs(xw(j, i) * yw(j, i));
+    return std::make_pair(s, m);
+  };
+  const auto ab = dot(la, b), ba = dot(a, lb), aa = dot(la, a);
+  EXPECT_NEAR(ab.first, ba.first, 1e-12 * std::max(ab.second, ba.second));
+  EXPECT_GT(aa.first, 0);
+}
+
+TEST(Viscosity, ManufacturedNoSlipFlowInACircleConverges) {
+  // u = U ∇×ψ, ψ = (R² − r²)²: divergence-free, zero on the wall r = R, so
+  // ∇·(2ηD) = η∇²u = η U (32 z, −32 x) for constant η.
+  const double R = 0.1, U = 100, eta = 1, rho_air = 1, dt = 1e3;
+  double previous = 0, previous_in = 0;
+  for (int n : {32, 64, 128}) {
+    const Problem p = problem({"drum.shape=circle", "drum.radius=0.1", "drum.fill=0.3",
+                               "numerics.cells_across=" + std::to_string(n)});
+    const IndexRange r = p.grid.range;
+    RealArray2D eta_c("eta", r.cells_z(), r.cells_x()), rho_c("rho", r.cells_z(), r.cells_x());
+    Kokkos::deep_copy(eta_c, eta);
+    Kokkos::deep_copy(rho_c, rho_air);
+    ViscousSolver vs(p.grid, p.cut, p.drum);
+    vs.set_coefficients(eta_c, rho_c, dt);
+    const Grid g = p.grid;
+    RealArray2D bu("bu", r.cells_z(), r.cells_x() + 1), bw("bw", r.cells_z() + 1, r.cells_x());
+    RealArray2D u("u", r.cells_z(), r.cells_x() + 1), w("w", r.cells_z() + 1, r.cells_x());
+    const auto du = vs.inertia_u(), dw = vs.inertia_w();
+    // b = D u_e + V h² (−η∇²u_e); D = ρ V h²/Δt, so V h² = D Δt / ρ.
+    par_for_2d(
+        "rhs", r.js, r.je + 1, r.is, r.ie + 1, KOKKOS_LAMBDA(int j, int i) {
+          if (j <= r.je && du(j, i) > 0) {
+            const double x = g.x_face(i), z = g.z_centre(j), q = R * R - x * x - z * z;
+            const double ue = -4 * U * z * q, lap = 32 * U * z;
+            bu(j, i) = du(j, i) * ue + du(j, i) * dt / rho_air * (-eta * lap);
+          }
+          if (i <= r.ie && dw(j, i) > 0) {
+            const double x = g.x_centre(i), z = g.z_face(j), q = R * R - x * x - z * z;
+            const double we = 4 * U * x * q, lap = -32 * U * x;
+            bw(j, i) = dw(j, i) * we + dw(j, i) * dt / rho_air * (-eta * lap);
+          }
+        });
+    const PcgResult res = vs.solve_with_rhs(bu, bw, u, w, 1e-12, 300);
+    ASSERT_TRUE(res.converged) << n;
+    // Max error over the velocity points inside the fluid (a point of a cut
+    // face can lie outside the drum, where u_e has no meaning), and over those
+    // at least 2h from the wall.
+    double err = 0, err_in = 0;
+    const double far = R - 2 * g.dx;
+    Kokkos::parallel_reduce(
+        "error",
+        Kokkos::MDRangePolicy<ExecSpace, Kokkos::Rank<2>>({r.js, r.is}, {r.je + 2, r.ie + 2}),
+        KOKKOS_LAMBDA(int j, int i, double& acc) {
+          if (j <= r.je && du(j, i) > 0) {
+            const double x = g.x_face(i), z = g.z_centre(j);
+            const double e = std::fabs(u(j, i) + 4 * U * z * (R * R - x * x - z * z));
+            if (x * x + z * z < R * R) acc = e > acc ? e : acc;
+          }
+          if (i <= r.ie && dw(j, i) > 0) {
+            const double x = g.x_centre(i), z = g.z_face(j);
+            const double e = std::fabs(w(j, i) - 4 * U * x * (R * R - x * x - z * z));
+            if (x * x + z * z < R * R) acc = e > acc ? e : acc;
+          }
+        },
+        Kokkos::Max<double>(err));
+    Kokkos::parallel_reduce(
+        "error_far",
+        Kokkos::MDRangePolicy<ExecSpace, Kokkos::Rank<2>>({r.js, r.is}, {r.je + 2, r.ie + 2}),
+        KOKKOS_LAMBDA(int j, int i, double& acc) {
+          if (j <= r.je && du(j, i) > 0) {
+            const double x = g.x_face(i), z = g.z_centre(j);
+            const double e = std::fabs(u(j, i) + 4 * U * z * (R * R - x * x - z * z));
+            if (x * x + z * z < far * far) acc = e > acc ? e : acc;
+          }
+        },
+        Kokkos::Max<double>(err_in));
+    std::printf("  error 2h from the wall: %.3g\n", err_in);
+    const double umax = 4 * U * R * R * R * 2 / (3 * std::sqrt(3.0));  // max of 4Ur(R²−r²)
+    std::printf(
+        "viscous manufactured flow, %d cells: %d iterations, max error %.3g of %.3g%s\n", n,
+        res.iterations, err, umax,
+        previous > 0 ? (" (order " + std::to_string(std::log2(previous / err)) + ")").c_str() : "");
+    // Second order away from the wall, better than first order at it.
+    if (previous > 0) {
+      EXPECT_GT(std::log2(previous / err), 1.2) << n;
+      EXPECT_GT(std::log2(previous_in / err_in), 1.5) << n;
+    }
+    previous = err;
+    previous_in = err_in;
+  }
+  EXPECT_LT(previous, 0.005 * 4 * U * R * R * R * 2 / (3 * std::sqrt(3.0)));
+}
+
+TEST(Viscosity, BlockMultigridCgConvergesWithTheViscosityContrast) {
+  for (int n : {128, 256}) {
+    const Problem p = problem({"numerics.cells_across=" + std::to_string(n)});
+    RealArray2D eta, rho;
+    properties(p, 1e5, 1e-3, eta, rho);
+    ViscousSolver vs(p.grid, p.cut, p.drum);
+    vs.set_coefficients(eta, rho, 1e-3);
+    Fields f = make_fields(p.grid, 2);
+    fill_random_velocity(f, p.cut, 0.1, 5);
+    const PcgResult res = vs.solve(f.velocity_x, f.velocity_z, 1e-10, 300);
+    std::printf("viscous solve, eta 1e5 : 1e-3, dt 1e-3, %d cells across: %d iterations\n", n,
+                res.iterations);
+    EXPECT_TRUE(res.converged) << n;
+    EXPECT_LE(res.iterations, 60) << n;
+  }
+}
