@@ -58,6 +58,9 @@ add_library(drumseg_core STATIC
   core/runtime.cpp
   core/setup.cpp
   core/synthetic_fields.cpp
+  kernels/advection.cpp
+  kernels/flow_step.cpp
+  kernels/forces.cpp
   kernels/materials.cpp
   kernels/multigrid.cpp
   kernels/mg_pcg.cpp

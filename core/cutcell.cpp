@@ -45,6 +45,14 @@ CutCells make_cut_cells(const Grid& grid, const DrumShape& drum) {
       "apertures_z", 0, cz, 0, cx - 1, KOKKOS_LAMBDA(const int j, const int i) {
         az(j, i) = d.face_aperture<1>(g.z_face(j), g.x_face(i), g.x_face(i + 1));
       });
+  c.flow_aperture_x = RealArray2D("flow_aperture_x", cz, cx + 1);
+  c.flow_aperture_z = RealArray2D("flow_aperture_z", cz + 1, cx);
+  auto fx = c.flow_aperture_x, fz = c.flow_aperture_z;
+  par_for_2d(
+      "flow_apertures", 0, cz, 0, cx, KOKKOS_LAMBDA(const int j, const int i) {
+        if (j < cz) fx(j, i) = d.contains({g.x_face(i), g.z_centre(j)}) ? ax(j, i) : 0;
+        if (i < cx) fz(j, i) = d.contains({g.x_centre(i), g.z_face(j)}) ? az(j, i) : 0;
+      });
   Kokkos::fence();
   return c;
 }

@@ -14,6 +14,11 @@ struct CutCells {
   RealArray2D aperture_z;  // z-faces: face j is the bottom face of cell j, (cells_z + 1) × cells_x
   RealArray2D wall_length;  // m, length of drum wall inside the cell
   RealArray3D wall_normal;  // m, (component x/z, j, i): ∫ n ds over the wall inside the cell
+  // The faces the flow uses: the aperture where the face's velocity point
+  // (its midpoint) lies inside the drum, 0 elsewhere. A face whose midpoint is
+  // outside carries a no-slip ghost of the viscous step, not fluid, so the
+  // flow kernels (projection, advection, forces, friction) treat it as wall.
+  RealArray2D flow_aperture_x, flow_aperture_z;
 };
 
 CutCells make_cut_cells(const Grid& grid, const DrumShape& drum);

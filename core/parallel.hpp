@@ -32,22 +32,25 @@ void par_for_2d(const std::string& name, int jb, int je, int ib, int ie, const F
   }
 }
 
-// Sum reduction over j in [jb, je], i in [ib, ie]; f(j, i, acc) adds into acc.
+// Sum over j in [jb, je], i in [ib, ie]; f(j, i, acc) adds into acc. The order
+// of every addition is fixed (each row summed in i order, then the rows in j
+// order), so the result is bitwise the same for any thread count or backend
+// (STYLE: results independent of the thread count); the row sums cross to
+// the host, a few kB per call.
 template <class F, class T>
 void par_sum_2d(const std::string& name, int jb, int je, int ib, int ie, const F& f, T& result) {
   result = T(0);
   if (je < jb || ie < ib) return;
-  if constexpr (kFlatLoops) {
-    const int ni = ie - ib + 1;
-    const int n = ni * (je - jb + 1);
-    Kokkos::parallel_reduce(
-        name, Kokkos::RangePolicy<ExecSpace>(0, n),
-        KOKKOS_LAMBDA(const int idx, T& acc) { f(jb + idx / ni, ib + idx % ni, acc); }, result);
-  } else {
-    Kokkos::parallel_reduce(
-        name, Kokkos::MDRangePolicy<ExecSpace, Kokkos::Rank<2>>({jb, ib}, {je + 1, ie + 1}), f,
-        result);
-  }
+  Kokkos::View<T*, MemSpace> rows(Kokkos::view_alloc(Kokkos::WithoutInitializing, name + "_rows"),
+                                  je - jb + 1);
+  Kokkos::parallel_for(
+      name, Kokkos::RangePolicy<ExecSpace>(0, je - jb + 1), KOKKOS_LAMBDA(const int k) {
+        T acc = T(0);
+        for (int i = ib; i <= ie; ++i) f(jb + k, i, acc);
+        rows(k) = acc;
+      });
+  auto host = Kokkos::create_mirror_view_and_copy(HostSpace(), rows);
+  for (size_t k = 0; k < host.extent(0); ++k) result += host(k);
 }
 
 }  // namespace drumseg

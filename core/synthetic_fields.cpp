@@ -6,7 +6,7 @@ namespace drumseg {
 
 void fill_random_velocity(Fields& f, const CutCells& cut, Real amplitude, int salt) {
   const auto u = f.velocity_x, w = f.velocity_z;
-  const auto ax = cut.aperture_x, az = cut.aperture_z;
+  const auto ax = cut.flow_aperture_x, az = cut.flow_aperture_z;
   const int cz = static_cast<int>(f.pressure.extent(0)),
             cx = static_cast<int>(f.pressure.extent(1));
   par_for_2d(

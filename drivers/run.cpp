@@ -1,4 +1,6 @@
 // `drumseg run` and `drumseg check`.
+#include <chrono>
+#include <cmath>
 #include <cstdio>
 #include <filesystem>
 #include <iostream>
@@ -6,6 +8,7 @@
 #include "commands.hpp"
 #include "config.hpp"
 #include "error.hpp"
+#include "flow_step.hpp"
 #include "output.hpp"
 #include "parallel.hpp"
 #include "runtime.hpp"
@@ -55,6 +58,62 @@ Config load(const RunOptions& opt) {
   for (const auto& w : cfg.warnings) std::fprintf(stderr, "drumseg: warning: %s\n", w.c_str());
   return cfg;
 }
+// The time loop: steps of FlowSolver, snapshots every output.snapshot_interval
+// (Δt shortened to land on them), a progress line about every 2 s of wall time.
+void integrate(Problem& p, SnapshotWriter& writer, const std::string& dir) {
+  const Config& cfg = p.config;
+  FlowSolver solver(p);
+  const double end = cfg.run.end_time, every = cfg.output.snapshot_interval;
+  const double cells = double(p.grid.range.nx) * p.grid.range.nz;
+  double t = 0, next_snapshot = every;
+  long step = 0;
+  const auto start = std::chrono::steady_clock::now();
+  auto wall = [&] {
+    return std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  };
+  double last_print = -1e30;
+  std::FILE* log = std::fopen((dir + "/steps.csv").c_str(), "w");
+  if (!log) throw RunError("cannot write " + dir + "/steps.csv");
+  std::fprintf(log,
+               "step,t_s,dt_s,dt_limit,max_speed_mps,viscous_iterations,pressure_iterations\n");
+  while (t < end * (1 - 1e-12)) {
+    std::string limit;
+    double dt = solver.stable_dt(limit);
+    const double target = std::min(next_snapshot, end);
+    if (t + dt >= target * (1 - 1e-12)) dt = target - t, limit = "output";
+    const StepReport rep = solver.step(t, dt);
+    t += dt;
+    ++step;
+    if (!std::isfinite(rep.max_speed))
+      throw RunError("the velocity became NaN/infinite at step " + std::to_string(step) +
+                     ", t = " + std::to_string(t) + " s");
+    if (!rep.viscous.converged || !rep.pressure.converged)
+      throw RunError("a solver did not converge at step " + std::to_string(step) + " (viscous " +
+                     std::to_string(rep.viscous.relative_residual) + ", pressure " +
+                     std::to_string(rep.pressure.relative_residual) + ")");
+    std::fprintf(log, "%ld,%.9g,%.6g,%s,%.6g,%d,%d\n", step, t, dt, limit.c_str(), rep.max_speed,
+                 rep.viscous.iterations, rep.pressure.iterations);
+    if (t >= next_snapshot * (1 - 1e-12) || t >= end * (1 - 1e-12)) {
+      writer.write(p, t, step);
+      next_snapshot += every;
+    }
+    const double w = wall();
+    if (w - last_print > 2 || t >= end * (1 - 1e-12)) {
+      last_print = w;
+      const double rate = cells * step / w;
+      std::printf(
+          "t = %8.4f s  step %7ld  dt = %.3g s (%s)  max|u| = %.4g m/s  iterations %d/%d  "
+          "%.3g cell-updates/s  ETA %.0f s\n",
+          t, step, dt, limit.c_str(), rep.max_speed, rep.viscous.iterations,
+          rep.pressure.iterations, rate, w / t * (end - t));
+      std::fflush(stdout);
+    }
+  }
+  std::fclose(log);
+  std::printf("done: %ld steps to t = %g s in %.1f s wall, %.3g cell-updates/s\n", step, t, wall(),
+              cells * step / wall());
+}
+
 }  // namespace
 
 int check_command(const RunOptions& opt) {
@@ -74,7 +133,7 @@ int run_command(const RunOptions& opt) {
 
   std::printf("drumseg %s (git %s), Kokkos %s %s, concurrency %d\n", version().c_str(),
               git_hash().c_str(), kokkos_version().c_str(), backend().c_str(), concurrency());
-  const Problem p = make_problem(cfg);
+  Problem p = make_problem(cfg);
   const auto& r = p.grid.range;
   const double area = p.drum.area();
   std::printf("drum: %s, area %.6g m^2, fill %.3g: free surface at z = %.6g m (drum frame)\n",
@@ -89,11 +148,7 @@ int run_command(const RunOptions& opt) {
   const std::string snap = writer.write(p, 0.0, 0);
   std::printf("wrote %s/config.toml, %s (+ .xmf), %s/snapshots.xmf\n", dir.c_str(), snap.c_str(),
               dir.c_str());
-  if (cfg.run.end_time > 0)
-    std::printf(
-        "note: time integration is not part of this build yet; only the initial state "
-        "(t = 0) was written, run.end_time = %g s was not simulated\n",
-        cfg.run.end_time);
+  if (cfg.run.end_time > 0) integrate(p, writer, dir);
   return 0;
 }
 

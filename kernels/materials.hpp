@@ -1,6 +1,9 @@
-// Cell properties of the grain–air mixture from the phase fractions (SPEC §2).
+// Cell properties of the grain–air mixture from the phase fractions and the
+// flow (SPEC §2): density, strain-rate norm, inertial number and the capped
+// μ(I) viscosity of the grains, mixed with the air's.
 #pragma once
 
+#include "config.hpp"
 #include "fields.hpp"
 #include "rheology.hpp"
 
@@ -8,5 +11,24 @@ namespace drumseg {
 
 // ρ = φ^g ρ^g + φ^a ρ^a in every cell (ghosts included).
 void compute_density(const Fields& f, const Mixture& mix, const RealArray2D& rho);
+
+// Everything the viscosity needs, copyable into kernels.
+struct ViscosityModel {
+  FrictionLaw mu;
+  Mixture mix;
+  Real intrinsic_density = 0;  // ρ*
+  Real eta_max = 0;
+  int species = 0;
+  Real diameter[8] = {};       // d^ν
+  Real mean_fraction[8] = {};  // c̄^ν, used where there are (almost) no grains
+  static ViscosityModel from(const Config& cfg);
+};
+
+// η = φ^g η^g(μ(I), p₊, ‖D‖) + φ^a η^a in the cells of the drum (κ > 0), with
+// ‖D‖ from the MAC velocities at the cell centre and d̄ = Σ c^ν d^ν; the air
+// viscosity elsewhere. Also stores ‖D‖ (1/s) when `strain` is allocated.
+void compute_viscosity(const Fields& f, const CutCells& cut, const Grid& grid,
+                       const ViscosityModel& model, const RealArray2D& eta,
+                       const RealArray2D& strain);
 
 }  // namespace drumseg

@@ -22,7 +22,7 @@ Projection::Projection(const Problem& p) : Projection(p.grid, p.cut) {
 
 void Projection::set_density(const RealArray2D& rho) {
   const IndexRange r = grid_.range;
-  const auto ax = cut_.aperture_x, az = cut_.aperture_z;
+  const auto ax = cut_.flow_aperture_x, az = cut_.flow_aperture_z;
   const auto irx = inv_rho_x_, irz = inv_rho_z_;
   const MGLevel& lv = mg_.fine();
   const auto cxm = lv.cx, czm = lv.cz, dm = lv.diag;
@@ -53,16 +53,16 @@ PcgResult Projection::project(const RealArray2D& u, const RealArray2D& w, const 
                               double dt, double rel_tol, int max_iterations) {
   const IndexRange r = grid_.range;
   const Real h = grid_.dx;
-  const auto ax = cut_.aperture_x, az = cut_.aperture_z;
+  const auto ax = cut_.flow_aperture_x, az = cut_.flow_aperture_z;
   const auto b = rhs_, x = sol_;
   par_for_2d(
       "projection_rhs", r.js, r.je, r.is, r.ie, KOKKOS_LAMBDA(const int j, const int i) {
         const Real outflow = ax(j, i + 1) * u(j, i + 1) - ax(j, i) * u(j, i) +
                              az(j + 1, i) * w(j + 1, i) - az(j, i) * w(j, i);
         const int jm = j - r.js + 1, im = i - r.is + 1;
-        // Unknown Δt·p: A (Δt p) = −h Σ a u*·n.
+        // Unknown Δt·δp, the pressure increment: A (Δt δp) = −h Σ a u*·n.
         b(jm, im) = -h * outflow;
-        x(jm, im) = p(j, i) * dt;
+        x(jm, im) = 0;
       });
   const PcgResult res = pcg_.solve(rhs_, sol_, rel_tol, max_iterations, true);
   // Correct the open faces; closed faces are walls.
@@ -84,15 +84,30 @@ PcgResult Projection::project(const RealArray2D& u, const RealArray2D& w, const 
           else
             w(j, i) = 0;
         }
-        if (j <= r.je && i <= r.ie) p(j, i) = x(jm, im) * inv_dt;
+        if (j <= r.je && i <= r.ie) p(j, i) += x(jm, im) * inv_dt;
       });
   return res;
+}
+
+void Projection::subtract_pressure_gradient(const RealArray2D& u, const RealArray2D& w,
+                                            const RealArray2D& p, double dt) const {
+  const IndexRange r = grid_.range;
+  const Real c = dt / grid_.dx;
+  const auto ax = cut_.flow_aperture_x, az = cut_.flow_aperture_z;
+  const auto irx = inv_rho_x_, irz = inv_rho_z_;
+  par_for_2d(
+      "pressure_gradient", r.js, r.je + 1, r.is, r.ie + 1, KOKKOS_LAMBDA(const int j, const int i) {
+        if (j <= r.je && ax(j, i) > 0 && i > r.is && i <= r.ie)
+          u(j, i) -= c * irx(j, i) * (p(j, i) - p(j, i - 1));
+        if (i <= r.ie && az(j, i) > 0 && j > r.js && j <= r.je)
+          w(j, i) -= c * irz(j, i) * (p(j, i) - p(j - 1, i));
+      });
 }
 
 double Projection::max_divergence(const RealArray2D& u, const RealArray2D& w) const {
   const IndexRange r = grid_.range;
   const Real h = grid_.dx;
-  const auto ax = cut_.aperture_x, az = cut_.aperture_z;
+  const auto ax = cut_.flow_aperture_x, az = cut_.flow_aperture_z;
   double m = 0;
   Kokkos::parallel_reduce(
       "max_divergence",

@@ -1,7 +1,9 @@
 // Pressure projection on the cut-cell MAC grid (SPEC §6.5): solves
-//   Σ_f a_f/ρ_f (p_c − p_nb) = −(h/Δt) Σ_f a_f u*_f·n_f
-// by MG-PCG and corrects u = u* − (Δt/ρ_f) ∇p on every open face, so that the
-// discrete divergence Σ_f a_f u_f·n_f vanishes to the solver tolerance.
+//   Σ_f a_f/ρ_f (δp_c − δp_nb) = −(h/Δt) Σ_f a_f u*_f·n_f
+// by MG-PCG for the pressure increment δp and corrects u = u* − (Δt/ρ_f) ∇δp
+// on every open face, so that the discrete divergence Σ_f a_f u_f·n_f
+// vanishes to the solver tolerance; p += δp (incremental pressure correction:
+// a fluid at rest in hydrostatic balance stays at rest).
 // Faces with aperture 0 are walls: u = 0 there.
 #pragma once
 
@@ -21,10 +23,15 @@ class Projection {
   // ρ_f is the mean of the two cells. Rebuilds the multigrid hierarchy.
   void set_density(const RealArray2D& rho);
 
-  // Project (u, w) (field layout, m/s) with time step dt, pressure p (Pa, field
-  // layout, also the initial guess). Returns the MG-PCG statistics.
+  // Project (u, w) (field layout, m/s) with time step dt; the pressure p (Pa,
+  // field layout) is incremented. Returns the MG-PCG statistics.
   PcgResult project(const RealArray2D& u, const RealArray2D& w, const RealArray2D& p, double dt,
                     double rel_tol = 1e-12, int max_iterations = 100);
+
+  // u −= (Δt/ρ_f) ∇p on the open faces (the same discrete gradient as the
+  // correction): the old pressure's force in the predictor.
+  void subtract_pressure_gradient(const RealArray2D& u, const RealArray2D& w, const RealArray2D& p,
+                                  double dt) const;
 
   // max over cells of |Σ_f a_f u_f·n_f| / h (1/s): the discrete divergence.
   double max_divergence(const RealArray2D& u, const RealArray2D& w) const;

@@ -85,11 +85,12 @@ ViscousSolver::ViscousSolver(const Grid& grid, const CutCells& cut, const DrumSh
   const Grid g = grid;
   const DrumShape d = drum;
   const auto ou = open_u_, ow = open_w_;
+  const auto fx = cut.flow_aperture_x, fz = cut.flow_aperture_z;
   const auto nxw = nx_w_, nzw = nz_w_, uzw = uz_w_, wxw = wx_w_;
   par_for_2d(
       "viscous_points", r.js, r.je + 1, r.is, r.ie + 1, KOKKOS_LAMBDA(const int j, const int i) {
-        if (j <= r.je) ou(j, i) = d.contains({g.x_face(i), g.z_centre(j)}) ? 1 : 0;
-        if (i <= r.ie) ow(j, i) = d.contains({g.x_centre(i), g.z_face(j)}) ? 1 : 0;
+        if (j <= r.je) ou(j, i) = fx(j, i) > 0 ? 1 : 0;
+        if (i <= r.ie) ow(j, i) = fz(j, i) > 0 ? 1 : 0;
       });
   // Over corners (j, i) = lower-left corner of cell (j, i); the cell terms of
   // that index are set where the cell is in the interior.
@@ -262,7 +263,19 @@ PcgResult ViscousSolver::solve(const RealArray2D& u, const RealArray2D& w, doubl
         if (j <= r.je) bu(j, i) = du(j, i) * u(j, i);
         if (i <= r.ie) bw(j, i) = dw(j, i) * w(j, i);
       });
-  return solve_with_rhs(bu_, bw_, u, w, rel_tol, max_iterations);
+  const PcgResult res = solve_with_rhs(bu_, bw_, u, w, rel_tol, max_iterations);
+  zero_outside(u, w);  // velocity points outside the drum are no-slip ghosts, not fluid
+  return res;
+}
+
+void ViscousSolver::zero_outside(const RealArray2D& u, const RealArray2D& w) const {
+  const IndexRange r = grid_.range;
+  const auto ou = open_u_, ow = open_w_;
+  par_for_2d(
+      "viscous_outside", r.js, r.je + 1, r.is, r.ie + 1, KOKKOS_LAMBDA(const int j, const int i) {
+        if (j <= r.je && !(ou(j, i) > 0)) u(j, i) = 0;
+        if (i <= r.ie && !(ow(j, i) > 0)) w(j, i) = 0;
+      });
 }
 
 PcgResult ViscousSolver::solve_with_rhs(const RealArray2D& bu, const RealArray2D& bw,

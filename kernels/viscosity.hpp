@@ -13,6 +13,7 @@
 // profile that vanishes on the wall), the term weighted by the fluid fraction
 // θ = 1/(1 + g) of that segment: the matrix stays symmetric and the wall flux
 // is η u/d with d the true distance. Faces whose velocity point lies outside
+// the drum are not unknowns here; solve() sets them to 0. Faces whose velocity point lies outside
 // the drum are not unknowns here and keep their values.
 //
 // Solved by conjugate gradients on the coupled (u, w) system, preconditioned
@@ -35,13 +36,17 @@ class ViscousSolver {
   void set_coefficients(const RealArray2D& eta, const RealArray2D& rho, double dt);
 
   // Solve (D + ∂²E)(u, w) = D (u*, w*), D = ρ_f h²/Δt: u, w hold u* on
-  // entry and the result on exit (field layout).
+  // entry and the result on exit (field layout); velocity points outside the
+  // drum are set to 0.
   PcgResult solve(const RealArray2D& u, const RealArray2D& w, double rel_tol = 1e-10,
                   int max_iterations = 200);
   // The same with a given area-integrated right-hand side (bu, bw); u, w are
   // the initial guess.
   PcgResult solve_with_rhs(const RealArray2D& bu, const RealArray2D& bw, const RealArray2D& u,
                            const RealArray2D& w, double rel_tol, int max_iterations);
+
+  // Set the velocity points outside the drum (the no-slip ghosts) to 0.
+  void zero_outside(const RealArray2D& u, const RealArray2D& w) const;
 
   // (Lu, Lw) = (D + ∂²E)(u, w), field layout.
   void apply(const RealArray2D& u, const RealArray2D& w, const RealArray2D& lu,

@@ -9,6 +9,7 @@ add_executable(drumseg_tests
   test_multigrid.cpp
   test_rheology.cpp
   test_viscosity.cpp
+  test_flow.cpp
 )
 target_link_libraries(drumseg_tests PRIVATE drumseg_core GTest::gtest)
 target_compile_definitions(drumseg_tests PRIVATE

@@ -1,14 +1,15 @@
 #!/usr/bin/env bash
-# `drumseg run` writes the initial state as HDF5 + XDMF with the resolved
-# configuration embedded, and the output does not depend on the thread count.
+# `drumseg run` writes the initial state and the snapshots as HDF5 + XDMF with
+# the resolved configuration embedded, and the output does not depend on the
+# thread count (bit for bit at t = 0, to round-off after flow steps).
 # Usage: run_outputs.sh DRUMSEG SOURCE_DIR WORK_DIR
 set -euo pipefail
 drumseg=$1 src=$2 work=$3
 rm -rf "$work" && mkdir -p "$work"
 cfg="$src/configs/triangle_fill70_small50.toml"
 
-OMP_NUM_THREADS=1 "$drumseg" run "$cfg" --out "$work/t1" --set numerics.cells_across=96 > "$work/t1.log"
-OMP_NUM_THREADS=2 "$drumseg" run "$cfg" --out "$work/t2" --set numerics.cells_across=96 > "$work/t2.log"
+OMP_NUM_THREADS=1 "$drumseg" run "$cfg" --out "$work/t1" --set numerics.cells_across=96 --set run.end_time=0.05 --set output.snapshot_interval=0.05 > "$work/t1.log"
+OMP_NUM_THREADS=2 "$drumseg" run "$cfg" --out "$work/t2" --set numerics.cells_across=96 --set run.end_time=0.05 --set output.snapshot_interval=0.05 > "$work/t2.log"
 grep -q "concurrency 1" "$work/t1.log" && grep -q "concurrency 2" "$work/t2.log"
 
 for f in config.toml snapshot_000000.h5 snapshot_000000.xmf snapshots.xmf; do
@@ -19,8 +20,12 @@ h5dump -A "$work/t1/snapshot_000000.h5" > "$work/attrs.txt"
 grep -q 'cells_across = 96' "$work/attrs.txt"
 grep -q 'fill = 0.7' "$work/attrs.txt"
 grep -q 'ATTRIBUTE "git_hash"' "$work/attrs.txt"
-# Identical results with 1 and 2 threads: every dataset and attribute.
+# Identical initial state with 1 and 2 threads: every dataset and attribute.
 h5diff "$work/t1/snapshot_000000.h5" "$work/t2/snapshot_000000.h5"
+# After 5 flow steps: identical too (every sum has a fixed order).
+/usr/bin/python3 "$src/tests/compare_snapshots.py" "$work/t1/snapshot_000001.h5" \
+  "$work/t2/snapshot_000001.h5" 0 > "$work/threads.txt" || { cat "$work/threads.txt"; exit 1; }
+tail -n 1 "$work/threads.txt"
 cmp "$work/t1/config.toml" "$work/t2/config.toml"
 # The XDMF sidecars are valid XML and point at datasets of the stated shape.
 /usr/bin/python3 "$src/tests/check_xdmf.py" "$work/t1/snapshot_000000.xmf" "$work/t1/snapshots.xmf"

@@ -1,0 +1,132 @@
+#include "flow_step.hpp"
+
+#include <algorithm>
+#include <cmath>
+
+#include "advection.hpp"
+#include "forces.hpp"
+#include "parallel.hpp"
+
+namespace drumseg {
+
+FlowSolver::FlowSolver(Problem& problem)
+    : p_(problem),
+      model_(ViscosityModel::from(problem.config)),
+      projection_(problem.grid, problem.cut),
+      viscous_(problem.grid, problem.cut, problem.drum) {
+  const IndexRange r = p_.grid.range;
+  rho_ = RealArray2D("rho", r.cells_z(), r.cells_x());
+  eta_ = RealArray2D("eta", r.cells_z(), r.cells_x());
+  strain_ = RealArray2D("strain_rate_norm", r.cells_z(), r.cells_x());
+  u0_ = RealArray2D("u_old", r.cells_z(), r.cells_x() + 1);
+  w0_ = RealArray2D("w_old", r.cells_z() + 1, r.cells_x());
+  hydrostatic_pressure();
+}
+
+void FlowSolver::hydrostatic_pressure() {
+  // Project the velocity that gravity alone would add in a unit time: the
+  // pressure increment is the discrete hydrostatic pressure.
+  const auto& c = p_.config;
+  compute_density(p_.fields, model_.mix, rho_);
+  projection_.set_density(rho_);
+  RealArray2D u("u_gravity", u0_.extent(0), u0_.extent(1)),
+      w("w_gravity", w0_.extent(0), w0_.extent(1));
+  add_drum_frame_forces(u0_, w0_, u, w, p_.cut, p_.grid, c.drum.gravity, 0.0, 0.0, 1.0);
+  Kokkos::deep_copy(p_.fields.pressure, 0);
+  projection_.project(u, w, p_.fields.pressure, 1.0, 1e-12, 200);
+  pressure_gauge();
+}
+
+double FlowSolver::max_speed() const {
+  const IndexRange r = p_.grid.range;
+  const auto u = p_.fields.velocity_x, w = p_.fields.velocity_z;
+  double m = 0;
+  Kokkos::parallel_reduce(
+      "max_speed",
+      Kokkos::MDRangePolicy<ExecSpace, Kokkos::Rank<2>>({r.js, r.is}, {r.je + 2, r.ie + 2}),
+      KOKKOS_LAMBDA(int j, int i, double& acc) {
+        const double a = j <= r.je ? std::fabs(u(j, i)) : 0.0;
+        const double b = i <= r.ie ? std::fabs(w(j, i)) : 0.0;
+        acc = a > acc ? a : acc;
+        acc = b > acc ? b : acc;
+      },
+      Kokkos::Max<double>(m));
+  return m;
+}
+
+double FlowSolver::stable_dt(std::string& limit) const {
+  const auto& c = p_.config;
+  const double h = p_.grid.dx;
+  double dt = c.numerics.max_dt;
+  limit = "max_dt";
+  const double v = max_speed();
+  if (v > 0 && c.numerics.cfl * h / v < dt) dt = c.numerics.cfl * h / v, limit = "cfl";
+  if (c.drum.gravity > 0) {
+    const double dg = std::sqrt(2 * c.numerics.cfl * h / c.drum.gravity);
+    if (dg < dt) dt = dg, limit = "gravity";
+  }
+  return dt;
+}
+
+void FlowSolver::pressure_gauge() {
+  // Shift p so that its mean over the air cells (φ^a > 0.99) that the flow
+  // reaches (an open face) is 0; cut cells cut off from the flow keep no
+  // meaningful pressure and must not set the level.
+  const IndexRange r = p_.grid.range;
+  const auto p = p_.fields.pressure;
+  const auto phi = p_.fields.phase_fraction;
+  const auto fx = p_.cut.flow_aperture_x, fz = p_.cut.flow_aperture_z;
+  const int air = p_.fields.air();
+  auto reached = KOKKOS_LAMBDA(int j, int i)->bool {
+    return fx(j, i) > 0 || fx(j, i + 1) > 0 || fz(j, i) > 0 || fz(j + 1, i) > 0;
+  };
+  double sum = 0, count = 0;
+  par_sum_2d(
+      "gauge_sum", r.js, r.je, r.is, r.ie,
+      KOKKOS_LAMBDA(int j, int i, double& acc) {
+        if (reached(j, i) && phi(air, j, i) > 0.99) acc += p(j, i);
+      },
+      sum);
+  par_sum_2d(
+      "gauge_count", r.js, r.je, r.is, r.ie,
+      KOKKOS_LAMBDA(int j, int i, double& acc) {
+        if (reached(j, i) && phi(air, j, i) > 0.99) acc += 1;
+      },
+      count);
+  if (count == 0) return;
+  const Real shift = sum / count;
+  par_for_2d(
+      "gauge_shift", r.js, r.je, r.is, r.ie, KOKKOS_LAMBDA(int j, int i) { p(j, i) -= shift; });
+}
+
+StepReport FlowSolver::step(double t, double dt) {
+  StepReport rep;
+  rep.dt = dt;
+  const auto& c = p_.config;
+  Fields& f = p_.fields;
+  // 1. material properties at t
+  compute_density(f, model_.mix, rho_);
+  compute_viscosity(f, p_.cut, p_.grid, model_, eta_, strain_);
+  // 2. explicit advection and drum-frame forces (u0, w0 keep u^n)
+  Kokkos::deep_copy(u0_, f.velocity_x);
+  Kokkos::deep_copy(w0_, f.velocity_z);
+  advect_momentum(u0_, w0_, p_.cut, p_.grid, dt, f.velocity_x, f.velocity_z);
+  add_drum_frame_forces(u0_, w0_, f.velocity_x, f.velocity_z, p_.cut, p_.grid, c.drum.gravity,
+                        c.omega(), t, dt);
+  projection_.set_density(rho_);
+  projection_.subtract_pressure_gradient(f.velocity_x, f.velocity_z, f.pressure, dt);
+  // 3. implicit viscosity
+  viscous_.set_coefficients(eta_, rho_, dt);
+  rep.viscous = viscous_.solve(f.velocity_x, f.velocity_z, 1e-10, 500);
+  // 4. sidewall friction
+  if (c.sidewall.enabled && c.sidewall.friction > 0)
+    apply_sidewall_friction(f.velocity_x, f.velocity_z, u0_, w0_, f.pressure, rho_, p_.cut, p_.grid,
+                            c.sidewall.friction, c.sidewall.gap, dt);
+  // 5. projection (pressure increment)
+  rep.pressure = projection_.project(f.velocity_x, f.velocity_z, f.pressure, dt, 1e-12, 200);
+  pressure_gauge();
+  rep.max_speed = max_speed();
+  return rep;
+}
+
+}  // namespace drumseg

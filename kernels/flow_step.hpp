@@ -1,0 +1,58 @@
+// One time step of the flow (SPEC §2, §4), in the drum frame:
+//   1. ρ, η from the phase fractions, ‖D‖ and p₊ of the previous step;
+//   2. u* = u − Δt ∇·(uu) + Δt (g(t) + Coriolis + centrifugal)   (explicit);
+//   3. implicit viscosity: ρ(u** − u*)/Δt = ∇·(2ηD(u**))           (MG-CG);
+//   4. sidewall Coulomb friction as an exact split;
+//   5. projection: u = u** − Δt/ρ ∇p, ∇·u = 0                      (MG-PCG);
+//      the pressure gauge puts p = 0 in the air.
+// The time step is set by the advective CFL, the gravity-driven
+// displacement ½|g|Δt² ≤ CFL·Δx, numerics.max_dt and the output times; never
+// by the viscosity.
+#pragma once
+
+#include <string>
+
+#include "materials.hpp"
+#include "projection.hpp"
+#include "setup.hpp"
+#include "viscosity.hpp"
+
+namespace drumseg {
+
+struct StepReport {
+  double dt = 0;
+  std::string limit;  // what set Δt: "cfl", "gravity", "max_dt", "output"
+  PcgResult viscous, pressure;
+  double max_speed = 0;  // m/s relative to the drum, after the step
+};
+
+class FlowSolver {
+ public:
+  // Also sets the pressure to the discrete hydrostatic balance of the state
+  // (the projection of gravity alone), so that a fluid at rest starts at rest.
+  explicit FlowSolver(Problem& problem);
+
+  // The largest stable Δt at this state and what limits it.
+  double stable_dt(std::string& limit) const;
+
+  // Advance from t by dt (dt from stable_dt or smaller).
+  StepReport step(double t, double dt);
+
+  // max over open faces of |u|, |w| (m/s relative to the drum).
+  double max_speed() const;
+
+  const RealArray2D& density() const { return rho_; }
+  const RealArray2D& viscosity() const { return eta_; }
+
+ private:
+  void pressure_gauge();
+  void hydrostatic_pressure();
+  Problem& p_;
+  ViscosityModel model_;
+  Projection projection_;
+  ViscousSolver viscous_;
+  RealArray2D rho_, eta_, strain_;
+  RealArray2D u0_, w0_;
+};
+
+}  // namespace drumseg
