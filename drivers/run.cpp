@@ -60,9 +60,8 @@ Config load(const RunOptions& opt) {
 }
 // The time loop: steps of FlowSolver, snapshots every output.snapshot_interval
 // (Δt shortened to land on them), a progress line about every 2 s of wall time.
-void integrate(Problem& p, SnapshotWriter& writer, const std::string& dir) {
+void integrate(Problem& p, FlowSolver& solver, SnapshotWriter& writer, const std::string& dir) {
   const Config& cfg = p.config;
-  FlowSolver solver(p);
   const double end = cfg.run.end_time, every = cfg.output.snapshot_interval;
   const double cells = double(p.grid.range.nx) * p.grid.range.nz;
   double t = 0, next_snapshot = every;
@@ -144,11 +143,12 @@ int run_command(const RunOptions& opt) {
   write_file_atomic(dir + "/config.toml", "# Resolved configuration of this run (drumseg " +
                                               version() + ", git " + git_hash() +
                                               "); `drumseg run` reads it back.\n" + to_toml(cfg));
+  FlowSolver solver(p);  // also sets the hydrostatic pressure of the initial state
   SnapshotWriter writer(dir, p);
   const std::string snap = writer.write(p, 0.0, 0);
   std::printf("wrote %s/config.toml, %s (+ .xmf), %s/snapshots.xmf\n", dir.c_str(), snap.c_str(),
               dir.c_str());
-  if (cfg.run.end_time > 0) integrate(p, writer, dir);
+  if (cfg.run.end_time > 0) integrate(p, solver, writer, dir);
   return 0;
 }
 
