@@ -44,9 +44,12 @@ class FlowSolver {
   const RealArray2D& density() const { return rho_; }
   const RealArray2D& viscosity() const { return eta_; }
 
- private:
+  // Public only because CUDA forbids extended (KOKKOS_LAMBDA) lambdas in
+  // private member functions; not part of the interface.
   void pressure_gauge();
   void hydrostatic_pressure();
+
+ private:
   Problem& p_;
   ViscosityModel model_;
   Projection projection_;

@@ -21,9 +21,12 @@ class MgPcg {
   PcgResult solve(const RealArray2D& b, const RealArray2D& x, double rel_tol, int max_iterations,
                   bool singular);
 
- private:
+  // Public only because CUDA forbids extended (KOKKOS_LAMBDA) lambdas in
+  // private member functions; not part of the interface.
   double dot(const RealArray2D& a, const RealArray2D& b) const;
   void remove_mean(const RealArray2D& a) const;
+
+ private:
   Multigrid& mg_;
   RealArray2D r_, z_, p_, ap_, active_;
   double active_cells_ = 0;

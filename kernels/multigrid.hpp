@@ -66,9 +66,12 @@ class Multigrid {
   int levels() const { return static_cast<int>(levels_.size()); }
   const MGLevel& level(int l) const { return levels_[l]; }
 
- private:
+  // Public only because CUDA forbids extended (KOKKOS_LAMBDA) lambdas in
+  // private member functions; not part of the interface.
   void cycle(int l);
   void smooth(int l, int sweeps, bool red_first);
+
+ private:
   Options opt_;
   std::vector<MGLevel> levels_;
   std::unique_ptr<CoarseSolver> coarse_;

@@ -82,7 +82,13 @@ ViscousSolver::ViscousSolver(const Grid& grid, const CutCells& cut, const DrumSh
   mg_bw_ = mg_array(mg_w_.fine(), "visc_mg_bw");
   mg_xw_ = mg_array(mg_w_.fine(), "visc_mg_xw");
 
-  const Grid g = grid;
+  setup_geometry(drum);
+}
+
+void ViscousSolver::setup_geometry(const DrumShape& drum) {
+  const IndexRange r = grid_.range;
+  const CutCells& cut = cut_;
+  const Grid g = grid_;
   const DrumShape d = drum;
   const auto ou = open_u_, ow = open_w_;
   const auto fx = cut.flow_aperture_x, fz = cut.flow_aperture_z;

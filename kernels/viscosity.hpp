@@ -57,11 +57,15 @@ class ViscousSolver {
   const RealArray2D& inertia_w() const { return dw_; }
   int multigrid_levels() const { return mg_u_.levels(); }
 
- private:
+  // Public only because CUDA forbids extended (KOKKOS_LAMBDA) lambdas in
+  // private member functions; not part of the interface.
+  void setup_geometry(const DrumShape& drum);  // the constructor's kernels
   void precondition(const RealArray2D& ru, const RealArray2D& rw, const RealArray2D& zu,
                     const RealArray2D& zw);
   double dot(const RealArray2D& au, const RealArray2D& aw, const RealArray2D& bu,
              const RealArray2D& bw) const;
+
+ private:
 
   Grid grid_;
   CutCells cut_;

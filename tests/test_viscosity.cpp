@@ -70,87 +70,103 @@ TEST(Viscosity, OperatorIsSymmetricPositiveDefiniteOnCutCells) {
   EXPECT_GT(aa.first, 0);
 }
 
+namespace {
+
+// u = U ∇×ψ, ψ = (R² − r²)²: divergence-free, zero on the wall r = R, so
+// ∇·(2ηD) = η∇²u = η U (32 z, −32 x) for constant η.
+constexpr double kR = 0.1, kU = 100, kEta = 1, kRho = 1, kDt = 1e3;
+
+KOKKOS_INLINE_FUNCTION double exact_u(double x, double z) {
+  return -4 * kU * z * (kR * kR - x * x - z * z);
+}
+KOKKOS_INLINE_FUNCTION double exact_w(double x, double z) {
+  return 4 * kU * x * (kR * kR - x * x - z * z);
+}
+
+struct Manufactured {
+  PcgResult solve;
+  double error = 0;      // max over velocity points inside the fluid
+  double error_far = 0;  // max over u-points at least 2h from the wall
+};
+
+// Max |u − u_e| (and |w − w_e| when with_w) over solved points within radius.
+double max_error(const Grid& g, const RealArray2D& du, const RealArray2D& dw, const RealArray2D& u,
+                 const RealArray2D& w, double radius, bool with_w) {
+  const IndexRange r = g.range;
+  double err = 0;
+  Kokkos::parallel_reduce(
+      "manufactured_error",
+      Kokkos::MDRangePolicy<ExecSpace, Kokkos::Rank<2>>({r.js, r.is}, {r.je + 2, r.ie + 2}),
+      KOKKOS_LAMBDA(int j, int i, double& acc) {
+        if (j <= r.je && du(j, i) > 0) {
+          const double x = g.x_face(i), z = g.z_centre(j);
+          const double e = std::fabs(u(j, i) - exact_u(x, z));
+          if (x * x + z * z < radius * radius) acc = e > acc ? e : acc;
+        }
+        if (with_w && i <= r.ie && dw(j, i) > 0) {
+          const double x = g.x_centre(i), z = g.z_face(j);
+          const double e = std::fabs(w(j, i) - exact_w(x, z));
+          if (x * x + z * z < radius * radius) acc = e > acc ? e : acc;
+        }
+      },
+      Kokkos::Max<double>(err));
+  return err;
+}
+
+Manufactured solve_manufactured(int n) {
+  const Problem p = problem({"drum.shape=circle", "drum.radius=0.1", "drum.fill=0.3",
+                             "numerics.cells_across=" + std::to_string(n)});
+  const IndexRange r = p.grid.range;
+  RealArray2D eta_c("eta", r.cells_z(), r.cells_x()), rho_c("rho", r.cells_z(), r.cells_x());
+  Kokkos::deep_copy(eta_c, kEta);
+  Kokkos::deep_copy(rho_c, kRho);
+  ViscousSolver vs(p.grid, p.cut, p.drum);
+  vs.set_coefficients(eta_c, rho_c, kDt);
+  const Grid g = p.grid;
+  RealArray2D bu("bu", r.cells_z(), r.cells_x() + 1), bw("bw", r.cells_z() + 1, r.cells_x());
+  RealArray2D u("u", r.cells_z(), r.cells_x() + 1), w("w", r.cells_z() + 1, r.cells_x());
+  const auto du = vs.inertia_u(), dw = vs.inertia_w();
+  // b = D u_e + h² (−η∇²u_e); D = ρ h²/Δt, so h² = D Δt / ρ.
+  par_for_2d(
+      "manufactured_rhs", r.js, r.je + 1, r.is, r.ie + 1, KOKKOS_LAMBDA(int j, int i) {
+        if (j <= r.je && du(j, i) > 0) {
+          const double x = g.x_face(i), z = g.z_centre(j);
+          bu(j, i) = du(j, i) * exact_u(x, z) + du(j, i) * kDt / kRho * (-kEta * 32 * kU * z);
+        }
+        if (i <= r.ie && dw(j, i) > 0) {
+          const double x = g.x_centre(i), z = g.z_face(j);
+          bw(j, i) = dw(j, i) * exact_w(x, z) + dw(j, i) * kDt / kRho * (kEta * 32 * kU * x);
+        }
+      });
+  Manufactured m;
+  m.solve = vs.solve_with_rhs(bu, bw, u, w, 1e-12, 300);
+  // A point of a cut face can lie outside the drum, where u_e has no meaning.
+  m.error = max_error(g, du, dw, u, w, kR, true);
+  m.error_far = max_error(g, du, dw, u, w, kR - 2 * g.dx, false);
+  return m;
+}
+
+}  // namespace
+
 TEST(Viscosity, ManufacturedNoSlipFlowInACircleConverges) {
-  // u = U ∇×ψ, ψ = (R² − r²)²: divergence-free, zero on the wall r = R, so
-  // ∇·(2ηD) = η∇²u = η U (32 z, −32 x) for constant η.
-  const double R = 0.1, U = 100, eta = 1, rho_air = 1, dt = 1e3;
-  double previous = 0, previous_in = 0;
+  const double umax = 4 * kU * kR * kR * kR * 2 / (3 * std::sqrt(3.0));  // max of 4Ur(R²−r²)
+  double previous = 0, previous_far = 0;
   for (int n : {32, 64, 128}) {
-    const Problem p = problem({"drum.shape=circle", "drum.radius=0.1", "drum.fill=0.3",
-                               "numerics.cells_across=" + std::to_string(n)});
-    const IndexRange r = p.grid.range;
-    RealArray2D eta_c("eta", r.cells_z(), r.cells_x()), rho_c("rho", r.cells_z(), r.cells_x());
-    Kokkos::deep_copy(eta_c, eta);
-    Kokkos::deep_copy(rho_c, rho_air);
-    ViscousSolver vs(p.grid, p.cut, p.drum);
-    vs.set_coefficients(eta_c, rho_c, dt);
-    const Grid g = p.grid;
-    RealArray2D bu("bu", r.cells_z(), r.cells_x() + 1), bw("bw", r.cells_z() + 1, r.cells_x());
-    RealArray2D u("u", r.cells_z(), r.cells_x() + 1), w("w", r.cells_z() + 1, r.cells_x());
-    const auto du = vs.inertia_u(), dw = vs.inertia_w();
-    // b = D u_e + V h² (−η∇²u_e); D = ρ V h²/Δt, so V h² = D Δt / ρ.
-    par_for_2d(
-        "rhs", r.js, r.je + 1, r.is, r.ie + 1, KOKKOS_LAMBDA(int j, int i) {
-          if (j <= r.je && du(j, i) > 0) {
-            const double x = g.x_face(i), z = g.z_centre(j), q = R * R - x * x - z * z;
-            const double ue = -4 * U * z * q, lap = 32 * U * z;
-            bu(j, i) = du(j, i) * ue + du(j, i) * dt / rho_air * (-eta * lap);
-          }
-          if (i <= r.ie && dw(j, i) > 0) {
-            const double x = g.x_centre(i), z = g.z_face(j), q = R * R - x * x - z * z;
-            const double we = 4 * U * x * q, lap = -32 * U * x;
-            bw(j, i) = dw(j, i) * we + dw(j, i) * dt / rho_air * (-eta * lap);
-          }
-        });
-    const PcgResult res = vs.solve_with_rhs(bu, bw, u, w, 1e-12, 300);
-    ASSERT_TRUE(res.converged) << n;
-    // Max error over the velocity points inside the fluid (a point of a cut
-    // face can lie outside the drum, where u_e has no meaning), and over those
-    // at least 2h from the wall.
-    double err = 0, err_in = 0;
-    const double far = R - 2 * g.dx;
-    Kokkos::parallel_reduce(
-        "error",
-        Kokkos::MDRangePolicy<ExecSpace, Kokkos::Rank<2>>({r.js, r.is}, {r.je + 2, r.ie + 2}),
-        KOKKOS_LAMBDA(int j, int i, double& acc) {
-          if (j <= r.je && du(j, i) > 0) {
-            const double x = g.x_face(i), z = g.z_centre(j);
-            const double e = std::fabs(u(j, i) + 4 * U * z * (R * R - x * x - z * z));
-            if (x * x + z * z < R * R) acc = e > acc ? e : acc;
-          }
-          if (i <= r.ie && dw(j, i) > 0) {
-            const double x = g.x_centre(i), z = g.z_face(j);
-            const double e = std::fabs(w(j, i) - 4 * U * x * (R * R - x * x - z * z));
-            if (x * x + z * z < R * R) acc = e > acc ? e : acc;
-          }
-        },
-        Kokkos::Max<double>(err));
-    Kokkos::parallel_reduce(
-        "error_far",
-        Kokkos::MDRangePolicy<ExecSpace, Kokkos::Rank<2>>({r.js, r.is}, {r.je + 2, r.ie + 2}),
-        KOKKOS_LAMBDA(int j, int i, double& acc) {
-          if (j <= r.je && du(j, i) > 0) {
-            const double x = g.x_face(i), z = g.z_centre(j);
-            const double e = std::fabs(u(j, i) + 4 * U * z * (R * R - x * x - z * z));
-            if (x * x + z * z < far * far) acc = e > acc ? e : acc;
-          }
-        },
-        Kokkos::Max<double>(err_in));
-    std::printf("  error 2h from the wall: %.3g\n", err_in);
-    const double umax = 4 * U * R * R * R * 2 / (3 * std::sqrt(3.0));  // max of 4Ur(R²−r²)
+    const Manufactured m = solve_manufactured(n);
+    ASSERT_TRUE(m.solve.converged) << n;
     std::printf(
-        "viscous manufactured flow, %d cells: %d iterations, max error %.3g of %.3g%s\n", n,
-        res.iterations, err, umax,
-        previous > 0 ? (" (order " + std::to_string(std::log2(previous / err)) + ")").c_str() : "");
+        "viscous manufactured flow, %d cells: %d iterations, max error %.3g (2h from the "
+        "wall %.3g) of %.3g\n",
+        n, m.solve.iterations, m.error, m.error_far, umax);
     // Second order away from the wall, better than first order at it.
     if (previous > 0) {
-      EXPECT_GT(std::log2(previous / err), 1.2) << n;
-      EXPECT_GT(std::log2(previous_in / err_in), 1.5) << n;
+      EXPECT_GT(std::log2(previous / m.error), 1.2) << n;
+      EXPECT_GT(std::log2(previous_far / m.error_far), 1.5) << n;
     }
-    previous = err;
-    previous_in = err_in;
+    previous = m.error;
+    previous_far = m.error_far;
   }
-  EXPECT_LT(previous, 0.005 * 4 * U * R * R * R * 2 / (3 * std::sqrt(3.0)));
+  EXPECT_LT(previous, 0.005 * umax);
 }
 
 TEST(Viscosity, BlockMultigridCgConvergesWithTheViscosityContrast) {
