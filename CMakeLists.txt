@@ -86,7 +86,7 @@ if(DRUMSEG_FLAT_LOOPS)
 endif()
 
 # --- The executable ----------------------------------------------------------
-add_executable(drumseg drivers/main.cpp drivers/run.cpp drivers/bench.cpp)
+add_executable(drumseg drivers/main.cpp drivers/run.cpp drivers/bench.cpp drivers/shear_cell.cpp)
 target_link_libraries(drumseg PRIVATE drumseg_core CLI11::CLI11)
 
 # --- Tests -------------------------------------------------------------------

@@ -14,6 +14,7 @@ namespace drumseg {
 // Most sides of a drum polygon (the geometry kernels use fixed-size arrays).
 inline constexpr int kMaxDrumSides = 64;
 
+enum class ProblemKind { Drum, ShearCell };
 enum class DrumKind { Triangle, Polygon, Vertices, Circle };
 enum class RheologyLaw { PartiallyRegularised, Jop };
 
@@ -73,6 +74,15 @@ struct NumericsConfig {
   double max_dt = 1e-2;  // s
 };
 
+// The verification problem of SPEC §6.3: a gravity-free 1-D column of grains
+// under a plate at z = 0 that moves at plate_speed, at the imposed pressure,
+// with sidewall friction; no-slip at z = −depth.
+struct ShearCellConfig {
+  double pressure = 50;      // p₀, Pa
+  double plate_speed = 0.1;  // V₀, m/s
+  double depth = 2.5e-3;     // m, depth of the column below the plate
+};
+
 struct RunConfig {
   double end_time = 48;  // s
 };
@@ -85,6 +95,8 @@ struct OutputConfig {
 struct Config {
   std::string source;                 // where it came from (file name), for messages
   std::vector<std::string> warnings;  // keys given that this configuration ignores
+  ProblemKind problem = ProblemKind::Drum;
+  ShearCellConfig shear_cell;
   DrumConfig drum;
   MixtureConfig mixture;
   RheologyConfig rheology;

@@ -260,8 +260,29 @@ bool partially_regularised(const Config& c) {
   return c.rheology.law == RheologyLaw::PartiallyRegularised;
 }
 
+bool shear_cell(const Config& c) {
+  return c.problem == ProblemKind::ShearCell;
+}
+
 std::vector<KeySpec> build() {
   std::vector<KeySpec> k;
+  // [problem]
+  k.push_back(choice<ProblemKind>(
+      "problem.kind", [](auto& c) -> auto& { return c.problem; },
+      {{"drum", ProblemKind::Drum}, {"shear_cell", ProblemKind::ShearCell}},
+      "the rotating drum, or the shear-cell verification column of SPEC 6.3"));
+  // [shear_cell]
+  k.push_back(real(
+      "shear_cell.pressure", [](auto& c) -> auto& { return c.shear_cell.pressure; }, kPositive,
+      "Pa, imposed pressure p0", shear_cell));
+  k.push_back(real(
+      "shear_cell.plate_speed", [](auto& c) -> auto& { return c.shear_cell.plate_speed; },
+      kPositive, "m/s, speed V0 of the plate at z = 0", shear_cell));
+  k.push_back(real(
+      "shear_cell.depth", [](auto& c) -> auto& { return c.shear_cell.depth; }, kPositive,
+      "m, depth of the column (no-slip at its bottom); numerics.cells_across cells "
+      "over it",
+      shear_cell));
   // [drum]
   k.push_back(choice<DrumKind>(
       "drum.shape", [](auto& c) -> auto& { return c.drum.shape; },

@@ -6,6 +6,7 @@
 
 #include "commands.hpp"
 #include "config.hpp"
+#include "flow_step.hpp"
 #include "parallel.hpp"
 #include "projection.hpp"
 #include "runtime.hpp"
@@ -94,6 +95,34 @@ int bench_command(const BenchOptions& opt) {
       "Mcell-it/s: cells x iterations per second; BW/triad: modelled V-cycle traffic per "
       "second over the triad bandwidth\n",
       opt.tolerance);
+
+  // Full flow steps of the reference case from rest (2.5 rpm, sidewall
+  // friction), after one warm-up step; Δt fixed at 1 ms.
+  std::printf("\n%8s %12s %10s %10s %10s %14s\n", "across", "cells", "ms/step", "visc its",
+              "pres its", "cell-updates/s");
+  for (int n : opt.cells_across) {
+    const Config cfg =
+        parse_config_string("", "bench", {"numerics.cells_across=" + std::to_string(n)});
+    Problem p = make_problem(cfg);
+    FlowSolver solver(p);
+    const double dt = 1e-3;
+    solver.step(0, dt);
+    double t = dt, seconds = 0;
+    int visc = 0, pres = 0;
+    for (int k = 0; k < opt.repeat; ++k) {
+      Kokkos::fence();
+      const auto t0 = Clock::now();
+      const StepReport rep = solver.step(t, dt);
+      Kokkos::fence();
+      seconds += seconds_since(t0);
+      t += dt;
+      visc += rep.viscous.iterations;
+      pres += rep.pressure.iterations;
+    }
+    const double cells = double(p.grid.range.nx) * p.grid.range.nz;
+    std::printf("%8d %12.0f %10.2f %10.1f %10.1f %14.3g\n", n, cells, seconds / opt.repeat * 1e3,
+                double(visc) / opt.repeat, double(pres) / opt.repeat, cells * opt.repeat / seconds);
+  }
   return 0;
 }
 

@@ -13,6 +13,7 @@
 #include "parallel.hpp"
 #include "runtime.hpp"
 #include "setup.hpp"
+#include "shear_cell.hpp"
 
 namespace drumseg {
 
@@ -117,8 +118,13 @@ void integrate(Problem& p, FlowSolver& solver, SnapshotWriter& writer, const std
 
 int check_command(const RunOptions& opt) {
   const Config cfg = load(opt);
-  std::printf("%s: valid (%s, fill %.3g, %d species, %d cells across)\n", opt.config_path.c_str(),
-              shape_name(cfg.drum.shape), cfg.drum.fill, cfg.species(), cfg.numerics.cells_across);
+  if (cfg.problem == ProblemKind::ShearCell)
+    std::printf("%s: valid (shear cell, %d cells over %.3g m)\n", opt.config_path.c_str(),
+                cfg.numerics.cells_across, cfg.shear_cell.depth);
+  else
+    std::printf("%s: valid (%s, fill %.3g, %d species, %d cells across)\n", opt.config_path.c_str(),
+                shape_name(cfg.drum.shape), cfg.drum.fill, cfg.species(),
+                cfg.numerics.cells_across);
   return 0;
 }
 
@@ -130,6 +136,21 @@ int run_command(const RunOptions& opt) {
   fs::create_directories(dir, ec);
   if (ec) throw InputError("--out", dir, "cannot create the output folder: " + ec.message());
 
+  if (cfg.problem == ProblemKind::ShearCell) {
+    write_file_atomic(dir + "/config.toml", "# Resolved configuration of this run (drumseg " +
+                                                version() + ", git " + git_hash() + ").\n" +
+                                                to_toml(cfg));
+    const ShearCellResult r = run_shear_cell(cfg, dir);
+    const double V0 = cfg.shear_cell.plate_speed;
+    std::printf(
+        "shear cell: %d cells (dz = %.3g m), steady after %ld steps (t = %.4g s)\n"
+        "max |u - u_exact| = %.4g m/s = %.3f %% of V0; flowing depth %.5g mm "
+        "(exact %.5g mm, %+.2f %%)\nwrote %s/profile.csv\n",
+        cfg.numerics.cells_across, cfg.shear_cell.depth / cfg.numerics.cells_across, r.steps,
+        r.time, r.max_error, 100 * r.max_error / V0, r.flowing_depth * 1e3, r.exact_depth * 1e3,
+        100 * (r.flowing_depth / r.exact_depth - 1), dir.c_str());
+    return 0;
+  }
   std::printf("drumseg %s (git %s), Kokkos %s %s, concurrency %d\n", version().c_str(),
               git_hash().c_str(), kokkos_version().c_str(), backend().c_str(), concurrency());
   Problem p = make_problem(cfg);
