@@ -67,12 +67,16 @@ ShearCellResult run_shear_cell(const Config& cfg, const std::string& dir) {
                            : 0;  // speed the friction removes per step
   // Cells j = 0..n−1, centres z_j = −(j + ½)Δz; face f between cells f−1 and f,
   // face 0 the plate (u = V₀), face n the bottom (u = 0), both Δz/2 away.
-  std::vector<double> u(n, 0.0), eta(n + 1), a(n), b(n), c(n), r(n);
+  std::vector<double> u(n, 0.0), pre(n, 0.0), eta(n + 1), a(n), b(n), c(n), r(n);
   ShearCellResult res;
   double t = 0;
+  int quiet = 0;
   for (res.steps = 0; t < cfg.run.end_time; ++res.steps) {
-    for (int f = 0; f <= n; ++f) {  // η on the faces from the current shear rate
-      const double above = f == 0 ? V0 : u[f - 1], below = f == n ? 0.0 : u[f];
+    // η on the faces from the shear rate of the viscous step before the friction
+    // split: the split stops slow material exactly, but its stress is that of
+    // the creep the viscous step gave it, so yield is judged on that.
+    for (int f = 0; f <= n; ++f) {
+      const double above = f == 0 ? V0 : pre[f - 1], below = f == n ? 0.0 : pre[f];
       const double gap = (f == 0 || f == n) ? 0.5 * dz : dz;
       const double shear = std::fabs(above - below) / gap;  // γ̇ = 2‖D‖
       eta[f] = granular_viscosity(mu, d, 0.5 * shear, p0, rho_star, cfg.numerics.eta_max);
@@ -101,9 +105,13 @@ ShearCellResult run_shear_cell(const Config& cfg, const std::string& dir) {
           std::fabs(next[j]) > delta ? (std::fabs(next[j]) - delta) / std::fabs(next[j]) : 0;
       change = std::max(change, std::fabs(next[j] * s - u[j]));
       u[j] = next[j] * s;
+      pre[j] = next[j];
     }
     t += dt;
-    if (change < 1e-13 * V0) break;  // steady
+    // Steady: no change for 1000 consecutive steps (a single quiet step can be
+    // a stiff start, before the shear reaches into the capped material).
+    quiet = change < 1e-13 * V0 ? quiet + 1 : 0;
+    if (quiet >= 1000) break;
   }
   res.time = t;
   const ShearCellExact exact(cfg);

@@ -20,6 +20,10 @@ FlowSolver::FlowSolver(Problem& problem)
   strain_ = RealArray2D("strain_rate_norm", r.cells_z(), r.cells_x());
   u0_ = RealArray2D("u_old", r.cells_z(), r.cells_x() + 1);
   w0_ = RealArray2D("w_old", r.cells_z() + 1, r.cells_x());
+  u_visc_ = RealArray2D("u_viscous", r.cells_z(), r.cells_x() + 1);
+  w_visc_ = RealArray2D("w_viscous", r.cells_z() + 1, r.cells_x());
+  Kokkos::deep_copy(u_visc_, p_.fields.velocity_x);
+  Kokkos::deep_copy(w_visc_, p_.fields.velocity_z);
   hydrostatic_pressure();
 }
 
@@ -106,7 +110,12 @@ StepReport FlowSolver::step(double t, double dt) {
   Fields& f = p_.fields;
   // 1. material properties at t
   compute_density(f, model_.mix, rho_);
-  compute_viscosity(f, p_.cut, p_.grid, model_, eta_, strain_);
+  // η from the velocity of the last viscous step, before the friction split:
+  // the split stops slow material exactly, but whether it yields is judged on
+  // the creep its stress produced (from the clamped velocity, the capped
+  // material under a flowing layer would lock it under a rigid lid; see the
+  // shear-cell check).
+  compute_viscosity(f, u_visc_, w_visc_, p_.cut, p_.grid, model_, eta_, strain_);
   // 2. explicit advection and drum-frame forces (u0, w0 keep u^n)
   Kokkos::deep_copy(u0_, f.velocity_x);
   Kokkos::deep_copy(w0_, f.velocity_z);
@@ -118,6 +127,8 @@ StepReport FlowSolver::step(double t, double dt) {
   // 3. implicit viscosity
   viscous_.set_coefficients(eta_, rho_, dt);
   rep.viscous = viscous_.solve(f.velocity_x, f.velocity_z, 1e-10, 500);
+  Kokkos::deep_copy(u_visc_, f.velocity_x);
+  Kokkos::deep_copy(w_visc_, f.velocity_z);
   // 4. sidewall friction
   if (c.sidewall.enabled && c.sidewall.friction > 0)
     apply_sidewall_friction(f.velocity_x, f.velocity_z, u0_, w0_, f.pressure, rho_, p_.cut, p_.grid,

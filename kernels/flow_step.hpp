@@ -1,5 +1,6 @@
 // One time step of the flow (SPEC §2, §4), in the drum frame:
-//   1. ρ, η from the phase fractions, ‖D‖ and p₊ of the previous step;
+//   1. ρ, η from the phase fractions, p₊ and the ‖D‖ of the previous step's
+//      viscous velocity (before its friction split);
 //   2. u* = u − Δt ∇·(uu) + Δt (g(t) + Coriolis + centrifugal)   (explicit);
 //   3. implicit viscosity: ρ(u** − u*)/Δt = ∇·(2ηD(u**))           (MG-CG);
 //   4. sidewall Coulomb friction as an exact split;
@@ -56,6 +57,7 @@ class FlowSolver {
   ViscousSolver viscous_;
   RealArray2D rho_, eta_, strain_;
   RealArray2D u0_, w0_;
+  RealArray2D u_visc_, w_visc_;  // velocity after the viscous step, before friction
 };
 
 }  // namespace drumseg

@@ -27,11 +27,11 @@ ViscosityModel ViscosityModel::from(const Config& cfg) {
   return m;
 }
 
-void compute_viscosity(const Fields& f, const CutCells& cut, const Grid& grid,
-                       const ViscosityModel& model, const RealArray2D& eta,
-                       const RealArray2D& strain) {
+void compute_viscosity(const Fields& f, const RealArray2D& u, const RealArray2D& w,
+                       const CutCells& cut, const Grid& grid, const ViscosityModel& model,
+                       const RealArray2D& eta, const RealArray2D& strain) {
   const auto phi = f.phase_fraction;
-  const auto u = f.velocity_x, w = f.velocity_z, p = f.pressure;
+  const auto p = f.pressure;
   const auto kappa = cut.volume_fraction;
   const int air = f.air();
   const Real inv_h = 1 / grid.dx;

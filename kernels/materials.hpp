@@ -25,10 +25,11 @@ struct ViscosityModel {
 };
 
 // η = φ^g η^g(μ(I), p₊, ‖D‖) + φ^a η^a in the cells of the drum (κ > 0), with
-// ‖D‖ from the MAC velocities at the cell centre and d̄ = Σ c^ν d^ν; the air
-// viscosity elsewhere. Also stores ‖D‖ (1/s) when `strain` is allocated.
-void compute_viscosity(const Fields& f, const CutCells& cut, const Grid& grid,
-                       const ViscosityModel& model, const RealArray2D& eta,
-                       const RealArray2D& strain);
+// ‖D‖ from the MAC velocities (u, w) at the cell centre, p from f and
+// d̄ = Σ c^ν d^ν; the air viscosity elsewhere. Also stores ‖D‖ (1/s) when
+// `strain` is allocated.
+void compute_viscosity(const Fields& f, const RealArray2D& u, const RealArray2D& w,
+                       const CutCells& cut, const Grid& grid, const ViscosityModel& model,
+                       const RealArray2D& eta, const RealArray2D& strain);
 
 }  // namespace drumseg

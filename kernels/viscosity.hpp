@@ -66,7 +66,6 @@ class ViscousSolver {
              const RealArray2D& bw) const;
 
  private:
-
   Grid grid_;
   CutCells cut_;
   // Geometry (static): which velocity points are unknowns (inside the drum),

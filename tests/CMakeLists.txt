@@ -23,3 +23,6 @@ gtest_discover_tests(drumseg_tests DISCOVERY_MODE PRE_TEST DISCOVERY_TIMEOUT 60
 add_test(NAME run_outputs
          COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/run_outputs.sh $<TARGET_FILE:drumseg> ${CMAKE_SOURCE_DIR}
                  ${CMAKE_CURRENT_BINARY_DIR}/run_outputs)
+add_test(NAME shear_cell
+         COMMAND ${CMAKE_SOURCE_DIR}/tools/verify_shear_cell.sh $<TARGET_FILE:drumseg>
+                 ${CMAKE_CURRENT_BINARY_DIR}/shear_cell)

@@ -3,10 +3,8 @@
 # cells across the flowing depth the steady profile is within 2 % of V0 of the
 # exact one, the error at least halves when Δz halves, and the flowing depth
 # (u < 1e-4 V0) is within 3 % of 1.1175 mm.
-# Exits non-zero when a criterion fails. Not (yet) in the test suite: with the
-# default numerics.eta_max = 1e4 the column locks under a rigid lid, and with
-# 1e3 (extra argument --set numerics.eta_max=1e3) the profile is right but the
-# creep below h lengthens the u < 1e-4 V0 depth (issue 3 notes).
+# Exits non-zero when a criterion fails; the test suite runs it (ctest
+# shear_cell). Extra arguments go to both runs, e.g. --set numerics.eta_max=1e5.
 # Usage: tools/verify_shear_cell.sh [DRUMSEG [WORK_DIR [extra --set options]]]
 set -euo pipefail
 src=$(cd "$(dirname "$0")/.." && pwd)
