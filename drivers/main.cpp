@@ -28,7 +28,7 @@ int main(int argc, char** argv) {
   auto* keys = app.add_subcommand("keys", "list every configuration key with its default and unit");
   BenchOptions bench_opt;
   auto* bench =
-      app.add_subcommand("bench", "time the MG-PCG pressure solve next to a triad bandwidth");
+      app.add_subcommand("bench", "time the MG-PCG pressure solve and full flow steps, next to a triad bandwidth");
   bench->add_option("--cells-across", bench_opt.cells_across, "grid sizes (default 256 1024)")
       ->check(CLI::Range(8, 16384));
   bench->add_option("--repeat", bench_opt.repeat, "timed solves per size (default 5)")
