@@ -305,12 +305,6 @@ std::string to_toml(const Config& cfg) {
   return s.str();
 }
 
-std::vector<std::string> valid_keys() {
-  std::vector<std::string> names;
-  for (const auto& k : key_specs()) names.push_back(k.name);
-  return names;
-}
-
 std::string describe_keys() {
   const Config defaults;
   std::ostringstream s;

@@ -123,7 +123,5 @@ std::string to_toml(const Config& cfg);
 // One line per key: name, type, default and documentation (for --help-config).
 std::string describe_keys();
 
-// All valid "section.key" names.
-std::vector<std::string> valid_keys();
 
 }  // namespace drumseg

@@ -14,7 +14,6 @@ struct Fields {
   RealArray2D velocity_z;      // m/s relative to the drum, z-faces, (cells_z + 1) × cells_x
   RealArray2D pressure;        // Pa, cells
 
-  int phases() const { return species + 1; }
   int air() const { return species; }
 };
 

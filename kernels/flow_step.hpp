@@ -42,8 +42,6 @@ class FlowSolver {
   // max over open faces of |u|, |w| (m/s relative to the drum).
   double max_speed() const;
 
-  const RealArray2D& density() const { return rho_; }
-  const RealArray2D& viscosity() const { return eta_; }
 
   // Public only because CUDA forbids extended (KOKKOS_LAMBDA) lambdas in
   // private member functions; not part of the interface.

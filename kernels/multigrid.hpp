@@ -64,7 +64,6 @@ class Multigrid {
   void residual(const RealArray2D& b, const RealArray2D& x, const RealArray2D& r) const;
 
   int levels() const { return static_cast<int>(levels_.size()); }
-  const MGLevel& level(int l) const { return levels_[l]; }
 
   // Public only because CUDA forbids extended (KOKKOS_LAMBDA) lambdas in
   // private member functions; not part of the interface.

@@ -55,7 +55,6 @@ class ViscousSolver {
   // The inertia coefficients D of the u- and w-faces (field layout).
   const RealArray2D& inertia_u() const { return du_; }
   const RealArray2D& inertia_w() const { return dw_; }
-  int multigrid_levels() const { return mg_u_.levels(); }
 
   // Public only because CUDA forbids extended (KOKKOS_LAMBDA) lambdas in
   // private member functions; not part of the interface.
