@@ -131,8 +131,8 @@ StepReport FlowSolver::step(double t, double dt) {
   Kokkos::deep_copy(w_visc_, f.velocity_z);
   // 4. sidewall friction
   if (c.sidewall.enabled && c.sidewall.friction > 0)
-    apply_sidewall_friction(f.velocity_x, f.velocity_z, u0_, w0_, f.pressure, rho_, p_.cut, p_.grid,
-                            c.sidewall.friction, c.sidewall.gap, dt);
+    apply_sidewall_friction(f.velocity_x, f.velocity_z, u_visc_, w_visc_, f.pressure, rho_, p_.cut,
+                            p_.grid, c.sidewall.friction, c.sidewall.gap, dt);
   // 5. projection (pressure increment)
   rep.pressure = projection_.project(f.velocity_x, f.velocity_z, f.pressure, dt, 1e-12, 200);
   pressure_gauge();

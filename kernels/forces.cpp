@@ -45,8 +45,6 @@ void apply_sidewall_friction(const RealArray2D& u, const RealArray2D& w, const R
                              const RealArray2D& w0, const RealArray2D& pressure,
                              const RealArray2D& rho, const CutCells& cut, const Grid& grid,
                              double friction, double gap, double dt) {
-  Kokkos::deep_copy(u0, u);
-  Kokkos::deep_copy(w0, w);
   const IndexRange r = grid.range;
   const auto ax = cut.flow_aperture_x, az = cut.flow_aperture_z;
   const auto p = pressure;

@@ -22,7 +22,8 @@ void add_drum_frame_forces(const RealArray2D& u0, const RealArray2D& w0, const R
 // Sidewall Coulomb friction as an exact split (SPEC §2): on every open face the
 // speed relative to the drum |v| (the other component averaged) becomes
 // max(|v| − 2 μ_W p₊ Δt/(ρ W), 0) along the same direction; p₊ and ρ are face
-// means. (u, w) are updated in place; (u0, w0) receive the old values.
+// means. (u0, w0) hold the velocities before the split (read only, they must
+// not alias (u, w)); the result goes to (u, w).
 void apply_sidewall_friction(const RealArray2D& u, const RealArray2D& w, const RealArray2D& u0,
                              const RealArray2D& w0, const RealArray2D& pressure,
                              const RealArray2D& rho, const CutCells& cut, const Grid& grid,
