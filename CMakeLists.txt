@@ -50,6 +50,7 @@ add_library(drumseg_core STATIC
   core/config.cpp
   core/config_schema.cpp
   core/cutcell.cpp
+  core/diagnostics.cpp
   core/drum.cpp
   core/fields.cpp
   core/grid.cpp
@@ -65,6 +66,7 @@ add_library(drumseg_core STATIC
   kernels/multigrid.cpp
   kernels/mg_pcg.cpp
   kernels/projection.cpp
+  kernels/transport.cpp
   kernels/viscosity.cpp
 )
 add_dependencies(drumseg_core drumseg_version_header)

@@ -90,6 +90,7 @@ struct RunConfig {
 struct OutputConfig {
   double snapshot_interval = 1;       // s, HDF5 fields
   double diagnostics_interval = 0.1;  // s, time series
+  double core_inertial_number = 1e-3;  // I above which the core marker is cleared
 };
 
 struct Config {

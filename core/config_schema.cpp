@@ -415,6 +415,11 @@ std::vector<KeySpec> build() {
   k.push_back(real(
       "output.diagnostics_interval", [](auto& c) -> auto& { return c.output.diagnostics_interval; },
       kPositive, "s, simulated time between diagnostics rows"));
+  k.push_back(real(
+      "output.core_inertial_number",
+      [](auto& c) -> auto& { return c.output.core_inertial_number; }, kPositive,
+      "inertial number above which grains count as having been in the flowing layer (core "
+      "marker cleared; the capped static bulk has I ~ 1e-6, the avalanche 1e-2 to 1)"));
   return k;
 }
 

@@ -10,6 +10,7 @@ Fields make_fields(const Grid& grid, int species) {
   f.velocity_x = RealArray2D("velocity_x", cz, cx + 1);
   f.velocity_z = RealArray2D("velocity_z", cz + 1, cx);
   f.pressure = RealArray2D("pressure", cz, cx);
+  f.core_marker = RealArray2D("core_marker", cz, cx);
   return f;
 }
 

@@ -13,6 +13,10 @@ struct Fields {
   RealArray2D velocity_x;      // m/s relative to the drum, x-faces, cells_z × (cells_x + 1)
   RealArray2D velocity_z;      // m/s relative to the drum, z-faces, (cells_z + 1) × cells_x
   RealArray2D pressure;        // Pa, cells
+  // Volume fraction of "core" grains: grains that have never been in the
+  // flowing layer (advected with the grains, cleared where the inertial number
+  // exceeds output.core_inertial_number; SPEC §5 core area).
+  RealArray2D core_marker;
 
   int air() const { return species; }
 };

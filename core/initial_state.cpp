@@ -18,6 +18,7 @@ void set_initial_state(Fields& f, const Grid& grid, const CutCells& cut, const D
   const double hs = surface_height, h = g.dx;
   auto phi = f.phase_fraction;
   auto kappa = cut.volume_fraction;
+  auto marker = f.core_marker;
   par_for_2d(
       "initial_state", 0, cz - 1, 0, cx - 1, KOKKOS_LAMBDA(const int j, const int i) {
         double grains = 0;
@@ -34,6 +35,7 @@ void set_initial_state(Fields& f, const Grid& grid, const CutCells& cut, const D
         }
         for (int s = 0; s < n; ++s) phi(s, j, i) = grains * cbar(s);
         phi(n, j, i) = 1 - grains;
+        marker(j, i) = grains;  // every grain is core grain at t = 0
       });
   Kokkos::deep_copy(f.velocity_x, 0);
   Kokkos::deep_copy(f.velocity_z, 0);

@@ -7,6 +7,7 @@
 #include <fstream>
 #include <sstream>
 
+#include "diagnostics.hpp"
 #include "error.hpp"
 #include "runtime.hpp"
 
@@ -149,11 +150,15 @@ SnapshotWriter::SnapshotWriter(const std::string& dir, const Problem& problem)
   fs::create_directories(dir_);
 }
 
-std::string SnapshotWriter::write(const Problem& p, double time, long step) {
+std::string SnapshotWriter::write(const Problem& p, double time, long step,
+                                  const std::string& special_name) {
   const auto& r = p.grid.range;
   const int nx = r.nx, nz = r.nz, n = p.fields.species;
   char name[64];
-  std::snprintf(name, sizeof name, "snapshot_%06zu", written_.size());
+  if (special_name.empty())
+    std::snprintf(name, sizeof name, "snapshot_%06zu", written_.size());
+  else
+    std::snprintf(name, sizeof name, "%s", special_name.c_str());
   const std::string h5_name = std::string(name) + ".h5";
   const std::string path = dir_ + "/" + h5_name;
 
@@ -163,6 +168,7 @@ std::string SnapshotWriter::write(const Problem& p, double time, long step) {
   auto w = Kokkos::create_mirror_view_and_copy(HostSpace(), p.fields.velocity_z);
   auto pr = Kokkos::create_mirror_view_and_copy(HostSpace(), p.fields.pressure);
   auto kappa = Kokkos::create_mirror_view_and_copy(HostSpace(), p.cut.volume_fraction);
+  auto marker = Kokkos::create_mirror_view_and_copy(HostSpace(), p.fields.core_marker);
 
   const std::string tmp = path + ".tmp";
   {
@@ -203,6 +209,7 @@ std::string SnapshotWriter::write(const Problem& p, double time, long step) {
         c[k] = grains[k] > 1e-9 ? phase[s][k] / grains[k] : p.config.mixture.fractions[s];
       dataset(fields, "c_" + phase_names_[s], cells, c);
     }
+    dataset(fields, "core_marker", cells, interior(marker, r.js, nz, r.is, nx));
     dataset(fields, "pressure", cells, interior(pr, r.js, nz, r.is, nx));
     std::vector<double> vel(static_cast<size_t>(nx) * nz * 3, 0.0);
     for (int j = 0; j < nz; ++j)
@@ -233,12 +240,26 @@ std::string SnapshotWriter::write(const Problem& p, double time, long step) {
     }
     attr_scalar(drum, "area", p.drum.area());
     attr_scalar(drum, "surface_height_t0", p.surface_height);
+
+    // Angular Fourier amplitudes (m = 1..6) of the smallest species'
+    // concentration on rings about the axis (SPEC §5).
+    H5Handle fourier(H5Gcreate2(file, "fourier", H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT),
+                     H5Gclose, "create group fourier");
+    std::vector<double> radii;
+    const std::vector<double> amp = fourier_modes(p, phi, 8, radii);
+    attr_string(fourier, "description",
+                "amplitude |C_m| (as of a cos(m theta) term) of c_" + phase_names_[0] +
+                    " on rings about the axis, m = 1..6 (columns); points with phi_grains < 0.5 "
+                    "take the mean concentration");
+    dataset(fourier, "radius", {hsize_t(radii.size())}, radii);
+    dataset(fourier, "c_" + phase_names_[0], {hsize_t(radii.size()), 6}, amp);
   }
   fs::rename(tmp, path);
 
-  std::vector<std::string> scalars{"kappa", "phi_grains", "pressure"};
+  std::vector<std::string> scalars{"kappa", "phi_grains", "pressure", "core_marker"};
   for (int s = 0; s < n; ++s) scalars.push_back("c_" + phase_names_[s]);
   for (const auto& nm : phase_names_) scalars.push_back("phi_" + nm);
+  if (!special_name.empty()) return path;
   write_file_atomic(dir_ + "/" + name + ".xmf",
                     kXdmfHead + xdmf_grid(h5_name, p, time, scalars, "  ") + kXdmfTail);
   written_.push_back({h5_name, time});

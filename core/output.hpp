@@ -16,8 +16,11 @@ class SnapshotWriter {
  public:
   SnapshotWriter(const std::string& dir, const Problem& problem);
   // Writes DIR/snapshot_NNNNNN.h5 and .xmf (NNNNNN = running index) and
-  // rewrites DIR/snapshots.xmf. Returns the path of the HDF5 file.
-  std::string write(const Problem& problem, double time, long step);
+  // rewrites DIR/snapshots.xmf. Returns the path of the HDF5 file. With a
+  // special_name, writes DIR/special_name.h5 alone, outside the series (the
+  // state at a failure).
+  std::string write(const Problem& problem, double time, long step,
+                    const std::string& special_name = "");
 
  private:
   std::string dir_;

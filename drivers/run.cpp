@@ -1,4 +1,5 @@
 // `drumseg run` and `drumseg check`.
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -7,6 +8,7 @@
 
 #include "commands.hpp"
 #include "config.hpp"
+#include "diagnostics.hpp"
 #include "error.hpp"
 #include "flow_step.hpp"
 #include "output.hpp"
@@ -14,6 +16,7 @@
 #include "runtime.hpp"
 #include "setup.hpp"
 #include "shear_cell.hpp"
+#include "transport.hpp"
 
 namespace drumseg {
 
@@ -59,13 +62,52 @@ Config load(const RunOptions& opt) {
   for (const auto& w : cfg.warnings) std::fprintf(stderr, "drumseg: warning: %s\n", w.c_str());
   return cfg;
 }
-// The time loop: steps of FlowSolver, snapshots every output.snapshot_interval
-// (Δt shortened to land on them), a progress line about every 2 s of wall time.
+// Largest |M_k/M_k(0) − 1| over the phases (phases absent at t = 0 by their
+// absolute mass relative to the drum area).
+double mass_drift(const PhaseCheck& now, const PhaseCheck& start, double drum_area) {
+  double d = 0;
+  for (size_t k = 0; k < now.mass.size(); ++k) {
+    const double ref = start.mass[k] > 0 ? start.mass[k] : drum_area;
+    d = std::max(d, std::fabs(now.mass[k] - start.mass[k]) / ref);
+  }
+  return d;
+}
+
+// The per-step checks of SPEC §6.7; throws RunError naming what failed.
+constexpr double kBoundTolerance = 1e-10, kMassTolerance = 1e-10;
+void check_state(const PhaseCheck& c, double drift, long step, double t) {
+  auto fail = [&](const std::string& what) {
+    char at[96];
+    std::snprintf(at, sizeof at, " at step %ld (t = %.6g s)", step, t);
+    throw RunError(what + at);
+  };
+  if (c.nonfinite > 0) fail(std::to_string(c.nonfinite) + " phase fractions became NaN/infinite");
+  char buf[160];
+  if (c.min_phi < -kBoundTolerance || c.max_phi > 1 + kBoundTolerance) {
+    std::snprintf(buf, sizeof buf, "a phase fraction left [0, 1] (min %.3g, max 1 + %.3g)",
+                  c.min_phi, c.max_phi - 1);
+    fail(buf);
+  }
+  if (c.max_sum_error > kBoundTolerance) {
+    std::snprintf(buf, sizeof buf, "the phase fractions no longer sum to 1 (max |sum - 1| = %.3g)",
+                  c.max_sum_error);
+    fail(buf);
+  }
+  if (drift > kMassTolerance) {
+    std::snprintf(buf, sizeof buf, "a phase's mass drifted by %.3g (relative)", drift);
+    fail(buf);
+  }
+}
+
+// The time loop: flow step, composition transport, checks; snapshots every
+// output.snapshot_interval and diagnostics every output.diagnostics_interval
+// (Δt shortened to land on both), a progress line about every 2 s of wall time.
 void integrate(Problem& p, FlowSolver& solver, SnapshotWriter& writer, const std::string& dir) {
   const Config& cfg = p.config;
   const double end = cfg.run.end_time, every = cfg.output.snapshot_interval;
+  const double diag_every = cfg.output.diagnostics_interval;
   const double cells = double(p.grid.range.nx) * p.grid.range.nz;
-  double t = 0, next_snapshot = every;
+  double t = 0, next_snapshot = every, next_diag = diag_every;
   long step = 0;
   const auto start = std::chrono::steady_clock::now();
   auto wall = [&] {
@@ -75,13 +117,23 @@ void integrate(Problem& p, FlowSolver& solver, SnapshotWriter& writer, const std
   std::FILE* log = std::fopen((dir + "/steps.csv").c_str(), "w");
   if (!log) throw RunError("cannot write " + dir + "/steps.csv");
   std::fprintf(log,
-               "step,t_s,dt_s,dt_limit,max_speed_mps,viscous_iterations,pressure_iterations\n");
+               "step,t_s,dt_s,dt_limit,max_speed_mps,viscous_iterations,pressure_iterations,"
+               "transport_substeps\n");
+  PhaseTransport transport(p);
+  Diagnostics diagnostics(dir, p);
+  const PhaseCheck first = check_phases(p);
+  const double area = p.drum.area();
+  double worst_min = first.min_phi, worst_max = first.max_phi, worst_sum = first.max_sum_error,
+         worst_drift = 0;
+  DiagnosticsRow row = diagnostics.compute(p, 0, solver.max_speed(), 0);
+  diagnostics.write(row);
   while (t < end * (1 - 1e-12)) {
     std::string limit;
     double dt = solver.stable_dt(limit);
-    const double target = std::min(next_snapshot, end);
+    const double target = std::min({next_snapshot, next_diag, end});
     if (t + dt >= target * (1 - 1e-12)) dt = target - t, limit = "output";
     const StepReport rep = solver.step(t, dt);
+    const TransportReport tr = transport.advance(p.fields, t, dt);
     t += dt;
     ++step;
     if (!std::isfinite(rep.max_speed))
@@ -91,8 +143,26 @@ void integrate(Problem& p, FlowSolver& solver, SnapshotWriter& writer, const std
       throw RunError("a solver did not converge at step " + std::to_string(step) + " (viscous " +
                      std::to_string(rep.viscous.relative_residual) + ", pressure " +
                      std::to_string(rep.pressure.relative_residual) + ")");
-    std::fprintf(log, "%ld,%.9g,%.6g,%s,%.6g,%d,%d\n", step, t, dt, limit.c_str(), rep.max_speed,
-                 rep.viscous.iterations, rep.pressure.iterations);
+    const PhaseCheck check = check_phases(p);
+    const double drift = mass_drift(check, first, area);
+    worst_min = std::min(worst_min, check.min_phi);
+    worst_max = std::max(worst_max, check.max_phi);
+    worst_sum = std::max(worst_sum, check.max_sum_error);
+    worst_drift = std::max(worst_drift, drift);
+    try {
+      check_state(check, drift, step, t);
+    } catch (const RunError& e) {
+      const std::string kept = writer.write(p, t, step, "failure");
+      throw RunError(std::string(e.what()) + "; the failing state is in " + kept +
+                     ", the outputs before it are kept");
+    }
+    std::fprintf(log, "%ld,%.9g,%.6g,%s,%.6g,%d,%d,%d\n", step, t, dt, limit.c_str(),
+                 rep.max_speed, rep.viscous.iterations, rep.pressure.iterations, tr.substeps);
+    if (t >= next_diag * (1 - 1e-12) || t >= end * (1 - 1e-12)) {
+      row = diagnostics.compute(p, t, rep.max_speed, drift);
+      diagnostics.write(row);
+      next_diag += diag_every;
+    }
     if (t >= next_snapshot * (1 - 1e-12) || t >= end * (1 - 1e-12)) {
       writer.write(p, t, step);
       next_snapshot += every;
@@ -102,16 +172,19 @@ void integrate(Problem& p, FlowSolver& solver, SnapshotWriter& writer, const std
       last_print = w;
       const double rate = cells * step / w;
       std::printf(
-          "t = %8.4f s  step %7ld  dt = %.3g s (%s)  max|u| = %.4g m/s  iterations %d/%d  "
-          "%.3g cell-updates/s  ETA %.0f s\n",
-          t, step, dt, limit.c_str(), rep.max_speed, rep.viscous.iterations,
-          rep.pressure.iterations, rate, w / t * (end - t));
+          "t = %8.4f s  step %7ld  dt = %.3g s (%s)  max|u| = %.4g m/s  S = %.4f  iterations "
+          "%d/%d/%d  %.3g cell-updates/s  ETA %.0f s\n",
+          t, step, dt, limit.c_str(), rep.max_speed, row.S, rep.viscous.iterations,
+          rep.pressure.iterations, tr.substeps, rate, w / t * (end - t));
       std::fflush(stdout);
     }
   }
   std::fclose(log);
   std::printf("done: %ld steps to t = %g s in %.1f s wall, %.3g cell-updates/s\n", step, t, wall(),
               cells * step / wall());
+  std::printf("checks over all steps: phase fractions in [%.3g, 1 + %.3g], max |sum - 1| = %.3g, "
+              "max mass drift %.3g\n",
+              worst_min, worst_max - 1, worst_sum, worst_drift);
 }
 
 }  // namespace

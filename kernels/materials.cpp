@@ -46,15 +46,7 @@ void compute_viscosity(const Fields& f, const RealArray2D& u, const RealArray2D&
           if (store_strain) strain(j, i) = 0;
           return;
         }
-        // Velocity gradients at the cell centre: normal ones from the two faces,
-        // shear ones as means of the central differences on the four faces around.
-        const Real dudx = (u(j, i + 1) - u(j, i)) * inv_h;
-        const Real dwdz = (w(j + 1, i) - w(j, i)) * inv_h;
-        const Real dudz =
-            Real(0.25) * (u(j + 1, i) + u(j + 1, i + 1) - u(j - 1, i) - u(j - 1, i + 1)) * inv_h;
-        const Real dwdx =
-            Real(0.25) * (w(j, i + 1) + w(j + 1, i + 1) - w(j, i - 1) - w(j + 1, i - 1)) * inv_h;
-        const Real norm = strain_rate_norm(dudx, dudz, dwdx, dwdz);
+        const Real norm = cell_strain_rate(u, w, j, i, inv_h);
         const Real grains = 1 - phi(air, j, i);
         Real dbar = 0;
         for (int s = 0; s < m.species; ++s)

@@ -9,6 +9,20 @@
 
 namespace drumseg {
 
+// ‖D‖ at the centre of cell (j, i) from the MAC velocities: normal gradients
+// from the cell's two faces, shear gradients as means of the central
+// differences on the four faces around.
+KOKKOS_INLINE_FUNCTION Real cell_strain_rate(const RealArray2D& u, const RealArray2D& w, int j,
+                                             int i, Real inv_h) {
+  const Real dudx = (u(j, i + 1) - u(j, i)) * inv_h;
+  const Real dwdz = (w(j + 1, i) - w(j, i)) * inv_h;
+  const Real dudz =
+      Real(0.25) * (u(j + 1, i) + u(j + 1, i + 1) - u(j - 1, i) - u(j - 1, i + 1)) * inv_h;
+  const Real dwdx =
+      Real(0.25) * (w(j, i + 1) + w(j + 1, i + 1) - w(j, i - 1) - w(j + 1, i - 1)) * inv_h;
+  return strain_rate_norm(dudx, dudz, dwdx, dwdz);
+}
+
 // ρ = φ^g ρ^g + φ^a ρ^a in every cell (ghosts included).
 void compute_density(const Fields& f, const Mixture& mix, const RealArray2D& rho);
 

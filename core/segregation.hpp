@@ -1,0 +1,147 @@
+// Segregation and diffusion laws of the grain species and the excess air
+// (SPEC §2, composition), as small device-callable functions, and the
+// discrete face flux the transport kernel exchanges between two cells.
+//
+// Every flux between phases is written as a *swap*: a volume of phase k moves
+// from the donor cell A to the receiver B while the same volume of its partner
+// phase l moves back, at a rate proportional to φ^k_A φ^l_B. So the phases'
+// fluxes sum to zero on every face (Σφ = 1 is kept exactly, whatever the
+// rate), and a phase can only leave a cell in proportion to what the cell
+// holds (φ ≥ 0 under a time-step bound). Segregation (small along ĝ, large
+// against it) and air expulsion (grains along ĝ, air against it) are one-way
+// swaps upwinded by the sign of ĝ·n; Fickian diffusion between two grain
+// species is the difference of the two opposite swaps, which is exactly the
+// face discretisation of 𝒟_νλ (φ^λ ∇φ^ν − φ^ν ∇φ^λ) with face means.
+#pragma once
+
+#include <cmath>
+
+#include "config.hpp"
+#include "drumseg.hpp"
+
+namespace drumseg {
+
+inline constexpr int kMaxPhases = 9;  // 8 grain species + air
+
+struct SegregationLaw {
+  int species = 0;            // n grain species, smallest first; air is phase n
+  bool enabled = true;        // segregation and diffusion between grain species
+  Real B = 0, C = 0, E = 0, a = 0, phi_c = 0, A = 0;
+  Real air_velocity = 0;      // f_ag, m/s (air expulsion acts also without segregation)
+  Real intrinsic_density = 0, gravity = 0;
+  Real diameter[8] = {};
+  Real mean_fraction[8] = {};  // c̄^ν, used where there are (almost) no grains
+
+  static SegregationLaw from(const Config& c) {
+    SegregationLaw s;
+    s.species = c.species();
+    s.enabled = c.segregation.enabled;
+    s.B = c.segregation.velocity_B;
+    s.C = c.segregation.pressure_C;
+    s.E = c.segregation.packing_E;
+    s.a = c.segregation.packing_a;
+    s.phi_c = c.segregation.critical_small;
+    s.A = c.segregation.diffusion_A;
+    s.air_velocity = c.segregation.air_velocity;
+    s.intrinsic_density = c.mixture.intrinsic_density;
+    s.gravity = c.drum.gravity;
+    for (int k = 0; k < s.species; ++k) {
+      s.diameter[k] = c.mixture.diameters[k];
+      s.mean_fraction[k] = c.mixture.fractions[k];
+    }
+    return s;
+  }
+
+  // 𝓕_νλ = [(R−1) + 𝓔 Λ(c^ν)(R−1)²] / [1 + a (R−1)² c^ν c^λ], R = d^λ/d^ν > 1,
+  // Λ(c) = max(0, 1 − c/φ_c^s); c_small = c^ν of the smaller species.
+  KOKKOS_INLINE_FUNCTION Real packing(Real R, Real c_small, Real c_large) const {
+    const Real x = R - 1;
+    const Real lam = 1 - c_small / phi_c > 0 ? 1 - c_small / phi_c : Real(0);
+    return (x + E * lam * x * x) / (1 + a * x * x * c_small * c_large);
+  }
+
+  // f_νλ / 𝓕_νλ = 2 𝓑 ρ* |g| ‖D‖ d̄² / (𝒞 ρ* |g| d̄ + p₊), m/s.
+  KOKKOS_INLINE_FUNCTION Real velocity_scale(Real strain, Real dbar, Real p) const {
+    const Real pp = p > 0 ? p : Real(0);
+    const Real rg = intrinsic_density * gravity;
+    const Real den = C * rg * dbar + pp;
+    return den > 0 ? 2 * B * rg * strain * dbar * dbar / den : Real(0);
+  }
+
+  // 𝒟 = 2 𝒜 ‖D‖ d̄², m²/s.
+  KOKKOS_INLINE_FUNCTION Real diffusivity(Real strain, Real dbar) const {
+    return 2 * A * strain * dbar * dbar;
+  }
+
+  // Relative concentrations c^ν = φ^ν/φ^g (c̄^ν where φ^g < 1e-9) and d̄.
+  KOKKOS_INLINE_FUNCTION Real concentrations(const Real* phi, Real* c) const {
+    Real g = 0;
+    for (int k = 0; k < species; ++k) g += phi[k];
+    Real dbar = 0;
+    for (int k = 0; k < species; ++k) {
+      c[k] = g > Real(1e-9) ? phi[k] / g : mean_fraction[k];
+      dbar += c[k] * diameter[k];
+    }
+    return dbar;
+  }
+
+  // Pairwise segregation velocities f_νλ (m/s) of one cell, pair index
+  // pair_index(ν, λ) for ν < λ, from ‖D‖, p and its phase fractions.
+  KOKKOS_INLINE_FUNCTION void pair_velocities(const Real* phi, Real strain, Real p,
+                                              Real* f) const {
+    Real c[8];
+    const Real dbar = concentrations(phi, c);
+    const Real scale = velocity_scale(strain, dbar, p);
+    int q = 0;
+    for (int v = 0; v < species; ++v)
+      for (int l = v + 1; l < species; ++l) f[q++] = pair_velocity(v, l, c, scale);
+  }
+  // f of the pair (k, m) in either order: 𝓕 with R = d_large/d_small > 1 and
+  // Λ of the smaller species' concentration.
+  KOKKOS_INLINE_FUNCTION Real pair_velocity(int k, int m, const Real* c, Real scale) const {
+    const int v = diameter[k] < diameter[m] ? k : m, l = v == k ? m : k;
+    return scale * packing(diameter[l] / diameter[v], c[v], c[l]);
+  }
+  KOKKOS_INLINE_FUNCTION int pairs() const { return species * (species - 1) / 2; }
+};
+
+// Net volume flux of every phase from cell A to cell B across one face, per
+// unit face length (m/s; multiply by the open face length): the swaps of
+// segregation (pair velocities f, face means), air expulsion (f_ag) and
+// diffusion (D/Δx, face mean) along g_n = ĝ·n, n the unit normal from A to B.
+// Adds into flux[0..n] (which the advective part may already hold).
+KOKKOS_INLINE_FUNCTION void swap_fluxes(const SegregationLaw& s, const Real* phiA,
+                                        const Real* phiB, const Real* f, Real diff_over_dx,
+                                        Real g_n, Real* flux) {
+  const int n = s.species;
+  // Only positive amounts swap: round-off traces below zero (air = 1 − Σ
+  // grains carries ±1e-16) must not drive a flux, or they would collect.
+  Real a[kMaxPhases], b[kMaxPhases];
+  for (int k = 0; k <= n; ++k) {
+    a[k] = phiA[k] > 0 ? phiA[k] : Real(0);
+    b[k] = phiB[k] > 0 ? phiB[k] : Real(0);
+  }
+  // Donor along ĝ: A when ĝ points from A to B.
+  const Real* down = g_n > 0 ? a : b;  // the cell the sinking phase leaves
+  const Real* up = g_n > 0 ? b : a;    // the cell it enters
+  const Real sign = g_n > 0 ? Real(1) : Real(-1);
+  const Real gabs = std::fabs(g_n);
+  if (s.enabled) {
+    int q = 0;
+    for (int v = 0; v < n; ++v)
+      for (int l = v + 1; l < n; ++l, ++q) {
+        const Real seg = gabs * f[q] * down[v] * up[l];  // small sinks, large rises
+        const Real dif = diff_over_dx * (a[v] * b[l] - b[v] * a[l]);
+        flux[v] += sign * seg + dif;
+        flux[l] -= sign * seg + dif;
+      }
+  }
+  const int air = n;
+  for (int v = 0; v < n; ++v) {
+    const Real ex = gabs * s.air_velocity * down[v] * up[air];  // grains settle, air rises
+    flux[v] += sign * ex;
+    flux[air] -= sign * ex;
+  }
+}
+
+}  // namespace drumseg

@@ -1,0 +1,324 @@
+// Composition transport (SPEC §2, §6.2, §6.4, §6.7): the segregation laws, the
+// swap fluxes, the steady segregation–diffusion column, a sharp square carried
+// across the grid, and conservation/boundedness in the drum.
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <vector>
+
+#include "config.hpp"
+#include "projection.hpp"
+#include "segregation.hpp"
+#include "setup.hpp"
+#include "synthetic_fields.hpp"
+#include "transport.hpp"
+
+using namespace drumseg;
+
+namespace {
+
+SegregationLaw law_for(const std::vector<std::string>& overrides) {
+  return SegregationLaw::from(parse_config_string("", "law", overrides));
+}
+
+// A deterministic number in [0, 1).
+double rnd(unsigned& s) {
+  s = s * 1664525u + 1013904223u;
+  return (s >> 8) / double(1u << 24);
+}
+
+void random_phases(int n, unsigned& seed, Real* phi) {
+  double sum = 0;
+  for (int k = 0; k <= n; ++k) sum += (phi[k] = rnd(seed) + 1e-3);
+  for (int k = 0; k <= n; ++k) phi[k] /= sum;
+}
+
+}  // namespace
+
+TEST(Segregation, PackingFactorOf5050PeaksAtR1667) {
+  const SegregationLaw s = law_for({});
+  double best_R = 0, best = -1;
+  for (double R = 1.0; R <= 3.0; R += 1e-5) {
+    const double F = s.packing(R, 0.5, 0.5);
+    if (F > best) best = F, best_R = R;
+  }
+  std::printf("50:50 packing factor peaks at R = %.5f (F = %.5f)\n", best_R, best);
+  EXPECT_NEAR(best_R, 1.667, 0.001);
+  // Off 50:50 the Λ term matters: c_small = 0.1 < φ_c gives a larger F at R = 2.
+  EXPECT_NEAR(s.packing(2, 0.1, 0.9), (1 + 2.0957 * 0.5) / (1 + 9 * 0.09), 1e-12);
+}
+
+TEST(Segregation, PairVelocityIsSymmetricAndScalesAsTrewhela) {
+  const SegregationLaw s =
+      law_for({"mixture.diameters=[0.15e-3,0.45e-3,0.7e-3]", "mixture.fractions=[0.3,0.4,0.3]",
+               "mixture.names=[\"small\",\"medium\",\"large\"]"});
+  const Real c[3] = {0.2, 0.5, 0.3};
+  const Real scale = s.velocity_scale(10, 0.4e-3, 200);
+  for (int a = 0; a < 3; ++a)
+    for (int b = a + 1; b < 3; ++b)
+      EXPECT_EQ(s.pair_velocity(a, b, c, scale), s.pair_velocity(b, a, c, scale));
+  // f/𝓕 = 2𝓑ρ*g‖D‖d̄²/(𝒞ρ*g d̄ + p) by hand.
+  const double rg = 2500 * 9.81;
+  EXPECT_NEAR(scale, 2 * 0.7125 * rg * 10 * 0.16e-6 / (0.2712 * rg * 0.4e-3 + 200), 1e-15);
+}
+
+TEST(Segregation, SwapFluxesSumToZeroAndMatchTheContinuumFluxes) {
+  for (int n : {2, 3}) {
+    const SegregationLaw s =
+        n == 2 ? law_for({})
+               : law_for({"mixture.diameters=[0.15e-3,0.45e-3,0.7e-3]",
+                          "mixture.fractions=[0.3,0.4,0.3]",
+                          "mixture.names=[\"small\",\"medium\",\"large\"]"});
+    unsigned seed = 12345u + n;
+    double worst_sum = 0, worst_cont = 0, worst_diff = 0;
+    for (int trial = 0; trial < 1000; ++trial) {
+      Real a[kMaxPhases], b[kMaxPhases], f[3], flux[kMaxPhases] = {};
+      random_phases(n, seed, a);
+      random_phases(n, seed, b);
+      for (int q = 0; q < s.pairs(); ++q) f[q] = 0.1 * rnd(seed);
+      const Real D = 0.05 * rnd(seed), gn = 2 * rnd(seed) - 1;
+      swap_fluxes(s, a, b, f, D, gn, flux);
+      double sum = 0, scale = 0;
+      for (int k = 0; k <= n; ++k) sum += flux[k], scale += std::fabs(flux[k]);
+      worst_sum = std::max(worst_sum, std::fabs(sum) / scale);
+      // Equal states: no diffusion, and the segregation/air fluxes are those
+      // of SPEC §2 projected on the face normal, F^k·n with F = value ĝ.
+      Real same[kMaxPhases] = {};
+      swap_fluxes(s, a, a, f, D, gn, same);
+      Real cont[kMaxPhases] = {};
+      int q = 0;
+      double grains = 0;
+      for (int v = 0; v < n; ++v) {
+        grains += a[v];
+        for (int l = v + 1; l < n; ++l, ++q) {
+          cont[v] += f[q] * a[v] * a[l] * gn;
+          cont[l] -= f[q] * a[v] * a[l] * gn;
+        }
+        cont[v] += s.air_velocity * a[v] * a[n] * gn;
+      }
+      cont[n] = -s.air_velocity * a[n] * grains * gn;
+      for (int k = 0; k <= n; ++k) worst_cont = std::max(worst_cont, double(std::fabs(same[k] - cont[k])));
+      // Diffusion alone: 𝒟_νλ(φ^λ_f Δφ^ν − φ^ν_f Δφ^λ) with face means, A → B.
+      SegregationLaw d = s;
+      d.air_velocity = 0;
+      Real zero[3] = {0, 0, 0}, dfl[kMaxPhases] = {};
+      swap_fluxes(d, a, b, zero, D, gn, dfl);
+      Real dexp[kMaxPhases] = {};
+      for (int v = 0; v < n; ++v)
+        for (int l = 0; l < n; ++l)
+          if (l != v)
+            dexp[v] -= D * (0.5 * (a[l] + b[l]) * (b[v] - a[v]) - 0.5 * (a[v] + b[v]) * (b[l] - a[l]));
+      double dsum = 0;
+      for (int k = 0; k <= n; ++k) {
+        worst_diff = std::max(worst_diff, double(std::fabs(dfl[k] - dexp[k])));
+        dsum += dfl[k];
+      }
+      EXPECT_LT(std::fabs(dsum), 1e-16);
+    }
+    std::printf("n = %d: |sum of phase fluxes|/sum |flux| <= %.2g, continuum match %.2g, "
+                "diffusion match %.2g\n",
+                n, worst_sum, worst_cont, worst_diff);
+    EXPECT_LT(worst_sum, 1e-15);
+    EXPECT_LT(worst_cont, 1e-15);
+    EXPECT_LT(worst_diff, 1e-16);
+  }
+}
+
+namespace {
+
+// Host copy of species-0 concentration c = φ^0/φ^g along the cells of column i.
+struct Column {
+  std::vector<double> z, c;
+};
+
+// The steady closed column of SPEC §6.4 at `cells` cells over height H:
+// constant f and 𝒟, small grains sink; returns max |c − c_exact| over full cells.
+double column_error(int cells, double H, double f, double D, double T) {
+  const double w = 8 * H / cells;  // eight cells wide
+  char verts[256];
+  std::snprintf(verts, sizeof verts, "drum.vertices=[[%.17g,%.17g],[%.17g,%.17g],[%.17g,%.17g],[%.17g,%.17g]]",
+                -w / 2, -H / 2, w / 2, -H / 2, w / 2, H / 2, -w / 2, H / 2);
+  Problem p = make_problem(parse_config_string(
+      "", "column",
+      {"drum.shape=\"vertices\"", verts, "drum.rotation_rpm=0", "numerics.cells_across=8",
+       "segregation.air_velocity=0", "drum.fill=0.5"}));
+  // All grains, 50:50.
+  auto phi = Kokkos::create_mirror_view_and_copy(HostSpace(), p.fields.phase_fraction);
+  auto kappa = Kokkos::create_mirror_view_and_copy(HostSpace(), p.cut.volume_fraction);
+  const auto& r = p.grid.range;
+  for (int j = 0; j < r.cells_z(); ++j)
+    for (int i = 0; i < r.cells_x(); ++i) {
+      const bool in = kappa(j, i) > 0;
+      phi(0, j, i) = in ? 0.5 : 0;
+      phi(1, j, i) = in ? 0.5 : 0;
+      phi(2, j, i) = in ? 0 : 1;
+    }
+  Kokkos::deep_copy(p.fields.phase_fraction, phi);
+  PhaseTransport tr(p);
+  tr.set_constant_rates(f, D);
+  tr.set_fluxes(p.fields.velocity_x, p.fields.velocity_z);  // at rest
+  RealArray2D strain("strain", r.cells_z(), r.cells_x());
+  int substeps = 0;
+  const int chunks = 20;
+  for (int k = 0; k < chunks; ++k)
+    substeps += tr.advance_with_fluxes(p.fields, strain, T * k / chunks, T / chunks).substeps;
+  Kokkos::deep_copy(phi, p.fields.phase_fraction);
+  const double ell = D / f;
+  double err = 0;
+  for (int j = r.js; j <= r.je; ++j) {
+    const int i = r.is + 1;
+    if (kappa(j, i) < 1 - 1e-12) continue;
+    const double z = p.grid.z_centre(j);
+    const double exact = 1 / (1 + std::exp(z / ell));  // small-rich at the bottom, z0 = 0
+    err = std::max(err, std::fabs(phi(0, j, i) / (phi(0, j, i) + phi(1, j, i)) - exact));
+  }
+  std::printf("column %d cells (dz/l = %.3f): %d substeps, max |c - c_exact| = %.4g\n", cells,
+              H / cells / ell, substeps, err);
+  return err;
+}
+
+}  // namespace
+
+TEST(Transport, ClosedColumnRelaxesToTheLogisticProfile) {
+  const double H = 0.02, f = 5e-3, D = 1e-5, T = 15;
+  const double e1 = column_error(50, H, f, D, T);
+  const double e2 = column_error(100, H, f, D, T);
+  const double e3 = column_error(200, H, f, D, T);
+  std::printf("column: error ratios %.2f, %.2f\n", e1 / e2, e2 / e3);
+  EXPECT_LT(e3, 0.01);
+  EXPECT_GT(e1 / e2, 1.8);
+  EXPECT_GT(e2 / e3, 1.8);
+}
+
+TEST(Transport, SharpSquareStaysSharpAfterOneDomainWidth) {
+  // A 16-cell square of species 0 in a 192 × 32 channel, carried 64 cells
+  // (one width of a 64-cell domain) by a uniform flow along x.
+  const double dx = 1e-3, L = 64 * dx, U = 1;
+  char verts[256];
+  std::snprintf(verts, sizeof verts, "drum.vertices=[[%.17g,%.17g],[%.17g,%.17g],[%.17g,%.17g],[%.17g,%.17g]]",
+                -1.5 * L, -L / 4, 1.5 * L, -L / 4, 1.5 * L, L / 4, -1.5 * L, L / 4);
+  Problem p = make_problem(parse_config_string(
+      "", "square",
+      {"drum.shape=\"vertices\"", verts, "drum.rotation_rpm=0", "numerics.cells_across=192",
+       "segregation.enabled=false", "segregation.air_velocity=0", "drum.fill=0.5"}));
+  const auto& r = p.grid.range;
+  auto phi = Kokkos::create_mirror_view_and_copy(HostSpace(), p.fields.phase_fraction);
+  auto kappa = Kokkos::create_mirror_view_and_copy(HostSpace(), p.cut.volume_fraction);
+  auto ax = Kokkos::create_mirror_view_and_copy(HostSpace(), p.cut.flow_aperture_x);
+  int inside = 0;
+  double mass0 = 0;
+  for (int j = 0; j < r.cells_z(); ++j)
+    for (int i = 0; i < r.cells_x(); ++i) {
+      const double x = p.grid.x_centre(i), z = p.grid.z_centre(j);
+      const bool in = kappa(j, i) > 0;
+      const bool sq = in && x > -L && x < -L + 16 * dx && std::fabs(z) < 8 * dx;
+      phi(0, j, i) = sq ? 1 : 0;
+      phi(1, j, i) = in && !sq ? 1 : 0;
+      phi(2, j, i) = in ? 0 : 1;
+      inside += kappa(j, i) == 1;
+      mass0 += kappa(j, i) * phi(0, j, i);
+    }
+  ASSERT_EQ(inside, 192 * 32);
+  Kokkos::deep_copy(p.fields.phase_fraction, phi);
+  PhaseTransport tr(p);
+  // Uniform flux on every open x-face (the closed channel ends are far away).
+  auto ux = Kokkos::create_mirror_view(tr.flux_x());
+  for (int j = 0; j < r.cells_z(); ++j)
+    for (int i = 0; i <= r.cells_x(); ++i) ux(j, i) = ax(j, i) * U * dx;
+  Kokkos::deep_copy(tr.flux_x(), ux);
+  RealArray2D strain("strain", r.cells_z(), r.cells_x());
+  const TransportReport rep = tr.advance_with_fluxes(p.fields, strain, 0, L / U);
+  Kokkos::deep_copy(phi, p.fields.phase_fraction);
+  // Along the middle row: the 0.05–0.95 width of both edges, in cells.
+  const int j = (r.js + r.je) / 2;
+  std::vector<double> x, c;
+  double mass = 0, lo = 1, hi = 0;
+  for (int i = r.is; i <= r.ie; ++i) x.push_back(p.grid.x_centre(i)), c.push_back(phi(0, j, i));
+  for (int jj = r.js; jj <= r.je; ++jj)
+    for (int i = r.is; i <= r.ie; ++i) {
+      mass += kappa(jj, i) * phi(0, jj, i);
+      lo = std::min(lo, double(phi(0, jj, i)));
+      hi = std::max(hi, double(phi(0, jj, i)));
+    }
+  auto crossing = [&](double level, bool rising) {
+    for (size_t k = 0; k + 1 < c.size(); ++k)
+      if (rising ? (c[k] < level && c[k + 1] >= level) : (c[k] >= level && c[k + 1] < level))
+        return x[k] + (level - c[k]) / (c[k + 1] - c[k]) * dx;
+    return 1e30;
+  };
+  const double lead = (crossing(0.05, false) - crossing(0.95, false)) / dx;
+  const double trail = (crossing(0.95, true) - crossing(0.05, true)) / dx;
+  const double centre = 0.5 * (crossing(0.5, true) + crossing(0.5, false));
+  std::printf("square after %d substeps: 0.05-0.95 width %.2f cells (leading), %.2f (trailing); "
+              "centre moved %.3f cells (exact 64); min %.3g max %.3g; mass drift %.2g\n",
+              rep.substeps, lead, trail, (centre - (-L + 8 * dx)) / dx, lo, 1 - hi,
+              mass / mass0 - 1);
+  EXPECT_LT(lead, 4);
+  EXPECT_LT(trail, 4);
+  EXPECT_NEAR((centre - (-L + 8 * dx)) / dx, 64, 0.5);
+  EXPECT_GE(lo, -1e-14);
+  EXPECT_LE(hi, 1 + 1e-14);
+  EXPECT_NEAR(mass / mass0, 1, 1e-13);
+}
+
+TEST(Transport, DrumConservesEveryPhaseAndStaysBounded) {
+  Problem p = make_problem(parse_config_string("", "drum", {"numerics.cells_across=64"}));
+  const auto& r = p.grid.range;
+  // A divergence-free random velocity (0.3 m/s noise, projected).
+  fill_random_velocity(p.fields, p.cut, 0.3, 7);
+  Projection proj(p.grid, p.cut);
+  RealArray2D rho("rho", r.cells_z(), r.cells_x());
+  Kokkos::deep_copy(rho, 1500);
+  proj.set_density(rho);
+  RealArray2D pr("p", r.cells_z(), r.cells_x());
+  proj.project(p.fields.velocity_x, p.fields.velocity_z, pr, 1.0, 1e-10, 200);
+  Kokkos::deep_copy(p.fields.pressure, 100);  // a p₊ for the segregation velocity
+  PhaseTransport tr(p);
+  tr.set_fluxes(p.fields.velocity_x, p.fields.velocity_z);
+  const double div = tr.relative_divergence();
+  std::printf("drum: %d small cells merged; divergence after correction %.3g of max |U|\n",
+              tr.merged_cells(), div);
+  EXPECT_GT(tr.merged_cells(), 0);
+  EXPECT_LT(div, 1e-14);
+
+  auto kappa = Kokkos::create_mirror_view_and_copy(HostSpace(), p.cut.volume_fraction);
+  auto masses = [&](std::vector<double>& m, double& lo, double& hi, double& sum_dev) {
+    auto phi = Kokkos::create_mirror_view_and_copy(HostSpace(), p.fields.phase_fraction);
+    m.assign(3, 0.0);
+    lo = 1, hi = 0, sum_dev = 0;
+    for (int j = r.js; j <= r.je; ++j)
+      for (int i = r.is; i <= r.ie; ++i) {
+        if (!(kappa(j, i) > 0)) continue;
+        double s = 0;
+        for (int k = 0; k < 3; ++k) {
+          m[k] += kappa(j, i) * phi(k, j, i);
+          lo = std::min(lo, double(phi(k, j, i)));
+          hi = std::max(hi, double(phi(k, j, i)));
+          s += phi(k, j, i);
+        }
+        sum_dev = std::max(sum_dev, std::fabs(s - 1));
+      }
+  };
+  std::vector<double> m0, m;
+  double lo, hi, dev, worst_lo = 1, worst_hi = 0, worst_dev = 0, drift = 0;
+  masses(m0, lo, hi, dev);
+  int substeps = 0;
+  const double dt = 2e-3;  // ≈ 0.6 of the advective CFL of 0.3 m/s noise at Δx = 4 mm... per step
+  for (int step = 0; step < 40; ++step) {
+    substeps += tr.advance(p.fields, step * dt, dt).substeps;
+    masses(m, lo, hi, dev);
+    worst_lo = std::min(worst_lo, lo);
+    worst_hi = std::max(worst_hi, hi);
+    worst_dev = std::max(worst_dev, dev);
+    for (int k = 0; k < 3; ++k) drift = std::max(drift, std::fabs(m[k] / m0[k] - 1));
+  }
+  std::printf("drum: 40 steps (%d substeps): min phi %.3g, max phi - 1 %.3g, max |sum - 1| %.3g, "
+              "mass drift %.3g\n",
+              substeps, worst_lo, worst_hi - 1, worst_dev, drift);
+  EXPECT_GE(worst_lo, -1e-13);
+  EXPECT_LE(worst_hi, 1 + 1e-13);
+  EXPECT_LT(worst_dev, 1e-13);
+  EXPECT_LT(drift, 1e-13);
+}
