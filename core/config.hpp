@@ -17,6 +17,7 @@ inline constexpr int kMaxDrumSides = 64;
 enum class ProblemKind { Drum, ShearCell };
 enum class DrumKind { Triangle, Polygon, Vertices, Circle };
 enum class RheologyLaw { PartiallyRegularised, Jop };
+enum class ViscousPreconditioner { BlockJacobi, BlockGaussSeidel };
 
 struct DrumConfig {
   DrumKind shape = DrumKind::Triangle;
@@ -72,6 +73,8 @@ struct NumericsConfig {
   double cfl = 0.5;
   double eta_max = 1e4;  // viscosity cap, Pa s
   double max_dt = 1e-2;  // s
+  double viscous_tolerance = 1e-10;  // relative residual of the implicit viscous solve
+  ViscousPreconditioner viscous_preconditioner = ViscousPreconditioner::BlockGaussSeidel;
 };
 
 // The verification problem of SPEC §6.3: a gravity-free 1-D column of grains

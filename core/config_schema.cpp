@@ -404,6 +404,17 @@ std::vector<KeySpec> build() {
   k.push_back(real(
       "numerics.max_dt", [](auto& c) -> auto& { return c.numerics.max_dt; }, kPositive,
       "s, largest time step"));
+  k.push_back(real(
+      "numerics.viscous_tolerance",
+      [](auto& c) -> auto& { return c.numerics.viscous_tolerance; }, kHalfOpenUnit,
+      "relative residual at which the implicit viscous solve (MG-preconditioned CG) stops"));
+  k.push_back(choice<ViscousPreconditioner>(
+      "numerics.viscous_preconditioner",
+      [](auto& c) -> auto& { return c.numerics.viscous_preconditioner; },
+      {{"block_jacobi", ViscousPreconditioner::BlockJacobi},
+       {"block_gauss_seidel", ViscousPreconditioner::BlockGaussSeidel}},
+      "preconditioner of the viscous CG: one V-cycle per velocity component, or block "
+      "symmetric Gauss-Seidel over the components (3 V-cycles, couples u and w)"));
   // [run]
   k.push_back(real(
       "run.end_time", [](auto& c) -> auto& { return c.run.end_time; }, kNonNegative,

@@ -178,11 +178,9 @@ void Diagnostics::write(const DiagnosticsRow& row) {
   std::fflush(file_);  // a crash keeps every row written so far
 }
 
-DiagnosticsRow Diagnostics::compute(const Problem& p, double t, double max_speed,
-                                    double mass_drift) const {
+DiagnosticsRow Diagnostics::compute(const Problem& p, double t, double mass_drift) const {
   DiagnosticsRow row;
   row.t = t;
-  row.max_speed = max_speed;
   row.mass_drift = mass_drift;
   const auto& r = p.grid.range;
   const Grid& g = p.grid;
@@ -206,6 +204,18 @@ DiagnosticsRow Diagnostics::compute(const Problem& p, double t, double max_speed
   // Free surface: φ^g = 0.5 crossings between cells joined by an open face, lab frame.
   const double th = p.config.omega() * t, ct = std::cos(th), st = std::sin(th);
   auto grains = [&](int j, int i) { return kappa(j, i) > 0 ? 1 - phi(air, j, i) : 0.0; };
+  std::vector<double> gc(static_cast<size_t>(cx) * cz), speed(gc.size());
+  for (int j = 0; j < cz; ++j)
+    for (int i = 0; i < cx; ++i) {
+      const size_t k = static_cast<size_t>(j) * cx + i;
+      gc[k] = grains(j, i);
+      const double uc = 0.5 * (u(j, i) + u(j, i + 1)), wc = 0.5 * (w(j, i) + w(j + 1, i));
+      speed[k] = kappa(j, i) > 0 ? std::hypot(uc, wc) : 0.0;
+    }
+  for (int j = r.js; j <= r.je; ++j)
+    for (int i = r.is; i <= r.ie; ++i)
+      if (gc[static_cast<size_t>(j) * cx + i] >= 0.5)
+        row.max_speed = std::max(row.max_speed, speed[static_cast<size_t>(j) * cx + i]);
   std::vector<double> xs, zs;
   auto add = [&](double x, double z) {
     xs.push_back(ct * x - st * z);
@@ -239,14 +249,6 @@ DiagnosticsRow Diagnostics::compute(const Problem& p, double t, double max_speed
   row.surface_angle_deg = sign * std::atan(slope) * 180 / M_PI;
 
   // Avalanche depth at mid-length, along the inward normal of the fitted line.
-  std::vector<double> gc(static_cast<size_t>(cx) * cz), speed(gc.size());
-  for (int j = 0; j < cz; ++j)
-    for (int i = 0; i < cx; ++i) {
-      const size_t k = static_cast<size_t>(j) * cx + i;
-      gc[k] = grains(j, i);
-      const double uc = 0.5 * (u(j, i) + u(j, i + 1)), wc = 0.5 * (w(j, i) + w(j + 1, i));
-      speed[k] = kappa(j, i) > 0 ? std::hypot(uc, wc) : 0.0;
-    }
   const double x_mid = 0.5 * (*std::min_element(xs.begin(), xs.end()) +
                               *std::max_element(xs.begin(), xs.end()));
   const double z_mid = mz + slope * (x_mid - mx);

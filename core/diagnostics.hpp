@@ -9,7 +9,8 @@
 //                     cells weighted by φ^g κ (for n ≥ 3 also S_<name> of each);
 //     core_area_m2    Σ κ ψ ΔxΔz of the core marker ψ (grains whose inertial
 //                     number never exceeded output.core_inertial_number);
-//     max_speed_mps   largest face speed relative to the drum;
+//     max_speed_mps   largest speed relative to the drum (cell centres) in the
+//                     grains (φ^g ≥ 0.5; the air, dragged along, is left out);
 //     surface_angle_deg  inclination of the least-squares line through the
 //                     φ^g = 0.5 crossings, lab frame, positive when the surface
 //                     is raised on the side the drum lifts (for Ω = 0: rising
@@ -66,7 +67,7 @@ class Diagnostics {
   Diagnostics(const Diagnostics&) = delete;
   Diagnostics& operator=(const Diagnostics&) = delete;
 
-  DiagnosticsRow compute(const Problem& p, double t, double max_speed, double mass_drift) const;
+  DiagnosticsRow compute(const Problem& p, double t, double mass_drift) const;
   void write(const DiagnosticsRow& row);
 
  private:

@@ -62,6 +62,12 @@ Config load(const RunOptions& opt) {
   for (const auto& w : cfg.warnings) std::fprintf(stderr, "drumseg: warning: %s\n", w.c_str());
   return cfg;
 }
+std::string fmt_sci(double v) {
+  char b[32];
+  std::snprintf(b, sizeof b, "%.3g", v);
+  return b;
+}
+
 // Largest |M_k/M_k(0) − 1| over the phases (phases absent at t = 0 by their
 // absolute mass relative to the drum area).
 double mass_drift(const PhaseCheck& now, const PhaseCheck& start, double drum_area) {
@@ -125,24 +131,42 @@ void integrate(Problem& p, FlowSolver& solver, SnapshotWriter& writer, const std
   const double area = p.drum.area();
   double worst_min = first.min_phi, worst_max = first.max_phi, worst_sum = first.max_sum_error,
          worst_drift = 0;
-  DiagnosticsRow row = diagnostics.compute(p, 0, solver.max_speed(), 0);
+  DiagnosticsRow row = diagnostics.compute(p, 0, 0);
   diagnostics.write(row);
   while (t < end * (1 - 1e-12)) {
     std::string limit;
     double dt = solver.stable_dt(limit);
     const double target = std::min({next_snapshot, next_diag, end});
     if (t + dt >= target * (1 - 1e-12)) dt = target - t, limit = "output";
-    const StepReport rep = solver.step(t, dt);
+    // A solve that does not converge is retried from the saved state with
+    // half the Δt (up to 4 times), then the run stops.
+    solver.save_state();
+    StepReport rep = solver.step(t, dt);
+    for (int retry = 1; !(rep.viscous.converged && rep.pressure.converged); ++retry) {
+      if (retry > 4)
+        throw RunError("a solver did not converge at step " + std::to_string(step + 1) +
+                       " (t = " + fmt_sci(t) + " s) even with dt = " + fmt_sci(dt) +
+                       " s (relative residuals: viscous " +
+                       fmt_sci(rep.viscous.relative_residual) + ", pressure " +
+                       fmt_sci(rep.pressure.relative_residual) + ")");
+      std::fprintf(stderr,
+                   "drumseg: warning: step %ld: the %s solve stopped at a relative residual of "
+                   "%.3g; retrying with dt = %.3g s\n",
+                   step + 1, rep.viscous.converged ? "pressure" : "viscous",
+                   rep.viscous.converged ? rep.pressure.relative_residual
+                                         : rep.viscous.relative_residual,
+                   dt / 2);
+      solver.restore_state();
+      dt /= 2;
+      limit = "retry";
+      rep = solver.step(t, dt);
+    }
     const TransportReport tr = transport.advance(p.fields, t, dt);
     t += dt;
     ++step;
     if (!std::isfinite(rep.max_speed))
       throw RunError("the velocity became NaN/infinite at step " + std::to_string(step) +
                      ", t = " + std::to_string(t) + " s");
-    if (!rep.viscous.converged || !rep.pressure.converged)
-      throw RunError("a solver did not converge at step " + std::to_string(step) + " (viscous " +
-                     std::to_string(rep.viscous.relative_residual) + ", pressure " +
-                     std::to_string(rep.pressure.relative_residual) + ")");
     const PhaseCheck check = check_phases(p);
     const double drift = mass_drift(check, first, area);
     worst_min = std::min(worst_min, check.min_phi);
@@ -159,7 +183,7 @@ void integrate(Problem& p, FlowSolver& solver, SnapshotWriter& writer, const std
     std::fprintf(log, "%ld,%.9g,%.6g,%s,%.6g,%d,%d,%d\n", step, t, dt, limit.c_str(),
                  rep.max_speed, rep.viscous.iterations, rep.pressure.iterations, tr.substeps);
     if (t >= next_diag * (1 - 1e-12) || t >= end * (1 - 1e-12)) {
-      row = diagnostics.compute(p, t, rep.max_speed, drift);
+      row = diagnostics.compute(p, t, drift);
       diagnostics.write(row);
       next_diag += diag_every;
     }

@@ -24,6 +24,8 @@ FlowSolver::FlowSolver(Problem& problem)
   w_visc_ = RealArray2D("w_viscous", r.cells_z() + 1, r.cells_x());
   Kokkos::deep_copy(u_visc_, p_.fields.velocity_x);
   Kokkos::deep_copy(w_visc_, p_.fields.velocity_z);
+  viscous_.set_block_gauss_seidel(problem.config.numerics.viscous_preconditioner ==
+                                  ViscousPreconditioner::BlockGaussSeidel);
   hydrostatic_pressure();
 }
 
@@ -39,6 +41,27 @@ void FlowSolver::hydrostatic_pressure() {
   Kokkos::deep_copy(p_.fields.pressure, 0);
   projection_.project(u, w, p_.fields.pressure, 1.0, 1e-12, 200);
   pressure_gauge();
+}
+
+void FlowSolver::save_state() {
+  auto keep = [](RealArray2D& to, const RealArray2D& from) {
+    if (to.extent(0) != from.extent(0))
+      to = RealArray2D(from.label() + "_saved", from.extent(0), from.extent(1));
+    Kokkos::deep_copy(to, from);
+  };
+  keep(saved_u_, p_.fields.velocity_x);
+  keep(saved_w_, p_.fields.velocity_z);
+  keep(saved_p_, p_.fields.pressure);
+  keep(saved_uv_, u_visc_);
+  keep(saved_wv_, w_visc_);
+}
+
+void FlowSolver::restore_state() {
+  Kokkos::deep_copy(p_.fields.velocity_x, saved_u_);
+  Kokkos::deep_copy(p_.fields.velocity_z, saved_w_);
+  Kokkos::deep_copy(p_.fields.pressure, saved_p_);
+  Kokkos::deep_copy(u_visc_, saved_uv_);
+  Kokkos::deep_copy(w_visc_, saved_wv_);
 }
 
 double FlowSolver::max_speed() const {
@@ -126,7 +149,7 @@ StepReport FlowSolver::step(double t, double dt) {
   projection_.subtract_pressure_gradient(f.velocity_x, f.velocity_z, f.pressure, dt);
   // 3. implicit viscosity
   viscous_.set_coefficients(eta_, rho_, dt);
-  rep.viscous = viscous_.solve(f.velocity_x, f.velocity_z, 1e-10, 500);
+  rep.viscous = viscous_.solve(f.velocity_x, f.velocity_z, c.numerics.viscous_tolerance, 500);
   Kokkos::deep_copy(u_visc_, f.velocity_x);
   Kokkos::deep_copy(w_visc_, f.velocity_z);
   // 4. sidewall friction

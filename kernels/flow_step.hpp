@@ -39,6 +39,11 @@ class FlowSolver {
   // Advance from t by dt (dt from stable_dt or smaller).
   StepReport step(double t, double dt);
 
+  // Keep / put back the state a step changes (velocity, pressure and the
+  // viscous velocity the next η comes from), to retry a step with a shorter Δt.
+  void save_state();
+  void restore_state();
+
   // max over open faces of |u|, |w| (m/s relative to the drum).
   double max_speed() const;
 
@@ -56,6 +61,7 @@ class FlowSolver {
   RealArray2D rho_, eta_, strain_;
   RealArray2D u0_, w0_;
   RealArray2D u_visc_, w_visc_;  // velocity after the viscous step, before friction
+  RealArray2D saved_u_, saved_w_, saved_p_, saved_uv_, saved_wv_;
 };
 
 }  // namespace drumseg

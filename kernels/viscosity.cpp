@@ -75,8 +75,10 @@ ViscousSolver::ViscousSolver(const Grid& grid, const CutCells& cut, const DrumSh
   txx_ = RealArray2D("visc_txx", cz, cx);
   tzz_ = RealArray2D("visc_tzz", cz, cx);
   txz_ = RealArray2D("visc_txz", cz + 1, cx + 1);
-  for (RealArray2D* a : {&ru_, &zu_, &pu_, &qu_, &bu_}) *a = RealArray2D("visc_u_work", cz, cx + 1);
-  for (RealArray2D* a : {&rw_, &zw_, &pw_, &qw_, &bw_}) *a = RealArray2D("visc_w_work", cz + 1, cx);
+  for (RealArray2D* a : {&ru_, &zu_, &pu_, &qu_, &bu_, &tu_, &zero_u_})
+    *a = RealArray2D("visc_u_work", cz, cx + 1);
+  for (RealArray2D* a : {&rw_, &zw_, &pw_, &qw_, &bw_, &tw_, &zero_w_})
+    *a = RealArray2D("visc_w_work", cz + 1, cx);
   mg_bu_ = mg_array(mg_u_.fine(), "visc_mg_bu");
   mg_xu_ = mg_array(mg_u_.fine(), "visc_mg_xu");
   mg_bw_ = mg_array(mg_w_.fine(), "visc_mg_bw");
@@ -252,12 +254,40 @@ double ViscousSolver::dot(const RealArray2D& au, const RealArray2D& aw, const Re
 void ViscousSolver::precondition(const RealArray2D& ru, const RealArray2D& rw,
                                  const RealArray2D& zu, const RealArray2D& zw) {
   const IndexRange r = grid_.range;
-  to_mg(ru, mg_bu_, r.js, r.is, r.nz, r.nx + 1);
-  mg_u_.vcycle(mg_bu_, mg_xu_);
-  from_mg(mg_xu_, zu, r.js, r.is, r.nz, r.nx + 1);
-  to_mg(rw, mg_bw_, r.js, r.is, r.nz + 1, r.nx);
-  mg_w_.vcycle(mg_bw_, mg_xw_);
-  from_mg(mg_xw_, zw, r.js, r.is, r.nz + 1, r.nx);
+  auto vcycle_u = [&](const RealArray2D& b, const RealArray2D& x) {
+    to_mg(b, mg_bu_, r.js, r.is, r.nz, r.nx + 1);
+    mg_u_.vcycle(mg_bu_, mg_xu_);
+    from_mg(mg_xu_, x, r.js, r.is, r.nz, r.nx + 1);
+  };
+  auto vcycle_w = [&](const RealArray2D& b, const RealArray2D& x) {
+    to_mg(b, mg_bw_, r.js, r.is, r.nz + 1, r.nx);
+    mg_w_.vcycle(mg_bw_, mg_xw_);
+    from_mg(mg_xw_, x, r.js, r.is, r.nz + 1, r.nx);
+  };
+  if (!symmetric_gauss_seidel_) {
+    vcycle_u(ru, zu);
+    vcycle_w(rw, zw);
+    return;
+  }
+  // Block symmetric Gauss–Seidel over (u, w) with one V-cycle as each block
+  // solve: u, then w against the u just found, then u again against that w.
+  // The operator is L diag(M_u⁻¹, M_w⁻¹) Lᵀ: symmetric positive definite.
+  vcycle_u(ru, zu);
+  apply(zu, zero_w_, tu_, tw_);  // tw = A_wu zu
+  subtract_from(rw, tw_, tw_, false);
+  vcycle_w(tw_, zw);
+  apply(zero_u_, zw, tu_, tw_);  // tu = A_uw zw
+  subtract_from(ru, tu_, tu_, true);
+  vcycle_u(tu_, zu);
+}
+
+void ViscousSolver::subtract_from(const RealArray2D& a, const RealArray2D& b,
+                                  const RealArray2D& out, bool u_faces) const {
+  const IndexRange r = grid_.range;
+  const int je = u_faces ? r.je : r.je + 1, ie = u_faces ? r.ie + 1 : r.ie;
+  par_for_2d(
+      "viscous_subtract", r.js, je, r.is, ie,
+      KOKKOS_LAMBDA(const int j, const int i) { out(j, i) = a(j, i) - b(j, i); });
 }
 
 PcgResult ViscousSolver::solve(const RealArray2D& u, const RealArray2D& w, double rel_tol,

@@ -45,6 +45,10 @@ class ViscousSolver {
   PcgResult solve_with_rhs(const RealArray2D& bu, const RealArray2D& bw, const RealArray2D& u,
                            const RealArray2D& w, double rel_tol, int max_iterations);
 
+  // Preconditioner: one V-cycle per velocity component (block Jacobi,
+  // default) or block symmetric Gauss–Seidel over the two components.
+  void set_block_gauss_seidel(bool on) { symmetric_gauss_seidel_ = on; }
+
   // Set the velocity points outside the drum (the no-slip ghosts) to 0.
   void zero_outside(const RealArray2D& u, const RealArray2D& w) const;
 
@@ -59,6 +63,9 @@ class ViscousSolver {
   // Public only because CUDA forbids extended (KOKKOS_LAMBDA) lambdas in
   // private member functions; not part of the interface.
   void setup_geometry(const DrumShape& drum);  // the constructor's kernels
+  // out = a − b on the u-faces (u_faces) or the w-faces.
+  void subtract_from(const RealArray2D& a, const RealArray2D& b, const RealArray2D& out,
+                     bool u_faces) const;
   void precondition(const RealArray2D& ru, const RealArray2D& rw, const RealArray2D& zu,
                     const RealArray2D& zw);
   double dot(const RealArray2D& au, const RealArray2D& aw, const RealArray2D& bu,
@@ -78,7 +85,8 @@ class ViscousSolver {
   RealArray2D du_, dw_;
   // Work arrays (field layout) and the multigrids of the two diagonal blocks.
   RealArray2D txx_, tzz_, txz_;
-  RealArray2D ru_, rw_, zu_, zw_, pu_, pw_, qu_, qw_, bu_, bw_;
+  RealArray2D ru_, rw_, zu_, zw_, pu_, pw_, qu_, qw_, bu_, bw_, tu_, tw_, zero_u_, zero_w_;
+  bool symmetric_gauss_seidel_ = false;
   Multigrid mg_u_, mg_w_;
   RealArray2D mg_bu_, mg_xu_, mg_bw_, mg_xw_;
 };

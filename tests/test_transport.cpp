@@ -9,6 +9,7 @@
 #include <vector>
 
 #include "config.hpp"
+#include "diagnostics.hpp"
 #include "projection.hpp"
 #include "segregation.hpp"
 #include "setup.hpp"
@@ -182,10 +183,10 @@ double column_error(int cells, double H, double f, double D, double T) {
 }  // namespace
 
 TEST(Transport, ClosedColumnRelaxesToTheLogisticProfile) {
-  const double H = 0.02, f = 5e-3, D = 1e-5, T = 15;
-  const double e1 = column_error(50, H, f, D, T);
-  const double e2 = column_error(100, H, f, D, T);
-  const double e3 = column_error(200, H, f, D, T);
+  const double H = 0.02, f = 5e-3, D = 2e-5, T = 15;  // profile width D/f = H/5
+  const double e1 = column_error(25, H, f, D, T);
+  const double e2 = column_error(50, H, f, D, T);
+  const double e3 = column_error(100, H, f, D, T);
   std::printf("column: error ratios %.2f, %.2f\n", e1 / e2, e2 / e3);
   EXPECT_LT(e3, 0.01);
   EXPECT_GT(e1 / e2, 1.8);
@@ -321,4 +322,59 @@ TEST(Transport, DrumConservesEveryPhaseAndStaysBounded) {
   EXPECT_LE(worst_hi, 1 + 1e-13);
   EXPECT_LT(worst_dev, 1e-13);
   EXPECT_LT(drift, 1e-13);
+}
+
+TEST(Diagnostics, SegregationIntensitySurfaceAngleAndDepthOfKnownFields) {
+  // The 70 % triangle at t = 0 (lab = drum frame), clockwise rotation: grains
+  // below a line through the centroid raised 30° on the left (the side a
+  // clockwise drum lifts: +30° by the convention of timeseries.csv), small
+  // grains below z = −3 cm, a layer 8 mm deep (normal to the surface) moving
+  // at 0.2 m/s.
+  Problem p = make_problem(parse_config_string("", "diag", {"numerics.cells_across=128"}));
+  const auto& r = p.grid.range;
+  const double slope = -std::tan(30 * M_PI / 180);
+  auto phi = Kokkos::create_mirror_view_and_copy(HostSpace(), p.fields.phase_fraction);
+  auto kappa = Kokkos::create_mirror_view_and_copy(HostSpace(), p.cut.volume_fraction);
+  auto u = Kokkos::create_mirror_view_and_copy(HostSpace(), p.fields.velocity_x);
+  for (int j = 0; j < r.cells_z(); ++j)
+    for (int i = 0; i < r.cells_x(); ++i) {
+      const double x = p.grid.x_centre(i), z = p.grid.z_centre(j);
+      const double below = slope * x - z;  // > 0 under the surface line z = slope x
+      const double g = kappa(j, i) > 0 ? std::clamp(0.5 + below / p.grid.dx, 0.0, 1.0) : 0.0;
+      const double small = z < -0.03 ? 1.0 : 0.0;
+      phi(0, j, i) = g * small;
+      phi(1, j, i) = g * (1 - small);
+      phi(2, j, i) = 1 - g;
+    }
+  // Speed 0.2 m/s in a layer 8 mm deep (measured normal to the surface).
+  const double depth = 8e-3, nrm = std::sqrt(1 + slope * slope);
+  for (int j = 0; j < r.cells_z(); ++j)
+    for (int i = 0; i <= r.cells_x(); ++i) {
+      const double x = p.grid.x_face(i), z = p.grid.z_centre(j);
+      const double d = (slope * x - z) / nrm;
+      u(j, i) = d > -2 * p.grid.dx && d < depth ? 0.2 : 0.0;
+    }
+  Kokkos::deep_copy(p.fields.phase_fraction, phi);
+  Kokkos::deep_copy(p.fields.velocity_x, u);
+  // S by hand: the small grains fill part of the grains completely.
+  double w = 0, ws = 0;
+  for (int j = r.js; j <= r.je; ++j)
+    for (int i = r.is; i <= r.ie; ++i) {
+      const double g = 1 - phi(2, j, i);
+      if (kappa(j, i) > 0 && g > 1e-9) w += g * kappa(j, i), ws += kappa(j, i) * phi(0, j, i);
+    }
+  const double cbar = ws / w;
+  const double S = segregation_intensity(p, phi, kappa, 0);
+  std::printf("diagnostics: mean small concentration %.4f, S = %.6f (exact 1)\n", cbar, S);
+  EXPECT_NEAR(S, 1.0, 1e-9);  // every cell is all small or all large
+  Diagnostics diag(".", p);  // writes ./timeseries.csv (the test folder)
+  const DiagnosticsRow row = diag.compute(p, 0, 0);
+  std::printf("diagnostics: surface angle %.3f deg (exact 30), avalanche depth %.4g m (8 mm), "
+              "max speed %.3g m/s\n",
+              row.surface_angle_deg, row.avalanche_depth, row.max_speed);
+  EXPECT_NEAR(row.surface_angle_deg, 30, 0.3);
+  // The sampled speed decays over about one cell below the layer.
+  EXPECT_GT(row.avalanche_depth, depth - 0.5 * p.grid.dx);
+  EXPECT_LT(row.avalanche_depth, depth + 1.5 * p.grid.dx);
+  EXPECT_NEAR(row.max_speed, 0.2, 1e-12);
 }

@@ -1,0 +1,81 @@
+#!/usr/bin/python3
+"""Lab-frame picture of a drumseg snapshot: the small-particle concentration
+from green (all large) to red (all small), air white, the drum outline with a
+dot on its first corner, and the time.  Tridisperse runs are drawn as a
+three-colour mix (small red, medium blue, large green).
+
+    /usr/bin/python3 tools/plot_snapshot.py RUN/snapshot_000048.h5 [out.png]
+
+Needs Debian's python3-h5py and python3-matplotlib (run with /usr/bin/python3).
+"""
+import sys
+
+import h5py
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import matplotlib.transforms  # noqa: E402,F401
+import numpy as np  # noqa: E402
+
+
+def main():
+    if len(sys.argv) < 2 or sys.argv[1] in ("-h", "--help"):
+        print(__doc__)
+        return 0 if len(sys.argv) >= 2 else 2
+    path = sys.argv[1]
+    out = sys.argv[2] if len(sys.argv) > 2 else path.rsplit(".", 1)[0] + ".png"
+    with h5py.File(path, "r") as f:
+        a = f.attrs
+        nx, nz, dx = int(a["nx"]), int(a["nz"]), float(a["dx"])
+        x0, z0, t = float(a["x0"]), float(a["z0"]), float(a["time"])
+        theta = float(a["drum_rotation_angle"])
+        fl = f["fields"]
+        grains = np.clip(fl["phi_grains"][...], 0, 1)
+        conc = sorted(k for k in fl.keys() if k.startswith("c_"))
+        names = [k[2:] for k in conc]
+        c = {n: fl["c_" + n][...] for n in names}
+        kappa = fl["kappa"][...]
+        verts = f["drum/vertices"][...] if "vertices" in f["drum"] else None
+        radius = f["drum"].attrs.get("radius", None)
+    # Species order in the file is alphabetical; the mixture order is in the
+    # phase datasets' creation order, but colours only need small/medium/large.
+    if "small" in c and "large" in c and "medium" in c:
+        rgb = np.stack([c["small"], c["large"], c["medium"]], axis=-1)
+    else:
+        small = c.get("small", c[names[0]])
+        rgb = np.stack([small, 1 - small, np.zeros_like(small)], axis=-1)
+        rgb[..., 1] *= 0.75  # a darker green for "all large"
+    w = (grains * (kappa > 0))[..., None]
+    img = w * rgb + (1 - w) * 1.0
+    # The drum-frame image, rotated into the lab frame by Ωt about the axis.
+    ct, st = np.cos(theta), np.sin(theta)
+    fig, ax = plt.subplots(figsize=(6, 6), dpi=120)
+    rgba = np.concatenate([img, (kappa > 0)[..., None].astype(float)], axis=-1)
+    im = ax.imshow(rgba, origin="lower", extent=(x0, x0 + nx * dx, z0, z0 + nz * dx),
+                   interpolation="nearest")
+    im.set_transform(matplotlib.transforms.Affine2D().rotate(theta) + ax.transData)
+    half = 0.55 * max(nx, nz) * dx
+    ax.set_xlim(-half, half)
+    ax.set_ylim(-half, half)
+    if verts is not None:
+        v = np.vstack([verts, verts[:1]])
+        vx, vz = ct * v[:, 0] - st * v[:, 1], st * v[:, 0] + ct * v[:, 1]
+        ax.plot(vx, vz, "k-", lw=1.5)
+        ax.plot(vx[0], vz[0], "ko", ms=6)
+    elif radius is not None:
+        s = np.linspace(0, 2 * np.pi, 400)
+        ax.plot(radius * np.cos(s), radius * np.sin(s), "k-", lw=1.5)
+        ax.plot(radius * np.cos(theta), radius * np.sin(theta), "ko", ms=6)
+    ax.set_aspect("equal")
+    ax.set_title(f"t = {t:.2f} s (lab frame)")
+    ax.set_xlabel("x / m")
+    ax.set_ylabel("z / m")
+    fig.tight_layout()
+    fig.savefig(out)
+    print(f"wrote {out}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
