@@ -5,6 +5,7 @@
 #include <cstdio>
 #include <filesystem>
 #include <iostream>
+#include <memory>
 
 #include "commands.hpp"
 #include "config.hpp"
@@ -120,7 +121,9 @@ void integrate(Problem& p, FlowSolver& solver, SnapshotWriter& writer, const std
     return std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   };
   double last_print = -1e30;
-  std::FILE* log = std::fopen((dir + "/steps.csv").c_str(), "w");
+  std::unique_ptr<std::FILE, int (*)(std::FILE*)> log_file(
+      std::fopen((dir + "/steps.csv").c_str(), "w"), &std::fclose);
+  std::FILE* log = log_file.get();
   if (!log) throw RunError("cannot write " + dir + "/steps.csv");
   std::fprintf(log,
                "step,t_s,dt_s,dt_limit,max_speed_mps,viscous_iterations,pressure_iterations,"
@@ -185,6 +188,7 @@ void integrate(Problem& p, FlowSolver& solver, SnapshotWriter& writer, const std
     if (t >= next_diag * (1 - 1e-12) || t >= end * (1 - 1e-12)) {
       row = diagnostics.compute(p, t, drift);
       diagnostics.write(row);
+      std::fflush(log);  // steps.csv is complete up to every diagnostics row
       next_diag += diag_every;
     }
     if (t >= next_snapshot * (1 - 1e-12) || t >= end * (1 - 1e-12)) {
@@ -203,7 +207,6 @@ void integrate(Problem& p, FlowSolver& solver, SnapshotWriter& writer, const std
       std::fflush(stdout);
     }
   }
-  std::fclose(log);
   std::printf("done: %ld steps to t = %g s in %.1f s wall, %.3g cell-updates/s\n", step, t, wall(),
               cells * step / wall());
   std::printf("checks over all steps: phase fractions in [%.3g, 1 + %.3g], max |sum - 1| = %.3g, "
