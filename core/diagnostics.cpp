@@ -153,7 +153,11 @@ std::vector<double> fourier_modes(const Problem& p, const HostPhases& phi, int r
   return amp;
 }
 
-Diagnostics::Diagnostics(const std::string& dir, const Problem& p) : species_(p.fields.species) {
+Diagnostics::Diagnostics(const std::string& dir, const Problem& p)
+    : species_(p.fields.species),
+      kappa_(Kokkos::create_mirror_view_and_copy(HostSpace(), p.cut.volume_fraction)),
+      ax_(Kokkos::create_mirror_view_and_copy(HostSpace(), p.cut.flow_aperture_x)),
+      az_(Kokkos::create_mirror_view_and_copy(HostSpace(), p.cut.flow_aperture_z)) {
   const std::string path = dir + "/timeseries.csv";
   file_ = std::fopen(path.c_str(), "w");
   if (!file_) throw RunError("cannot write " + path);
@@ -186,12 +190,10 @@ DiagnosticsRow Diagnostics::compute(const Problem& p, double t, double mass_drif
   const Grid& g = p.grid;
   const int cx = r.cells_x(), cz = r.cells_z(), air = p.fields.air();
   auto phi = Kokkos::create_mirror_view_and_copy(HostSpace(), p.fields.phase_fraction);
-  auto kappa = Kokkos::create_mirror_view_and_copy(HostSpace(), p.cut.volume_fraction);
   auto marker = Kokkos::create_mirror_view_and_copy(HostSpace(), p.fields.core_marker);
   auto u = Kokkos::create_mirror_view_and_copy(HostSpace(), p.fields.velocity_x);
   auto w = Kokkos::create_mirror_view_and_copy(HostSpace(), p.fields.velocity_z);
-  auto ax = Kokkos::create_mirror_view_and_copy(HostSpace(), p.cut.flow_aperture_x);
-  auto az = Kokkos::create_mirror_view_and_copy(HostSpace(), p.cut.flow_aperture_z);
+  const HostField &kappa = kappa_, &ax = ax_, &az = az_;
 
   for (int k = 0; k < species_; ++k)
     row.S_species.push_back(segregation_intensity(p, phi, kappa, k));

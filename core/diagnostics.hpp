@@ -73,6 +73,7 @@ class Diagnostics {
  private:
   std::FILE* file_ = nullptr;
   int species_ = 0;
+  HostField kappa_, ax_, az_;  // the cut cells, fixed for the run: copied once
 };
 
 }  // namespace drumseg

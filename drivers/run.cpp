@@ -164,12 +164,12 @@ void integrate(Problem& p, FlowSolver& solver, SnapshotWriter& writer, const std
       limit = "retry";
       rep = solver.step(t, dt);
     }
+    if (!std::isfinite(rep.max_speed))
+      throw RunError("the velocity became NaN/infinite at step " + std::to_string(step + 1) +
+                     ", t = " + fmt_sci(t + dt) + " s");
     const TransportReport tr = transport.advance(p.fields, t, dt);
     t += dt;
     ++step;
-    if (!std::isfinite(rep.max_speed))
-      throw RunError("the velocity became NaN/infinite at step " + std::to_string(step) +
-                     ", t = " + std::to_string(t) + " s");
     const PhaseCheck check = check_phases(p);
     const double drift = mass_drift(check, first, area);
     worst_min = std::min(worst_min, check.min_phi);

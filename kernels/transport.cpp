@@ -238,37 +238,36 @@ void PhaseTransport::compute_slopes(const Fields& f) {
         if (!(kappa(j, i) > 0)) return;
         const bool w_open = ax(j, i) > 0, e_open = ax(j, i + 1) > 0;
         const bool s_open = az(j, i) > 0, n_open = az(j + 1, i) > 0;
+        // Differences to the west/east/south/north neighbours (0 across walls).
+        Real aw[kMaxPhases], be[kMaxPhases], as[kMaxPhases], bn[kMaxPhases];
         Real thx = 1, thz = 1;
         for (int k = 0; k < nphase; ++k) {
           const Real c = phi(k, j, i);
-          const Real aw = w_open ? c - phi(k, j, i - 1) : Real(0);
-          const Real be = e_open ? phi(k, j, i + 1) - c : Real(0);
-          const Real as = s_open ? c - phi(k, j - 1, i) : Real(0);
-          const Real bn = n_open ? phi(k, j + 1, i) - c : Real(0);
-          const Real cx_ = Real(0.5) * (aw + be), cz_ = Real(0.5) * (as + bn);
+          aw[k] = w_open ? c - phi(k, j, i - 1) : Real(0);
+          be[k] = e_open ? phi(k, j, i + 1) - c : Real(0);
+          as[k] = s_open ? c - phi(k, j - 1, i) : Real(0);
+          bn[k] = n_open ? phi(k, j + 1, i) - c : Real(0);
+          const Real cx_ = Real(0.5) * (aw[k] + be[k]), cz_ = Real(0.5) * (as[k] + bn[k]);
           // Round-off variations (air = 1 − Σ grains carries ~1e-16 noise)
           // must not flatten the other phases' slopes.
           // (An extremum, cx_ = 0 with aw = −be, gets slope 0 whatever θ.)
-          if (std::fabs(aw) + std::fabs(be) > kFlat && cx_ != 0) {
-            const Real t = van_leer(aw, be) / cx_;
+          if (std::fabs(aw[k]) + std::fabs(be[k]) > kFlat && cx_ != 0) {
+            const Real t = van_leer(aw[k], be[k]) / cx_;
             thx = t < thx ? t : thx;
           }
-          if (std::fabs(as) + std::fabs(bn) > kFlat && cz_ != 0) {
-            const Real t = van_leer(as, bn) / cz_;
+          if (std::fabs(as[k]) + std::fabs(bn[k]) > kFlat && cz_ != 0) {
+            const Real t = van_leer(as[k], bn[k]) / cz_;
             thz = t < thz ? t : thz;
           }
         }
         thx = thx > 0 ? thx : Real(0);
         thz = thz > 0 ? thz : Real(0);
         for (int k = 0; k < nphase; ++k) {
-          const Real c = phi(k, j, i);
-          const Real aw = w_open ? c - phi(k, j, i - 1) : Real(0);
-          const Real be = e_open ? phi(k, j, i + 1) - c : Real(0);
-          const Real as = s_open ? c - phi(k, j - 1, i) : Real(0);
-          const Real bn = n_open ? phi(k, j + 1, i) - c : Real(0);
           // A flat phase (round-off) keeps slope 0: its face value is its cell value.
-          sx(k, j, i) = std::fabs(aw) + std::fabs(be) > kFlat ? thx * Real(0.5) * (aw + be) : Real(0);
-          sz(k, j, i) = std::fabs(as) + std::fabs(bn) > kFlat ? thz * Real(0.5) * (as + bn) : Real(0);
+          const bool flat_x = !(std::fabs(aw[k]) + std::fabs(be[k]) > kFlat);
+          const bool flat_z = !(std::fabs(as[k]) + std::fabs(bn[k]) > kFlat);
+          sx(k, j, i) = flat_x ? Real(0) : thx * Real(0.5) * (aw[k] + be[k]);
+          sz(k, j, i) = flat_z ? Real(0) : thz * Real(0.5) * (as[k] + bn[k]);
         }
         const Real m = marker(j, i);
         sx(nphase, j, i) =
@@ -405,8 +404,8 @@ void PhaseTransport::substep(Fields& f, double dt, double gx, double gz) {
   par_for_2d(
       "transport_face_fluxes", r.js, r.je + 1, r.is, r.ie + 1, KOKKOS_LAMBDA(int j, int i) {
         const int npair = s.pairs();
-        // Face between cell A = (ja, ia) and B = (jb, ib), normal from A to B
-        // along axis `dir` (0: x, 1: z), open length a h, volume flux U.
+        // Face between cell A = (ja, ia) and B = (jb, ib), normal from A to B,
+        // open length a h, volume flux U, ĝ·n = gn; result into out(·, jo, io).
         auto face = [&](int ja, int ia, int jb, int ib, Real a, Real U, Real gn,
                         const RealArray3D& slope, const RealArray3D& out, int jo, int io) {
           if (!(a > 0)) {
@@ -421,14 +420,14 @@ void PhaseTransport::substep(Fields& f, double dt, double gx, double gz) {
           }
           for (int q = 0; q < npair; ++q) fq[q] = Real(0.5) * (pf(q, ja, ia) + pf(q, jb, ib));
           swap_fluxes(s, pa, pb, fq, Real(0.5) * (diff(ja, ia) + diff(jb, ib)), gn, fl);
-          for (int k = 0; k < nphase; ++k) {
+          // Grain species; the air slot carries the total grain flux (see the update).
+          Real total = 0;
+          for (int k = 0; k < nphase - 1; ++k) {
             const Real up = U > 0 ? pa[k] + Real(0.5) * slope(k, ja, ia)
                                   : pb[k] - Real(0.5) * slope(k, jb, ib);
             out(k, jo, io) = U * up + a * h * fl[k];
+            total += out(k, jo, io);
           }
-          // The air slot carries the total grain flux (see the update).
-          Real total = 0;
-          for (int k = 0; k < nphase - 1; ++k) total += out(k, jo, io);
           out(nphase - 1, jo, io) = total;
           const Real mu = U > 0 ? marker(ja, ia) + Real(0.5) * slope(nphase, ja, ia)
                                 : marker(jb, ib) - Real(0.5) * slope(nphase, jb, ib);
@@ -550,7 +549,6 @@ TransportReport PhaseTransport::advance_with_fluxes(Fields& f, const RealArray2D
     const double hs = remaining / n;
     substep(f, hs, gx, gz);
     done += hs;
-    rep.max_rate = 1 / limit;
     ++rep.substeps;
   }
   clear_marker(f);

@@ -35,7 +35,6 @@ namespace drumseg {
 
 struct TransportReport {
   int substeps = 0;
-  double max_rate = 0;  // 1/s, 1/(the largest substep allowed) at the last substep
 };
 
 class PhaseTransport {
