@@ -37,6 +37,7 @@ find_package(CLI11 REQUIRED)
 find_package(PkgConfig REQUIRED)
 pkg_check_modules(FFTW3 REQUIRED IMPORTED_TARGET fftw3)
 find_library(FFTW3_OMP_LIB fftw3_omp REQUIRED)
+find_package(PNG REQUIRED)
 
 # --- Version header (regenerated at every build so the git hash is current) --
 add_custom_target(drumseg_version_header
@@ -47,13 +48,16 @@ add_custom_target(drumseg_version_header
 
 # --- The library of the solver ----------------------------------------------
 add_library(drumseg_core STATIC
+  core/checkpoint.cpp
   core/config.cpp
   core/config_schema.cpp
   core/cutcell.cpp
   core/diagnostics.cpp
   core/drum.cpp
   core/fields.cpp
+  core/frames.cpp
   core/grid.cpp
+  core/image.cpp
   core/initial_state.cpp
   core/output.cpp
   core/runtime.cpp
@@ -73,12 +77,13 @@ add_dependencies(drumseg_core drumseg_version_header)
 # Host-only sources (toml++ does not compile under nvcc): with Kokkos' nvcc_wrapper
 # as the compiler, hand them to the host compiler alone.
 if("CUDA" IN_LIST Kokkos_DEVICES)
-  set_source_files_properties(core/config.cpp core/config_schema.cpp PROPERTIES COMPILE_OPTIONS --host-only)
+  set_source_files_properties(core/config.cpp core/config_schema.cpp core/image.cpp
+                              PROPERTIES COMPILE_OPTIONS --host-only)
 endif()
 target_include_directories(drumseg_core PUBLIC ${CMAKE_SOURCE_DIR}/core ${CMAKE_SOURCE_DIR}/kernels
                                                ${CMAKE_BINARY_DIR}/generated)
 target_link_libraries(drumseg_core PUBLIC Kokkos::kokkos Eigen3::Eigen tomlplusplus::tomlplusplus
-                                          hdf5::hdf5 PkgConfig::FFTW3 ${FFTW3_OMP_LIB})
+                                          hdf5::hdf5 PkgConfig::FFTW3 ${FFTW3_OMP_LIB} PNG::PNG)
 target_compile_options(drumseg_core PUBLIC -Wall -Wextra)
 if(DRUMSEG_SINGLE_PRECISION)
   target_compile_definitions(drumseg_core PUBLIC DRUMSEG_SINGLE_PRECISION)

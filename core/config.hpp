@@ -94,6 +94,9 @@ struct OutputConfig {
   double snapshot_interval = 1;       // s, HDF5 fields
   double diagnostics_interval = 0.1;  // s, time series
   double core_inertial_number = 1e-3;  // I above which the core marker is cleared
+  double frame_interval = 0.5;         // s, lab-frame PNG frames (0: none)
+  double checkpoint_interval = 600;    // s of wall time between checkpoints
+  bool movie = true;                   // MP4 of the frames at the end (needs ffmpeg)
 };
 
 struct Config {

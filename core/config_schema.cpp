@@ -431,6 +431,17 @@ std::vector<KeySpec> build() {
       [](auto& c) -> auto& { return c.output.core_inertial_number; }, kPositive,
       "inertial number above which grains count as having been in the flowing layer (core "
       "marker cleared; the capped static bulk has I ~ 1e-6, the avalanche 1e-2 to 1)"));
+  k.push_back(real(
+      "output.frame_interval", [](auto& c) -> auto& { return c.output.frame_interval; },
+      kNonNegative, "s, simulated time between lab-frame PNG frames in DIR/frames (0: none)"));
+  k.push_back(real(
+      "output.checkpoint_interval",
+      [](auto& c) -> auto& { return c.output.checkpoint_interval; }, kPositive,
+      "s of wall time between checkpoints (DIR/checkpoint.h5; also at the end and on "
+      "SIGINT/SIGTERM)"));
+  k.push_back(boolean(
+      "output.movie", [](auto& c) -> auto& { return c.output.movie; },
+      "make DIR/movie.mp4 from the frames at the end when ffmpeg is installed"));
   return k;
 }
 

@@ -153,14 +153,15 @@ std::vector<double> fourier_modes(const Problem& p, const HostPhases& phi, int r
   return amp;
 }
 
-Diagnostics::Diagnostics(const std::string& dir, const Problem& p)
+Diagnostics::Diagnostics(const std::string& dir, const Problem& p, bool append)
     : species_(p.fields.species),
       kappa_(Kokkos::create_mirror_view_and_copy(HostSpace(), p.cut.volume_fraction)),
       ax_(Kokkos::create_mirror_view_and_copy(HostSpace(), p.cut.flow_aperture_x)),
       az_(Kokkos::create_mirror_view_and_copy(HostSpace(), p.cut.flow_aperture_z)) {
   const std::string path = dir + "/timeseries.csv";
-  file_ = std::fopen(path.c_str(), "w");
+  file_ = std::fopen(path.c_str(), append ? "a" : "w");
   if (!file_) throw RunError("cannot write " + path);
+  if (append) return;
   std::fprintf(file_,
                "t_s,S,core_area_m2,max_speed_mps,surface_angle_deg,avalanche_depth_m,mass_drift_max");
   if (species_ >= 3)

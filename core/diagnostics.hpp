@@ -61,8 +61,9 @@ std::vector<double> fourier_modes(const Problem& p, const HostPhases& phi, int r
 
 class Diagnostics {
  public:
-  // Opens DIR/timeseries.csv and writes its header.
-  Diagnostics(const std::string& dir, const Problem& p);
+  // Opens DIR/timeseries.csv and writes its header (append: adds to the rows
+  // already there, on restart).
+  Diagnostics(const std::string& dir, const Problem& p, bool append = false);
   ~Diagnostics();
   Diagnostics(const Diagnostics&) = delete;
   Diagnostics& operator=(const Diagnostics&) = delete;

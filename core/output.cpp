@@ -9,6 +9,7 @@
 
 #include "diagnostics.hpp"
 #include "error.hpp"
+#include "hdf5_io.hpp"
 #include "runtime.hpp"
 
 namespace drumseg {
@@ -28,65 +29,7 @@ void write_file_atomic(const std::string& path, const std::string& text) {
 
 namespace {
 
-// Thin RAII over the HDF5 C API, throwing RunError on failure.
-struct H5Handle {
-  hid_t id;
-  herr_t (*close)(hid_t);
-  H5Handle(hid_t i, herr_t (*c)(hid_t), const std::string& what) : id(i), close(c) {
-    if (id < 0) throw RunError("HDF5: cannot " + what);
-  }
-  ~H5Handle() { close(id); }
-  H5Handle(const H5Handle&) = delete;
-  H5Handle& operator=(const H5Handle&) = delete;
-  operator hid_t() const { return id; }
-};
-
-void check(herr_t e, const std::string& what) {
-  if (e < 0) throw RunError("HDF5: cannot " + what);
-}
-
-void attr_string(hid_t obj, const std::string& name, const std::string& value) {
-  H5Handle type(H5Tcopy(H5T_C_S1), H5Tclose, "copy string type");
-  check(H5Tset_size(type, value.empty() ? 1 : value.size()), "size string type");
-  check(H5Tset_strpad(type, H5T_STR_NULLTERM), "pad string type");
-  H5Handle space(H5Screate(H5S_SCALAR), H5Sclose, "create scalar space");
-  H5Handle a(H5Acreate2(obj, name.c_str(), type, space, H5P_DEFAULT, H5P_DEFAULT), H5Aclose,
-             "create attribute " + name);
-  check(H5Awrite(a, type, value.c_str()), "write attribute " + name);
-}
-
-template <class T>
-void attr_scalar(hid_t obj, const std::string& name, T value) {
-  const hid_t type = std::is_floating_point<T>::value ? H5T_NATIVE_DOUBLE : H5T_NATIVE_LLONG;
-  H5Handle space(H5Screate(H5S_SCALAR), H5Sclose, "create scalar space");
-  H5Handle a(H5Acreate2(obj, name.c_str(), type, space, H5P_DEFAULT, H5P_DEFAULT), H5Aclose,
-             "create attribute " + name);
-  if constexpr (std::is_floating_point<T>::value) {
-    const double v = value;
-    check(H5Awrite(a, type, &v), "write attribute " + name);
-  } else {
-    const long long v = value;
-    check(H5Awrite(a, type, &v), "write attribute " + name);
-  }
-}
-
-// A compressed double dataset of the given shape (row-major, last index fastest).
-void dataset(hid_t loc, const std::string& name, const std::vector<hsize_t>& dims,
-             const std::vector<double>& data) {
-  H5Handle space(H5Screate_simple(static_cast<int>(dims.size()), dims.data(), nullptr), H5Sclose,
-                 "create space for " + name);
-  H5Handle plist(H5Pcreate(H5P_DATASET_CREATE), H5Pclose, "create property list");
-  std::vector<hsize_t> chunk(dims);
-  chunk[0] = std::min<hsize_t>(dims[0], 64);
-  check(H5Pset_chunk(plist, static_cast<int>(chunk.size()), chunk.data()), "chunk " + name);
-  check(H5Pset_shuffle(plist), "shuffle " + name);
-  check(H5Pset_deflate(plist, 1), "deflate " + name);
-  H5Handle d(
-      H5Dcreate2(loc, name.c_str(), H5T_NATIVE_DOUBLE, space, H5P_DEFAULT, plist, H5P_DEFAULT),
-      H5Dclose, "create dataset " + name);
-  check(H5Dwrite(d, H5T_NATIVE_DOUBLE, H5S_ALL, H5S_ALL, H5P_DEFAULT, data.data()),
-        "write dataset " + name);
-}
+using namespace h5;
 
 // Interior block [j0, j0+nj) × [i0, i0+ni) of a host 2-D array, row-major.
 template <class V>
@@ -148,6 +91,18 @@ SnapshotWriter::SnapshotWriter(const std::string& dir, const Problem& problem)
   for (const auto& n : problem.config.mixture.names) phase_names_.push_back(n);
   phase_names_.push_back("air");
   fs::create_directories(dir_);
+}
+
+void SnapshotWriter::adopt_existing(long count) {
+  written_.clear();
+  for (long k = 0; k < count; ++k) {
+    char name[64];
+    std::snprintf(name, sizeof name, "snapshot_%06ld.h5", k);
+    const std::string path = dir_ + "/" + name;
+    if (!fs::exists(path)) throw RunError("restart: " + path + " is missing");
+    H5Handle file(H5Fopen(path.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT), H5Fclose, "open " + path);
+    written_.push_back({name, read_attr_double(file, "time")});
+  }
 }
 
 std::string SnapshotWriter::write(const Problem& p, double time, long step,

@@ -21,6 +21,11 @@ class SnapshotWriter {
   // state at a failure).
   std::string write(const Problem& problem, double time, long step,
                     const std::string& special_name = "");
+  // On restart: take DIR/snapshot_000000 … snapshot_(count-1) as written (their
+  // times are read back for snapshots.xmf); later snapshot files, left by a run
+  // killed after its last checkpoint, are overwritten as the run gets there.
+  void adopt_existing(long count);
+  long count() const { return static_cast<long>(written_.size()); }
 
  private:
   std::string dir_;

@@ -9,6 +9,7 @@ namespace drumseg {
 struct RunOptions {
   std::string config_path;
   std::string out_dir;  // empty: runs/<config file stem>
+  std::string restart_dir;  // run --restart DIR: continue from DIR/checkpoint.h5
   std::vector<std::string> overrides;
 };
 

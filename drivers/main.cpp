@@ -19,8 +19,17 @@ int main(int argc, char** argv) {
 
   RunOptions opt;
   auto* run = app.add_subcommand("run", "run the case of a configuration file");
-  run->add_option("config", opt.config_path, "configuration file (TOML)")->required();
-  run->add_option("--out", opt.out_dir, "output folder (default runs/<config name>)");
+  auto* run_config = run->add_option("config", opt.config_path, "configuration file (TOML)");
+  auto* run_out = run->add_option("--out", opt.out_dir, "output folder (default runs/<config name>)");
+  auto* run_restart = run->add_option(
+      "--restart", opt.restart_dir,
+      "continue the run in this folder from its checkpoint.h5 (with --set only run.end_time and "
+      "output.* may change)");
+  run_restart->excludes(run_config)->excludes(run_out);
+  run->callback([&] {
+    if (opt.config_path.empty() && opt.restart_dir.empty())
+      throw CLI::RequiredError("a configuration file (or --restart DIR)");
+  });
   run->add_option("--set", opt.overrides, "override a key: --set section.key=value (repeatable)");
   auto* check = app.add_subcommand("check", "validate a configuration file and exit");
   check->add_option("config", opt.config_path, "configuration file (TOML)")->required();

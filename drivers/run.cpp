@@ -2,16 +2,24 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <csignal>
 #include <cstdio>
+#include <cstdlib>
 #include <filesystem>
+#include <fstream>
 #include <iostream>
+#include <map>
 #include <memory>
+#include <sstream>
+#include <unistd.h>
 
 #include "commands.hpp"
+#include "checkpoint.hpp"
 #include "config.hpp"
 #include "diagnostics.hpp"
 #include "error.hpp"
 #include "flow_step.hpp"
+#include "frames.hpp"
 #include "output.hpp"
 #include "parallel.hpp"
 #include "runtime.hpp"
@@ -69,17 +77,6 @@ std::string fmt_sci(double v) {
   return b;
 }
 
-// Largest |M_k/M_k(0) − 1| over the phases (phases absent at t = 0 by their
-// absolute mass relative to the drum area).
-double mass_drift(const PhaseCheck& now, const PhaseCheck& start, double drum_area) {
-  double d = 0;
-  for (size_t k = 0; k < now.mass.size(); ++k) {
-    const double ref = start.mass[k] > 0 ? start.mass[k] : drum_area;
-    d = std::max(d, std::fabs(now.mass[k] - start.mass[k]) / ref);
-  }
-  return d;
-}
-
 // The per-step checks of SPEC §6.7; throws RunError naming what failed.
 constexpr double kBoundTolerance = 1e-10, kMassTolerance = 1e-10;
 void check_state(const PhaseCheck& c, double drift, long step, double t) {
@@ -106,113 +103,385 @@ void check_state(const PhaseCheck& c, double drift, long step, double t) {
   }
 }
 
-// The time loop: flow step, composition transport, checks; snapshots every
-// output.snapshot_interval and diagnostics every output.diagnostics_interval
-// (Δt shortened to land on both), a progress line about every 2 s of wall time.
-void integrate(Problem& p, FlowSolver& solver, SnapshotWriter& writer, const std::string& dir) {
-  const Config& cfg = p.config;
-  const double end = cfg.run.end_time, every = cfg.output.snapshot_interval;
-  const double diag_every = cfg.output.diagnostics_interval;
-  const double cells = double(p.grid.range.nx) * p.grid.range.nz;
-  double t = 0, next_snapshot = every, next_diag = diag_every;
-  long step = 0;
-  const auto start = std::chrono::steady_clock::now();
-  auto wall = [&] {
-    return std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
-  };
-  double last_print = -1e30;
-  std::unique_ptr<std::FILE, int (*)(std::FILE*)> log_file(
-      std::fopen((dir + "/steps.csv").c_str(), "w"), &std::fclose);
-  std::FILE* log = log_file.get();
-  if (!log) throw RunError("cannot write " + dir + "/steps.csv");
-  std::fprintf(log,
-               "step,t_s,dt_s,dt_limit,max_speed_mps,viscous_iterations,pressure_iterations,"
-               "transport_substeps\n");
-  PhaseTransport transport(p);
-  Diagnostics diagnostics(dir, p);
-  const PhaseCheck first = check_phases(p);
-  const double area = p.drum.area();
-  double worst_min = first.min_phi, worst_max = first.max_phi, worst_sum = first.max_sum_error,
-         worst_drift = 0;
-  DiagnosticsRow row = diagnostics.compute(p, 0, 0);
-  diagnostics.write(row);
-  while (t < end * (1 - 1e-12)) {
-    std::string limit;
-    double dt = solver.stable_dt(limit);
-    const double target = std::min({next_snapshot, next_diag, end});
-    if (t + dt >= target * (1 - 1e-12)) dt = target - t, limit = "output";
+// SIGINT/SIGTERM: finish the step, write a checkpoint, stop cleanly.
+volatile std::sig_atomic_t g_signal = 0;
+extern "C" void on_signal(int sig) { g_signal = sig; }
+
+std::string hms(double s) {
+  if (!std::isfinite(s) || s < 0) return "?";
+  const long t = std::lround(s);
+  char b[32];
+  if (t >= 3600)
+    std::snprintf(b, sizeof b, "%ld:%02ld:%02ld", t / 3600, (t / 60) % 60, t % 60);
+  else
+    std::snprintf(b, sizeof b, "%ld:%02ld", t / 60, t % 60);
+  return b;
+}
+
+// Keeps the header and the rows of a CSV file whose first column is ≤ limit
+// (on restart: drops the rows a run wrote after its last checkpoint).
+void truncate_csv(const std::string& path, double limit) {
+  std::ifstream in(path);
+  if (!in) throw RunError("restart: cannot read " + path);
+  std::string line, kept;
+  bool header = true;
+  while (std::getline(in, line)) {
+    if (header || (!line.empty() && std::strtod(line.c_str(), nullptr) <= limit)) kept += line + "\n";
+    header = false;
+  }
+  write_file_atomic(path, kept);
+}
+
+// Columns of DIR/timeseries.csv by header name.
+std::map<std::string, std::vector<double>> read_timeseries(const std::string& path) {
+  std::ifstream in(path);
+  std::string line;
+  std::vector<std::string> names;
+  std::map<std::string, std::vector<double>> cols;
+  if (!std::getline(in, line)) return cols;
+  std::stringstream h(line);
+  for (std::string c; std::getline(h, c, ',');) names.push_back(c);
+  while (std::getline(in, line)) {
+    std::stringstream r(line);
+    size_t k = 0;
+    for (std::string c; std::getline(r, c, ',') && k < names.size(); ++k)
+      cols[names[k]].push_back(std::strtod(c.c_str(), nullptr));
+  }
+  return cols;
+}
+
+// DIR/S.png: S(t) of the run (per species for n ≥ 3).
+void plot_segregation(const std::string& dir, const Config& cfg, const std::string& title) {
+  auto cols = read_timeseries(dir + "/timeseries.csv");
+  std::vector<PlotSeries> series;
+  const Rgb colours[] = {{215, 25, 28}, {43, 90, 200}, {26, 150, 65}, {240, 140, 0}};
+  if (cfg.species() >= 3) {
+    for (int k = 0; k < cfg.species(); ++k)
+      series.push_back({"S " + cfg.mixture.names[k], colours[k % 4], cols["t_s"],
+                        cols["S_" + cfg.mixture.names[k]]});
+  } else {
+    series.push_back({"", colours[0], cols["t_s"], cols["S"]});
+  }
+  line_plot(series, title, "t (s)", "S").write_png(dir + "/S.png");
+}
+
+std::string json_escape(const std::string& s) {
+  std::string o;
+  for (char c : s) {
+    if (c == '"' || c == '\\') o += '\\', o += c;
+    else if (static_cast<unsigned char>(c) < 0x20) o += ' ';
+    else o += c;
+  }
+  return o;
+}
+
+std::string json_number(double v) {
+  if (!std::isfinite(v)) return "null";
+  char b[40];
+  std::snprintf(b, sizeof b, "%.10g", v);
+  return b;
+}
+
+struct SummaryInput {
+  std::string status, reason, config;
+  const RunCounters* counters = nullptr;
+  const DiagnosticsRow* row = nullptr;
+  long steps_this_session = 0;
+  double wall_this_session = 0;
+};
+
+// DIR/summary.json (atomically).
+void write_summary(const std::string& dir, const Problem& p, const SummaryInput& in) {
+  const auto& cfg = p.config;
+  const auto& r = p.grid.range;
+  const double cells = double(r.nx) * r.nz;
+  std::ostringstream j;
+  j << "{\n  \"status\": \"" << in.status << "\",\n";
+  if (!in.reason.empty()) j << "  \"reason\": \"" << json_escape(in.reason) << "\",\n";
+  j << "  \"config\": \"" << json_escape(in.config) << "\",\n";
+  if (in.counters) {
+    const RunCounters& c = *in.counters;
+    j << "  \"t_s\": " << json_number(c.t) << ",\n  \"end_time_s\": " << json_number(cfg.run.end_time)
+      << ",\n  \"steps\": " << c.step << ",\n  \"wall_s\": " << json_number(c.wall_s) << ",\n";
+    const double rate = in.wall_this_session > 0 ? cells * in.steps_this_session / in.wall_this_session : 0;
+    const double overall = c.wall_s > 0 ? cells * c.step / c.wall_s : 0;
+    j << "  \"cell_updates_per_s\": " << json_number(overall) << ",\n"
+      << "  \"cell_updates_per_s_last_session\": " << json_number(rate) << ",\n";
+    j << "  \"checks\": {\"min_phi\": " << json_number(c.worst_min)
+      << ", \"max_phi_minus_1\": " << json_number(c.worst_max - 1)
+      << ", \"max_sum_error\": " << json_number(c.worst_sum)
+      << ", \"max_mass_drift\": " << json_number(c.worst_drift) << "},\n";
+  }
+  if (in.row) {
+    const DiagnosticsRow& d = *in.row;
+    j << "  \"S\": " << json_number(d.S) << ",\n";
+    if (cfg.species() >= 3) {
+      j << "  \"S_species\": {";
+      for (int k = 0; k < cfg.species(); ++k)
+        j << (k ? ", " : "") << "\"" << cfg.mixture.names[k] << "\": " << json_number(d.S_species[k]);
+      j << "},\n";
+    }
+    j << "  \"core_area_m2\": " << json_number(d.core_area) << ",\n  \"max_speed_mps\": "
+      << json_number(d.max_speed) << ",\n  \"surface_angle_deg\": " << json_number(d.surface_angle_deg)
+      << ",\n  \"avalanche_depth_m\": " << json_number(d.avalanche_depth) << ",\n";
+  }
+  j << "  \"backend\": \"" << backend() << "\",\n  \"threads\": " << concurrency()
+    << ",\n  \"cells_across\": " << cfg.numerics.cells_across << ",\n  \"dx_m\": "
+    << json_number(p.grid.dx) << ",\n  \"grid\": [" << r.nx << ", " << r.nz
+    << "],\n  \"drumseg_version\": \"" << version() << "\",\n  \"git_hash\": \"" << git_hash()
+    << "\"\n}\n";
+  write_file_atomic(dir + "/summary.json", j.str());
+}
+
+// The time loop: flow step, composition transport, checks; snapshots, frames
+// and diagnostics at multiples of their intervals (Δt shortened to land on
+// them), a checkpoint every output.checkpoint_interval of wall time, at the end
+// and on SIGINT/SIGTERM; progress on the terminal. `c` holds the loop's state
+// (from a checkpoint on restart).
+class TimeLoop {
+ public:
+  TimeLoop(Problem& p, const std::string& dir, const std::string& config_name, bool restart)
+      : p_(p), dir_(dir), name_(config_name), solver_(p), writer_(dir, p), frames_(dir, p) {
+    const Config& cfg = p.config;
+    tty_ = isatty(fileno(stdout));
+    if (restart) {
+      c_ = read_checkpoint(dir + "/checkpoint.h5", p, solver_.viscous_velocity_x(),
+                           solver_.viscous_velocity_z());
+      writer_.adopt_existing(c_.snapshot_files);
+      frames_.set_count(static_cast<int>(c_.frame_files));
+      truncate_csv(dir + "/timeseries.csv", c_.t * (1 + 1e-12));
+      truncate_csv(dir + "/steps.csv", static_cast<double>(c_.step));
+      std::printf("restart from %s/checkpoint.h5: t = %.6g s, step %ld (%s of wall time so far)\n",
+                  dir.c_str(), c_.t, c_.step, hms(c_.wall_s).c_str());
+    } else {
+      const PhaseCheck first = check_phases(p);
+      c_.mass0 = first.mass;
+      c_.worst_min = first.min_phi, c_.worst_max = first.max_phi, c_.worst_sum = first.max_sum_error;
+    }
+    log_.reset(std::fopen((dir + "/steps.csv").c_str(), restart ? "a" : "w"));
+    if (!log_) throw RunError("cannot write " + dir + "/steps.csv");
+    if (!restart)
+      std::fprintf(log_.get(),
+                   "step,t_s,dt_s,dt_limit,max_speed_mps,viscous_iterations,pressure_iterations,"
+                   "transport_substeps\n");
+    diagnostics_ = std::make_unique<Diagnostics>(dir, p, restart);
+    transport_ = std::make_unique<PhaseTransport>(p);
+    if (!restart) {
+      // t = 0: the first of every scheduled output.
+      writer_.write(p, 0.0, 0);
+      c_.snapshots = c_.snapshot_files = 1;
+      row_ = diagnostics_->compute(p, 0, 0);
+      diagnostics_->write(row_);
+      c_.diagnostics = 1;
+      if (cfg.output.frame_interval > 0) {
+        frames_.write(p, 0, label());
+        c_.frames = c_.frame_files = 1;
+      }
+    } else {
+      row_ = diagnostics_->compute(p, c_.t, mass_drift(check_phases(p)));
+    }
+  }
+
+  // Returns 0 when the run reached run.end_time, 128 + signal when stopped by one.
+  int run() {
+    const Config& cfg = p_.config;
+    const double end = cfg.run.end_time;
+    const double cells = double(p_.grid.range.nx) * p_.grid.range.nz;
+    const auto start = std::chrono::steady_clock::now();
+    auto wall = [&] {
+      return std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+    };
+    const double t_start = c_.t, wall_before = c_.wall_s;
+    const long step_start = c_.step;
+    double last_print = -1e30, last_checkpoint = 0;
+    g_signal = 0;
+    std::signal(SIGINT, on_signal);
+    std::signal(SIGTERM, on_signal);
+    auto finish_checkpoint = [&] {
+      std::fflush(log_.get());  // steps.csv holds every step up to the checkpoint
+      c_.wall_s = wall_before + wall();
+      write_checkpoint(dir_ + "/checkpoint.h5", p_, c_, solver_.viscous_velocity_x(),
+                       solver_.viscous_velocity_z(), to_toml(cfg));
+      last_checkpoint = wall();
+    };
+    StepReport rep;
+    TransportReport tr;
+    std::string limit = "-";
+    double dt = 0;
+    while (c_.t < end * (1 - 1e-12) && g_signal == 0) {
+      dt = solver_.stable_dt(limit);
+      double target = next_output();
+      if (end < target * (1 - 1e-9)) target = end;
+      if (c_.t + dt >= target * (1 - 1e-12)) dt = target - c_.t, limit = "output";
+      step(dt, limit, rep, tr);
+      outputs();
+      const double w = wall();
+      if (w - last_checkpoint >= cfg.output.checkpoint_interval) finish_checkpoint();
+      if (w - last_print > (tty_ ? 0.5 : 10.0) || c_.t >= end * (1 - 1e-12)) {
+        last_print = w;
+        const double rate = cells * (c_.step - step_start) / w;
+        const double eta = w / (c_.t - t_start) * (end - c_.t);
+        std::printf(
+            "%st = %8.4f s  step %7ld  dt = %.3g s (%s)  S = %.4f  max|u| = %.3g m/s  it %d/%d/%d"
+            "  %.3g cell-updates/s  ETA %s%s",
+            tty_ ? "\r" : "", c_.t, c_.step, dt, limit.c_str(), row_.S, rep.max_speed,
+            rep.viscous.iterations, rep.pressure.iterations, tr.substeps, rate, hms(eta).c_str(),
+            tty_ ? "\033[K" : "\n");
+        std::fflush(stdout);
+      }
+    }
+    if (tty_) std::printf("\n");
+    std::signal(SIGINT, SIG_DFL);
+    std::signal(SIGTERM, SIG_DFL);
+    finish_checkpoint();
+    const int sig = g_signal;
+    const double w = wall();
+    std::printf("%s: %ld steps to t = %g s in %.1f s wall (%s in all), %.3g cell-updates/s\n",
+                sig ? "stopped by a signal" : "done", c_.step - step_start, c_.t, w,
+                hms(c_.wall_s).c_str(), cells * (c_.step - step_start) / std::max(w, 1e-9));
+    std::printf("checks over all steps: phase fractions in [%.3g, 1 + %.3g], max |sum - 1| = %.3g, "
+                "max mass drift %.3g\n",
+                c_.worst_min, c_.worst_max - 1, c_.worst_sum, c_.worst_drift);
+    SummaryInput s{sig ? "interrupted" : "finished", "", name_, &c_, &row_, c_.step - step_start, w};
+    write_summary(dir_, p_, s);
+    plot_segregation(dir_, cfg, name_ + ": S(t)");
+    std::printf("wrote %s/checkpoint.h5, %s/summary.json, %s/S.png\n", dir_.c_str(), dir_.c_str(),
+                dir_.c_str());
+    if (sig) {
+      std::printf("continue with: drumseg run --restart %s\n", dir_.c_str());
+      return 128 + sig;
+    }
+    if (cfg.output.frame_interval > 0 && cfg.output.movie)
+      std::printf("%s\n", frames_.make_movie(dir_).c_str());
+    return 0;
+  }
+
+  // On a failure: the summary says why (the outputs so far are kept).
+  void write_failure_summary(const std::string& reason) {
+    SummaryInput s{"failed", reason, name_, &c_, &row_, 0, 0};
+    write_summary(dir_, p_, s);
+  }
+
+ private:
+  std::string label() const {
+    char b[48];
+    if (p_.config.species() < 3) {
+      std::snprintf(b, sizeof b, "S = %.4f", row_.S);
+      return b;
+    }
+    std::string l = "S";
+    for (int k = 0; k < p_.config.species(); ++k) {
+      std::snprintf(b, sizeof b, " %s %.3f", p_.config.mixture.names[k].c_str(), row_.S_species[k]);
+      l += b;
+    }
+    return l;
+  }
+
+  double next_output() const {
+    const auto& o = p_.config.output;
+    double t = std::min(c_.snapshots * o.snapshot_interval, c_.diagnostics * o.diagnostics_interval);
+    if (o.frame_interval > 0) t = std::min(t, c_.frames * o.frame_interval);
+    return t;
+  }
+
+  // Largest |M_k/M_k(0) − 1| over the phases (phases absent at t = 0 by their
+  // absolute mass relative to the drum area).
+  double mass_drift(const PhaseCheck& now) const {
+    double d = 0;
+    for (size_t k = 0; k < now.mass.size(); ++k) {
+      const double ref = c_.mass0[k] > 0 ? c_.mass0[k] : p_.drum.area();
+      d = std::max(d, std::fabs(now.mass[k] - c_.mass0[k]) / ref);
+    }
+    return d;
+  }
+
+  void step(double dt, std::string& limit, StepReport& rep, TransportReport& tr) {
+    const double t = c_.t;
     // A solve that does not converge is retried from the saved state with
     // half the Δt (up to 4 times), then the run stops.
-    solver.save_state();
-    StepReport rep = solver.step(t, dt);
+    solver_.save_state();
+    rep = solver_.step(t, dt);
     for (int retry = 1; !(rep.viscous.converged && rep.pressure.converged); ++retry) {
       if (retry > 4)
-        throw RunError("a solver did not converge at step " + std::to_string(step + 1) +
+        throw RunError("a solver did not converge at step " + std::to_string(c_.step + 1) +
                        " (t = " + fmt_sci(t) + " s) even with dt = " + fmt_sci(dt) +
                        " s (relative residuals: viscous " +
                        fmt_sci(rep.viscous.relative_residual) + ", pressure " +
                        fmt_sci(rep.pressure.relative_residual) + ")");
       std::fprintf(stderr,
-                   "drumseg: warning: step %ld: the %s solve stopped at a relative residual of "
+                   "%sdrumseg: warning: step %ld: the %s solve stopped at a relative residual of "
                    "%.3g; retrying with dt = %.3g s\n",
-                   step + 1, rep.viscous.converged ? "pressure" : "viscous",
+                   tty_ ? "\n" : "", c_.step + 1, rep.viscous.converged ? "pressure" : "viscous",
                    rep.viscous.converged ? rep.pressure.relative_residual
                                          : rep.viscous.relative_residual,
                    dt / 2);
-      solver.restore_state();
+      solver_.restore_state();
       dt /= 2;
       limit = "retry";
-      rep = solver.step(t, dt);
+      rep = solver_.step(t, dt);
     }
     if (!std::isfinite(rep.max_speed))
-      throw RunError("the velocity became NaN/infinite at step " + std::to_string(step + 1) +
+      throw RunError("the velocity became NaN/infinite at step " + std::to_string(c_.step + 1) +
                      ", t = " + fmt_sci(t + dt) + " s");
-    const TransportReport tr = transport.advance(p.fields, t, dt);
-    t += dt;
-    ++step;
-    const PhaseCheck check = check_phases(p);
-    const double drift = mass_drift(check, first, area);
-    worst_min = std::min(worst_min, check.min_phi);
-    worst_max = std::max(worst_max, check.max_phi);
-    worst_sum = std::max(worst_sum, check.max_sum_error);
-    worst_drift = std::max(worst_drift, drift);
+    tr = transport_->advance(p_.fields, t, dt);
+    c_.t += dt;
+    ++c_.step;
+    const PhaseCheck check = check_phases(p_);
+    drift_ = mass_drift(check);
+    c_.worst_min = std::min(c_.worst_min, check.min_phi);
+    c_.worst_max = std::max(c_.worst_max, check.max_phi);
+    c_.worst_sum = std::max(c_.worst_sum, check.max_sum_error);
+    c_.worst_drift = std::max(c_.worst_drift, drift_);
     try {
-      check_state(check, drift, step, t);
+      check_state(check, drift_, c_.step, c_.t);
     } catch (const RunError& e) {
-      const std::string kept = writer.write(p, t, step, "failure");
+      const std::string kept = writer_.write(p_, c_.t, c_.step, "failure");
       throw RunError(std::string(e.what()) + "; the failing state is in " + kept +
                      ", the outputs before it are kept");
     }
-    std::fprintf(log, "%ld,%.9g,%.6g,%s,%.6g,%d,%d,%d\n", step, t, dt, limit.c_str(),
+    std::fprintf(log_.get(), "%ld,%.9g,%.6g,%s,%.6g,%d,%d,%d\n", c_.step, c_.t, dt, limit.c_str(),
                  rep.max_speed, rep.viscous.iterations, rep.pressure.iterations, tr.substeps);
-    if (t >= next_diag * (1 - 1e-12) || t >= end * (1 - 1e-12)) {
-      row = diagnostics.compute(p, t, drift);
-      diagnostics.write(row);
-      std::fflush(log);  // steps.csv is complete up to every diagnostics row
-      next_diag += diag_every;
+  }
+
+  // The outputs due at c_.t: scheduled ones, and at the end every kind once.
+  void outputs() {
+    const auto& o = p_.config.output;
+    const double t = c_.t;
+    const bool at_end = t >= p_.config.run.end_time * (1 - 1e-12);
+    auto due = [t](long k, double every) { return t >= k * every * (1 - 1e-12); };
+    bool diag = false, snap = false, frame = false;
+    while (due(c_.diagnostics, o.diagnostics_interval)) ++c_.diagnostics, diag = true;
+    while (due(c_.snapshots, o.snapshot_interval)) ++c_.snapshots, snap = true;
+    if (o.frame_interval > 0)
+      while (due(c_.frames, o.frame_interval)) ++c_.frames, frame = true;
+    if (diag || at_end) {
+      row_ = diagnostics_->compute(p_, t, drift_);
+      diagnostics_->write(row_);
+      std::fflush(log_.get());  // steps.csv is complete up to every diagnostics row
     }
-    if (t >= next_snapshot * (1 - 1e-12) || t >= end * (1 - 1e-12)) {
-      writer.write(p, t, step);
-      next_snapshot += every;
+    if (snap || at_end) {
+      writer_.write(p_, t, c_.step);
+      c_.snapshot_files = writer_.count();
     }
-    const double w = wall();
-    if (w - last_print > 2 || t >= end * (1 - 1e-12)) {
-      last_print = w;
-      const double rate = cells * step / w;
-      std::printf(
-          "t = %8.4f s  step %7ld  dt = %.3g s (%s)  max|u| = %.4g m/s  S = %.4f  iterations "
-          "%d/%d/%d  %.3g cell-updates/s  ETA %.0f s\n",
-          t, step, dt, limit.c_str(), rep.max_speed, row.S, rep.viscous.iterations,
-          rep.pressure.iterations, tr.substeps, rate, w / t * (end - t));
-      std::fflush(stdout);
+    if (o.frame_interval > 0 && (frame || at_end)) {
+      frames_.write(p_, t, label());
+      c_.frame_files = frames_.count();
     }
   }
-  std::printf("done: %ld steps to t = %g s in %.1f s wall, %.3g cell-updates/s\n", step, t, wall(),
-              cells * step / wall());
-  std::printf("checks over all steps: phase fractions in [%.3g, 1 + %.3g], max |sum - 1| = %.3g, "
-              "max mass drift %.3g\n",
-              worst_min, worst_max - 1, worst_sum, worst_drift);
-}
+
+  Problem& p_;
+  std::string dir_, name_;
+  FlowSolver solver_;  // also sets the hydrostatic pressure of the initial state
+  SnapshotWriter writer_;
+  FrameWriter frames_;
+  std::unique_ptr<Diagnostics> diagnostics_;
+  std::unique_ptr<PhaseTransport> transport_;
+  std::unique_ptr<std::FILE, int (*)(std::FILE*)> log_{nullptr, &std::fclose};
+  RunCounters c_;
+  DiagnosticsRow row_;
+  double drift_ = 0;
+  bool tty_ = false;
+};
 
 }  // namespace
 
@@ -228,13 +497,40 @@ int check_command(const RunOptions& opt) {
   return 0;
 }
 
+// The configuration of a restart: the checkpoint's own, with overrides only
+// of keys that do not change the physics of the run being continued.
+Config restart_config(const RunOptions& opt, const std::string& checkpoint) {
+  for (const auto& o : opt.overrides) {
+    const std::string key = o.substr(0, o.find('='));
+    if (key != "run.end_time" && key.rfind("output.", 0) != 0)
+      throw InputError("--set", key,
+                       "on --restart only run.end_time and output.* may change (" + key +
+                           " would change the run being continued)");
+  }
+  Config cfg = parse_config_string(read_checkpoint_config(checkpoint), checkpoint, opt.overrides);
+  for (const auto& w : cfg.warnings) std::fprintf(stderr, "drumseg: warning: %s\n", w.c_str());
+  return cfg;
+}
+
 int run_command(const RunOptions& opt) {
-  const Config cfg = load(opt);
-  const std::string dir =
-      opt.out_dir.empty() ? "runs/" + fs::path(opt.config_path).stem().string() : opt.out_dir;
-  std::error_code ec;
-  fs::create_directories(dir, ec);
-  if (ec) throw InputError("--out", dir, "cannot create the output folder: " + ec.message());
+  const bool restart = !opt.restart_dir.empty();
+  std::string dir;
+  Config cfg;
+  if (restart) {
+    dir = opt.restart_dir;
+    const std::string ck = dir + "/checkpoint.h5";
+    if (!fs::exists(ck))
+      throw InputError("--restart", dir,
+                       "no checkpoint.h5 in it (a run writes one every output.checkpoint_interval "
+                       "of wall time, at its end and when stopped by SIGINT/SIGTERM)");
+    cfg = restart_config(opt, ck);
+  } else {
+    cfg = load(opt);
+    dir = opt.out_dir.empty() ? "runs/" + fs::path(opt.config_path).stem().string() : opt.out_dir;
+    std::error_code ec;
+    fs::create_directories(dir, ec);
+    if (ec) throw InputError("--out", dir, "cannot create the output folder: " + ec.message());
+  }
 
   if (cfg.problem == ProblemKind::ShearCell) {
     write_file_atomic(dir + "/config.toml", "# Resolved configuration of this run (drumseg " +
@@ -259,18 +555,20 @@ int run_command(const RunOptions& opt) {
   std::printf("drum: %s, area %.6g m^2, fill %.3g: free surface at z = %.6g m (drum frame)\n",
               shape_name(cfg.drum.shape), area, cfg.drum.fill, p.surface_height);
   std::printf("grid: %d x %d cells (+%d ghost), dx = %.4g m\n", r.nx, r.nz, r.ng, p.grid.dx);
-  std::printf("grains: area %.10g m^2 = %.12f of the drum\n", grain_area(p), grain_area(p) / area);
-
+  if (!restart)
+    std::printf("grains: area %.10g m^2 = %.12f of the drum\n", grain_area(p), grain_area(p) / area);
   write_file_atomic(dir + "/config.toml", "# Resolved configuration of this run (drumseg " +
                                               version() + ", git " + git_hash() +
                                               "); `drumseg run` reads it back.\n" + to_toml(cfg));
-  FlowSolver solver(p);  // also sets the hydrostatic pressure of the initial state
-  SnapshotWriter writer(dir, p);
-  const std::string snap = writer.write(p, 0.0, 0);
-  std::printf("wrote %s/config.toml, %s (+ .xmf), %s/snapshots.xmf\n", dir.c_str(), snap.c_str(),
-              dir.c_str());
-  if (cfg.run.end_time > 0) integrate(p, solver, writer, dir);
-  return 0;
+  const std::string name =
+      restart ? fs::path(dir).filename().string() : fs::path(opt.config_path).stem().string();
+  TimeLoop loop(p, dir, name, restart);
+  try {
+    return loop.run();
+  } catch (const RunError& e) {
+    loop.write_failure_summary(e.what());
+    throw;
+  }
 }
 
 }  // namespace drumseg

@@ -47,6 +47,12 @@ class FlowSolver {
   // max over open faces of |u|, |w| (m/s relative to the drum).
   double max_speed() const;
 
+  // The velocity after the last viscous solve, before the friction split, which
+  // the next step's η comes from: part of the state a checkpoint keeps
+  // (views: deep_copy into them to restore it).
+  const RealArray2D& viscous_velocity_x() const { return u_visc_; }
+  const RealArray2D& viscous_velocity_z() const { return w_visc_; }
+
 
   // Public only because CUDA forbids extended (KOKKOS_LAMBDA) lambdas in
   // private member functions; not part of the interface.

@@ -27,3 +27,7 @@ add_test(NAME run_outputs
 add_test(NAME shear_cell
          COMMAND ${CMAKE_SOURCE_DIR}/tools/verify_shear_cell.sh $<TARGET_FILE:drumseg>
                  ${CMAKE_CURRENT_BINARY_DIR}/shear_cell)
+add_test(NAME restart
+         COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/restart.sh $<TARGET_FILE:drumseg> ${CMAKE_SOURCE_DIR}
+                 ${CMAKE_CURRENT_BINARY_DIR}/restart)
+set_tests_properties(restart PROPERTIES ENVIRONMENT "OMP_NUM_THREADS=1")

@@ -1,0 +1,143 @@
+#include "checkpoint.hpp"
+
+#include <filesystem>
+
+#include "hdf5_io.hpp"
+#include "runtime.hpp"
+
+namespace drumseg {
+
+using namespace h5;
+
+namespace {
+
+template <class V>
+std::vector<hsize_t> dims_of(const V& v) {
+  std::vector<hsize_t> d;
+  for (unsigned r = 0; r < V::rank; ++r) d.push_back(v.extent(r));
+  return d;
+}
+
+// A whole device array to a double vector (row-major) and back; Real may be
+// float, which round-trips exactly through double.
+template <class V>
+std::vector<double> to_vector(const V& v) {
+  auto h = Kokkos::create_mirror_view_and_copy(HostSpace(), v);
+  size_t n = 1;
+  for (unsigned r = 0; r < V::rank; ++r) n *= h.extent(r);
+  std::vector<double> out(n);
+  if constexpr (V::rank == 2) {
+    size_t k = 0;
+    for (size_t a = 0; a < h.extent(0); ++a)
+      for (size_t b = 0; b < h.extent(1); ++b) out[k++] = h(a, b);
+  } else {
+    size_t k = 0;
+    for (size_t a = 0; a < h.extent(0); ++a)
+      for (size_t b = 0; b < h.extent(1); ++b)
+        for (size_t c = 0; c < h.extent(2); ++c) out[k++] = h(a, b, c);
+  }
+  return out;
+}
+
+template <class V>
+void from_vector(const V& v, const std::vector<double>& data) {
+  auto h = Kokkos::create_mirror_view(v);
+  size_t k = 0;
+  if constexpr (V::rank == 2) {
+    for (size_t a = 0; a < h.extent(0); ++a)
+      for (size_t b = 0; b < h.extent(1); ++b) h(a, b) = static_cast<Real>(data[k++]);
+  } else {
+    for (size_t a = 0; a < h.extent(0); ++a)
+      for (size_t b = 0; b < h.extent(1); ++b)
+        for (size_t c = 0; c < h.extent(2); ++c) h(a, b, c) = static_cast<Real>(data[k++]);
+  }
+  Kokkos::deep_copy(v, h);
+}
+
+template <class V>
+void put(hid_t loc, const std::string& name, const V& v) {
+  dataset(loc, name, dims_of(v), to_vector(v));
+}
+
+template <class V>
+void get(hid_t loc, const std::string& name, const V& v) {
+  from_vector(v, read_dataset(loc, name, dims_of(v)));
+}
+
+H5Handle open_file(const std::string& path) {
+  if (!std::filesystem::exists(path)) throw RunError("no checkpoint " + path);
+  return H5Handle(H5Fopen(path.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT), H5Fclose, "open " + path);
+}
+
+}  // namespace
+
+void write_checkpoint(const std::string& path, const Problem& p, const RunCounters& c,
+                      const RealArray2D& viscous_u, const RealArray2D& viscous_w,
+                      const std::string& config_toml) {
+  const std::string tmp = path + ".tmp";
+  {
+    H5Handle file(H5Fcreate(tmp.c_str(), H5F_ACC_TRUNC, H5P_DEFAULT, H5P_DEFAULT), H5Fclose,
+                  "create " + tmp);
+    attr_string(file, "config", config_toml);
+    attr_string(file, "drumseg_version", version());
+    attr_string(file, "git_hash", git_hash());
+    attr_scalar(file, "time", c.t);
+    attr_scalar(file, "step", c.step);
+    attr_scalar(file, "snapshots", c.snapshots);
+    attr_scalar(file, "diagnostics", c.diagnostics);
+    attr_scalar(file, "frames", c.frames);
+    attr_scalar(file, "snapshot_files", c.snapshot_files);
+    attr_scalar(file, "frame_files", c.frame_files);
+    attr_scalar(file, "wall_s", c.wall_s);
+    attr_scalar(file, "worst_min", c.worst_min);
+    attr_scalar(file, "worst_max", c.worst_max);
+    attr_scalar(file, "worst_sum", c.worst_sum);
+    attr_scalar(file, "worst_drift", c.worst_drift);
+    dataset(file, "mass0", {hsize_t(c.mass0.size())}, c.mass0);
+    const Fields& f = p.fields;
+    put(file, "phase_fraction", f.phase_fraction);
+    put(file, "velocity_x", f.velocity_x);
+    put(file, "velocity_z", f.velocity_z);
+    put(file, "pressure", f.pressure);
+    put(file, "core_marker", f.core_marker);
+    put(file, "viscous_velocity_x", viscous_u);
+    put(file, "viscous_velocity_z", viscous_w);
+    check(H5Fflush(file, H5F_SCOPE_GLOBAL), "flush " + tmp);
+  }
+  std::filesystem::rename(tmp, path);
+}
+
+std::string read_checkpoint_config(const std::string& path) {
+  H5Handle file = open_file(path);
+  return read_attr_string(file, "config");
+}
+
+RunCounters read_checkpoint(const std::string& path, Problem& p, const RealArray2D& viscous_u,
+                            const RealArray2D& viscous_w) {
+  H5Handle file = open_file(path);
+  RunCounters c;
+  c.t = read_attr_double(file, "time");
+  c.step = read_attr_llong(file, "step");
+  c.snapshots = read_attr_llong(file, "snapshots");
+  c.diagnostics = read_attr_llong(file, "diagnostics");
+  c.frames = read_attr_llong(file, "frames");
+  c.snapshot_files = read_attr_llong(file, "snapshot_files");
+  c.frame_files = read_attr_llong(file, "frame_files");
+  c.wall_s = read_attr_double(file, "wall_s");
+  c.worst_min = read_attr_double(file, "worst_min");
+  c.worst_max = read_attr_double(file, "worst_max");
+  c.worst_sum = read_attr_double(file, "worst_sum");
+  c.worst_drift = read_attr_double(file, "worst_drift");
+  c.mass0 = read_dataset(file, "mass0", {hsize_t(p.fields.species + 1)});
+  Fields& f = p.fields;
+  get(file, "phase_fraction", f.phase_fraction);
+  get(file, "velocity_x", f.velocity_x);
+  get(file, "velocity_z", f.velocity_z);
+  get(file, "pressure", f.pressure);
+  get(file, "core_marker", f.core_marker);
+  get(file, "viscous_velocity_x", viscous_u);
+  get(file, "viscous_velocity_z", viscous_w);
+  return c;
+}
+
+}  // namespace drumseg

@@ -1,0 +1,44 @@
+// Checkpoint/restart: DIR/checkpoint.h5 holds everything the time loop needs
+// to continue as if it had never stopped — every field whole (ghost cells
+// included), the velocity the next viscosity is computed from, the time, the
+// step, the output counters, the masses at t = 0 and the worst check values
+// so far — plus the resolved configuration. Written to a temporary name and
+// renamed, so a crash (even SIGKILL) leaves the previous checkpoint intact.
+// A run continued from it gives the same fields, bit for bit, as one that
+// never stopped.
+#pragma once
+
+#include <string>
+#include <vector>
+
+#include "setup.hpp"
+
+namespace drumseg {
+
+// The time loop's own state between steps.
+struct RunCounters {
+  double t = 0;
+  long step = 0;
+  // Scheduled outputs done: the next one of each is due at count × interval
+  // (t = 0 is the first).
+  long snapshots = 0, diagnostics = 0, frames = 0;
+  // Files written (more than the scheduled ones when a run ended between output times).
+  long snapshot_files = 0, frame_files = 0;
+  double wall_s = 0;     // wall time spent up to the checkpoint, over all sessions
+  std::vector<double> mass0;  // per phase at t = 0, m²
+  double worst_min = 0, worst_max = 0, worst_sum = 0, worst_drift = 0;
+};
+
+void write_checkpoint(const std::string& path, const Problem& p, const RunCounters& c,
+                      const RealArray2D& viscous_u, const RealArray2D& viscous_w,
+                      const std::string& config_toml);
+
+// The resolved configuration stored in a checkpoint (TOML text).
+std::string read_checkpoint_config(const std::string& path);
+
+// Puts the checkpoint's fields into p (made from the same configuration) and
+// the viscous velocity into viscous_u/w; returns the counters.
+RunCounters read_checkpoint(const std::string& path, Problem& p, const RealArray2D& viscous_u,
+                            const RealArray2D& viscous_w);
+
+}  // namespace drumseg

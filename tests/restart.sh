@@ -1,0 +1,73 @@
+#!/usr/bin/env bash
+# Checkpoint/restart: a run to 2T in one go, one to T restarted to 2T, one
+# killed with SIGKILL and one stopped with SIGTERM, both restarted: all four
+# end with the same fields, bit for bit, and the same time series.
+# Usage: restart.sh DRUMSEG SOURCE_DIR WORK_DIR
+set -euo pipefail
+drumseg=$1 src=$2 work=$3
+rm -rf "$work" && mkdir -p "$work"
+cfg="$src/configs/triangle_fill70_small50.toml"
+# 40 cells across: the avalanche starts at ~0.3 s, so the restart lands in a flowing state.
+common=(--set numerics.cells_across=40 --set output.diagnostics_interval=0.1
+        --set output.snapshot_interval=0.3 --set output.frame_interval=0.3)
+T=0.6 T2=1.2
+
+"$drumseg" run "$cfg" --out "$work/once" "${common[@]}" --set run.end_time=$T2 > "$work/once.log"
+"$drumseg" run "$cfg" --out "$work/split" "${common[@]}" --set run.end_time=$T > "$work/split1.log"
+grep -q '"status": "finished"' "$work/split/summary.json"
+"$drumseg" run --restart "$work/split" --set run.end_time=$T2 > "$work/split2.log"
+grep -q "restart from .*t = 0.6 s" "$work/split2.log"
+
+# Only run.end_time and output.* may change on restart.
+set +e
+"$drumseg" run --restart "$work/split" --set drum.fill=0.5 > "$work/bad.log" 2>&1
+st=$?
+set -e
+[ $st -eq 2 ] && grep -q "drum.fill" "$work/bad.log" || { echo "bad override: status $st"; cat "$work/bad.log"; exit 1; }
+
+# SIGKILL after a checkpoint (one per step: output.checkpoint_interval tiny), then restart.
+stop_after_checkpoint() {  # $1 folder, $2 signal; prints the exit status of the run
+  local dir=$1 sig=$2
+  "$drumseg" run "$cfg" --out "$dir" "${common[@]}" --set run.end_time=$T2 \
+    --set output.checkpoint_interval=1e-6 > "$dir.log" 2>&1 &
+  local pid=$!
+  for _ in $(seq 1 600); do
+    # past the first few steps and with a checkpoint on disk
+    if [ -f "$dir/checkpoint.h5" ] && [ "$(wc -l < "$dir/steps.csv" 2>/dev/null || echo 0)" -gt 30 ]; then break; fi
+    sleep 0.05
+  done
+  kill -s "$sig" $pid
+  set +e
+  wait $pid
+  echo $?
+  set -e
+}
+st=$(stop_after_checkpoint "$work/killed" KILL)
+[ "$st" -eq 137 ] || { echo "the SIGKILL run ended with status $st (finished before the kill?)"; exit 1; }
+"$drumseg" run --restart "$work/killed" > "$work/killed2.log"
+grep -q "restart from" "$work/killed2.log"
+
+st=$(stop_after_checkpoint "$work/term" TERM)
+[ "$st" -eq 143 ] || { echo "the SIGTERM run ended with status $st"; cat "$work/term.log"; exit 1; }
+grep -q '"status": "interrupted"' "$work/term/summary.json"
+grep -q "continue with: drumseg run --restart" "$work/term.log"
+"$drumseg" run --restart "$work/term" > "$work/term2.log"
+
+for other in split killed term; do
+  for d in phase_fraction velocity_x velocity_z pressure core_marker viscous_velocity_x viscous_velocity_z; do
+    h5diff "$work/once/checkpoint.h5" "$work/$other/checkpoint.h5" "/$d" "/$d" \
+      || { echo "$other: /$d differs from the run in one go"; exit 1; }
+  done
+  for a in time step; do
+    [ "$(h5dump -a /$a "$work/once/checkpoint.h5" | grep '(0)')" = \
+      "$(h5dump -a /$a "$work/$other/checkpoint.h5" | grep '(0)')" ] || { echo "$other: $a differs"; exit 1; }
+  done
+  cmp "$work/once/timeseries.csv" "$work/$other/timeseries.csv"
+  cmp "$work/once/steps.csv" "$work/$other/steps.csv"
+  cmp "$work/once/snapshots.xmf" "$work/$other/snapshots.xmf"
+  h5diff "$work/once/snapshot_000004.h5" "$work/$other/snapshot_000004.h5" /fields /fields
+  cmp "$work/once/frames/frame_00004.png" "$work/$other/frames/frame_00004.png"
+  grep -q '"status": "finished"' "$work/$other/summary.json"
+done
+[ -f "$work/once/S.png" ] && [ "$(ls "$work/once/frames" | wc -l)" -eq 5 ]
+echo "restart: OK (T = $T s + restart to $T2 s, SIGKILL and SIGTERM restarts: identical to one run)"
