@@ -107,3 +107,24 @@ TEST(Cli, VersionHelpAndCheckSucceed) {
   EXPECT_EQ(k.status, 0);
   EXPECT_NE(k.output.find("numerics.eta_max"), std::string::npos);
 }
+
+// Every reference case of SPEC §7 / issue 5 has its configuration, and every
+// file under configs/ passes `drumseg check`.
+TEST(Cli, EveryShippedConfigurationIsValid) {
+  const fs::path dir = fs::path(DRUMSEG_SOURCE_DIR) / "configs";
+  for (const char* name :
+       {"triangle_fill70_small50", "triangle_fill70_small50_nowall", "triangle_fill30_small50",
+        "triangle_fill50_small50", "triangle_fill80_small50", "triangle_fill70_small10",
+        "triangle_fill70_small30", "triangle_fill70_small70", "triangle_fill70_small90",
+        "triangle_fill70_tri30-40-30", "verify/shear_cell"})
+    EXPECT_TRUE(fs::exists(dir / (std::string(name) + ".toml"))) << name;
+  int checked = 0;
+  for (const auto& e : fs::recursive_directory_iterator(dir)) {
+    if (e.path().extension() != ".toml") continue;
+    const Result r = run("check " + e.path().string());
+    EXPECT_EQ(r.status, 0) << e.path() << ": " << r.output;
+    EXPECT_NE(r.output.find("valid"), std::string::npos) << r.output;
+    ++checked;
+  }
+  EXPECT_GE(checked, 11);
+}
