@@ -62,6 +62,7 @@ add_library(drumseg_core STATIC
   core/output.cpp
   core/runtime.cpp
   core/setup.cpp
+  core/sweep.cpp
   core/synthetic_fields.cpp
   kernels/advection.cpp
   kernels/flow_step.cpp
@@ -77,7 +78,7 @@ add_dependencies(drumseg_core drumseg_version_header)
 # Host-only sources (toml++ does not compile under nvcc): with Kokkos' nvcc_wrapper
 # as the compiler, hand them to the host compiler alone.
 if("CUDA" IN_LIST Kokkos_DEVICES)
-  set_source_files_properties(core/config.cpp core/config_schema.cpp core/image.cpp
+  set_source_files_properties(core/config.cpp core/config_schema.cpp core/image.cpp core/sweep.cpp
                               PROPERTIES COMPILE_OPTIONS --host-only)
 endif()
 target_include_directories(drumseg_core PUBLIC ${CMAKE_SOURCE_DIR}/core ${CMAKE_SOURCE_DIR}/kernels
@@ -93,8 +94,19 @@ if(DRUMSEG_FLAT_LOOPS)
 endif()
 
 # --- The executable ----------------------------------------------------------
-add_executable(drumseg drivers/main.cpp drivers/run.cpp drivers/bench.cpp drivers/shear_cell.cpp)
+add_executable(drumseg drivers/main.cpp drivers/run.cpp drivers/bench.cpp drivers/shear_cell.cpp
+                       drivers/batch.cpp)
 target_link_libraries(drumseg PRIVATE drumseg_core CLI11::CLI11)
+# MPI (optional, e.g. Debian's OpenMPI): `mpirun -n R drumseg batch` hands the
+# cases out to the ranks. Only the batch driver uses it.
+find_package(MPI COMPONENTS C)
+if(MPI_C_FOUND)
+  target_link_libraries(drumseg PRIVATE MPI::MPI_C)
+  target_compile_definitions(drumseg PRIVATE DRUMSEG_HAVE_MPI)
+  message(STATUS "drumseg: MPI found (${MPI_C_LIBRARIES}): batch runs under mpirun")
+else()
+  message(STATUS "drumseg: no MPI: batch runs cases locally (--jobs) or one at a time (--case)")
+endif()
 
 # --- Tests -------------------------------------------------------------------
 if(DRUMSEG_TESTS)

@@ -168,6 +168,29 @@ int Image::text(int x, int y, const std::string& s, Rgb c, int scale) {
   return cx - x;
 }
 
+Image Image::scaled(int width, int height) const {
+  Image out(width, height);
+  for (int y = 0; y < height; ++y)
+    for (int x = 0; x < width; ++x) {
+      const int sx0 = x * w_ / width, sx1 = std::max(sx0 + 1, (x + 1) * w_ / width);
+      const int sy0 = y * h_ / height, sy1 = std::max(sy0 + 1, (y + 1) * h_ / height);
+      long r = 0, g = 0, b = 0, n = 0;
+      for (int sy = sy0; sy < sy1 && sy < h_; ++sy)
+        for (int sx = sx0; sx < sx1 && sx < w_; ++sx) {
+          const Rgb c = get(sx, sy);
+          r += c.r, g += c.g, b += c.b, ++n;
+        }
+      if (n) out.set(x, y, {static_cast<std::uint8_t>(r / n), static_cast<std::uint8_t>(g / n),
+                            static_cast<std::uint8_t>(b / n)});
+    }
+  return out;
+}
+
+void Image::paste(const Image& src, int x, int y) {
+  for (int j = 0; j < src.h_; ++j)
+    for (int i = 0; i < src.w_; ++i) set(x + i, y + j, src.get(i, j));
+}
+
 void Image::write_png(const std::string& path) const {
   const std::string tmp = path + ".tmp";
   std::unique_ptr<std::FILE, int (*)(std::FILE*)> f(std::fopen(tmp.c_str(), "wb"), &std::fclose);
@@ -237,7 +260,8 @@ std::string tick_label(double v, double step) {
 }  // namespace
 
 Image line_plot(const std::vector<PlotSeries>& series, const std::string& title,
-                const std::string& x_label, const std::string& y_label, int width, int height) {
+                const std::string& x_label, const std::string& y_label, int width, int height,
+                bool markers) {
   Image im(width, height);
   const Rgb black{0, 0, 0}, grey{220, 220, 220};
   const int right = 30, top = 50, bottom = 70;
@@ -281,6 +305,9 @@ Image line_plot(const std::vector<PlotSeries>& series, const std::string& title,
     for (size_t k = 1; k < s.x.size() && k < s.y.size(); ++k)
       if (std::isfinite(s.y[k - 1]) && std::isfinite(s.y[k]))
         im.line(X(s.x[k - 1]), Y(s.y[k - 1]), X(s.x[k]), Y(s.y[k]), s.colour, 2);
+    if (markers)
+      for (size_t k = 0; k < s.x.size() && k < s.y.size(); ++k)
+        if (std::isfinite(s.y[k])) im.disc(X(s.x[k]), Y(s.y[k]), 5, s.colour);
     if (series.size() > 1 || !s.label.empty()) {
       const int lx = left + pw - Image::text_width(s.label) - 60;
       im.line(lx, ly + 7, lx + 40, ly + 7, s.colour, 3);

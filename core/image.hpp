@@ -33,6 +33,11 @@ class Image {
   }
   static int text_height(int scale = 2) { return 7 * scale; }
 
+  // A copy resampled to width × height (box filter when shrinking).
+  Image scaled(int width, int height) const;
+  // Copies `src` with its top-left corner at (x, y), clipped.
+  void paste(const Image& src, int x, int y);
+
   // Writes a PNG (8-bit RGB); throws RunError on failure.
   void write_png(const std::string& path) const;
   // Reads an 8-bit RGB or RGBA PNG (for tests and tools).
@@ -52,6 +57,6 @@ struct PlotSeries {
 };
 Image line_plot(const std::vector<PlotSeries>& series, const std::string& title,
                 const std::string& x_label, const std::string& y_label, int width = 800,
-                int height = 500);
+                int height = 500, bool markers = false);
 
 }  // namespace drumseg

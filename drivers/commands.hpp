@@ -19,9 +19,19 @@ struct BenchOptions {
   double tolerance = 1e-8;
 };
 
+struct BatchOptions {
+  std::string sweep_path;
+  std::string out_dir;  // empty: runs/<sweep file stem>
+  int jobs = 0;         // 0: default for the cores and the case size
+  bool list = false;
+  long only_case = -1;  // --case K
+};
+
 // Exit status: 0 success, 2 bad input, 1 the run failed.
 int run_command(const RunOptions& opt);
 int check_command(const RunOptions& opt);
 int bench_command(const BenchOptions& opt);
+// 0 when every case finished, 1 when any did not, 2 bad input, 128 + signal.
+int batch_command(const BatchOptions& opt);
 
 }  // namespace drumseg

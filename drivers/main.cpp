@@ -45,6 +45,18 @@ int main(int argc, char** argv) {
   bench->add_option("--tolerance", bench_opt.tolerance, "relative residual (default 1e-8)")
       ->check(CLI::Range(1e-15, 1e-1));
 
+  BatchOptions batch_opt;
+  auto* batch = app.add_subcommand(
+      "batch", "run every case of a sweep file (local jobs, MPI ranks under mpirun, or one case)");
+  batch->add_option("sweep", batch_opt.sweep_path, "sweep file (TOML: base, [set], [sweep], [[case]])")
+      ->required();
+  batch->add_option("--out", batch_opt.out_dir, "output folder (default runs/<sweep name>)");
+  batch->add_option("--jobs", batch_opt.jobs, "cases at once on this machine (default: one per core)")
+      ->check(CLI::Range(1, 4096));
+  batch->add_flag("--list", batch_opt.list, "print the cases with their indices and folders, run nothing");
+  batch->add_option("--case", batch_opt.only_case, "run case K alone (for scheduler job arrays)")
+      ->check(CLI::Range(0L, 1000000L));
+
   try {
     app.parse(argc, argv);
   } catch (const CLI::CallForHelp& e) {
@@ -57,6 +69,11 @@ int main(int argc, char** argv) {
     if (show_version) {
       Runtime rt;
       std::cout << version_banner();
+#ifdef DRUMSEG_HAVE_MPI
+      std::cout << "batch: MPI (mpirun -n R drumseg batch ...)\n";
+#else
+      std::cout << "batch: no MPI in this build (local jobs and --case only)\n";
+#endif
       return 0;
     }
     if (keys->parsed()) {
@@ -68,6 +85,7 @@ int main(int argc, char** argv) {
       Runtime rt;
       return bench_command(bench_opt);
     }
+    if (batch->parsed()) return batch_command(batch_opt);
     if (run->parsed()) {
       Runtime rt;
       return run_command(opt);

@@ -31,3 +31,6 @@ add_test(NAME restart
          COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/restart.sh $<TARGET_FILE:drumseg> ${CMAKE_SOURCE_DIR}
                  ${CMAKE_CURRENT_BINARY_DIR}/restart)
 set_tests_properties(restart PROPERTIES ENVIRONMENT "OMP_NUM_THREADS=1")
+add_test(NAME batch
+         COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/batch.sh $<TARGET_FILE:drumseg> ${CMAKE_SOURCE_DIR}
+                 ${CMAKE_CURRENT_BINARY_DIR}/batch)

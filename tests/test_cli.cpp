@@ -121,6 +121,7 @@ TEST(Cli, EveryShippedConfigurationIsValid) {
   int checked = 0;
   for (const auto& e : fs::recursive_directory_iterator(dir)) {
     if (e.path().extension() != ".toml") continue;
+    if (e.path().parent_path().filename() == "sweeps") continue;  // sweep files: tests/batch.sh
     const Result r = run("check " + e.path().string());
     EXPECT_EQ(r.status, 0) << e.path() << ": " << r.output;
     EXPECT_NE(r.output.find("valid"), std::string::npos) << r.output;

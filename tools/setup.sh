@@ -31,7 +31,8 @@ SUDO=""
 # --- 1. Debian packages --------------------------------------------------------
 PACKAGES=(build-essential cmake pkg-config git ca-certificates
           libeigen3-dev libhdf5-dev hdf5-tools libfftw3-dev libtomlplusplus-dev libcli11-dev
-          libgtest-dev libpng-dev python3-numpy python3-matplotlib python3-h5py)
+          libgtest-dev libpng-dev libopenmpi-dev openmpi-bin
+          python3-numpy python3-matplotlib python3-h5py)
 missing=()
 for p in "${PACKAGES[@]}"; do
   dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")

@@ -1,0 +1,94 @@
+#!/usr/bin/env bash
+# `drumseg batch`: a 4-case sweep on a tiny grid with one case made to fail
+# (its viscous solve cannot reach a relative residual of 1e-300) ends with
+# 3 finished and 1 failed (reason in summary.csv) and a non-zero exit; a rerun
+# skips the finished cases; --list and --case agree with the folders;
+# mpirun -n 2 (when this build has MPI) gives the same summary as --jobs 2;
+# an invalid case stops the sweep before anything runs.
+# Usage: batch.sh DRUMSEG SOURCE_DIR WORK_DIR
+set -euo pipefail
+drumseg=$1 src=$(cd "$2" && pwd) work=$3
+rm -rf "$work" && mkdir -p "$work"
+cat > "$work/sweep.toml" <<TOML
+base = "$src/configs/triangle_fill70_small50.toml"
+[set]
+numerics.cells_across = 16
+run.end_time = 0.3
+output.snapshot_interval = 0.1
+output.frame_interval = 0.1
+[sweep]
+drum.fill = [0.5, 0.6, 0.7]
+[[case]]
+name = "broken"
+numerics.viscous_tolerance = 1e-300
+TOML
+
+set +e
+t0=$(date +%s.%N)
+OMP_NUM_THREADS=2 "$drumseg" batch "$work/sweep.toml" --out "$work/a" --jobs 2 > "$work/a.log" 2>&1
+st=$?
+t1=$(date +%s.%N)
+set -e
+echo "first batch took $(echo "$t1 - $t0" | bc) s"
+[ $st -eq 1 ] || { echo "first batch: status $st, expected 1"; cat "$work/a.log"; exit 1; }
+csv="$work/a/summary.csv"
+[ "$(grep -c ',finished,' "$csv")" -eq 3 ] || { cat "$csv"; exit 1; }
+grep -q '^broken,.*,failed,"a solver did not converge' "$csv" || { cat "$csv"; exit 1; }
+grep -q "not finished: broken" "$work/a.log"
+for f in S_vs_drum.fill.png contact_sheet.png; do [ -s "$work/a/$f" ] || { echo "missing $f"; exit 1; }; done
+# S of every finished case is a number in [0, 1].
+awk -F, 'NR > 1 && $4 == "finished" { if (!($6 >= 0 && $6 <= 1)) { print "bad S: " $0; exit 1 } }' "$csv"
+
+# Rerun: the three finished cases are skipped, the broken one tried again.
+set +e
+t0=$(date +%s.%N)
+OMP_NUM_THREADS=2 "$drumseg" batch "$work/sweep.toml" --out "$work/a" --jobs 2 > "$work/a2.log" 2>&1
+st=$?
+t1=$(date +%s.%N)
+set -e
+[ $st -eq 1 ] && [ "$(grep -c 'finished before, skipped' "$work/a2.log")" -eq 3 ] \
+  || { echo "rerun: status $st"; cat "$work/a2.log"; exit 1; }
+grep -q "start broken" "$work/a2.log" && ! grep -q "start fill" "$work/a2.log"
+echo "rerun took $(echo "$t1 - $t0" | bc) s (3 cases skipped)"
+
+# --list names the folders; --case K runs exactly the K-th.
+"$drumseg" batch "$work/sweep.toml" --out "$work/a" --list > "$work/list.txt"
+[ "$(wc -l < "$work/list.txt")" -eq 4 ]
+while read -r k dir rest; do
+  [ -d "$dir" ] || { echo "--list names $dir, which the batch did not make"; exit 1; }
+done < "$work/list.txt"
+read -r k dir rest < <(sed -n 2p "$work/list.txt")
+OMP_NUM_THREADS=1 "$drumseg" batch "$work/sweep.toml" --out "$work/b" --case "$k" > "$work/b.log"
+[ "$(ls "$work/b")" = "$(basename "$dir")" ] || { echo "--case $k made: $(ls "$work/b")"; exit 1; }
+grep -q '"status": "finished"' "$work/b/$(basename "$dir")/summary.json"
+
+# MPI: the same cases over 2 ranks give the same values.
+if command -v mpirun > /dev/null && "$drumseg" --version | grep -q "batch: MPI"; then
+  set +e
+  OMPI_ALLOW_RUN_AS_ROOT=1 OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1 OMP_NUM_THREADS=1 \
+    mpirun -n 2 --oversubscribe "$drumseg" batch "$work/sweep.toml" --out "$work/m" > "$work/m.log" 2>&1
+  set -e
+  # columns up to surface_angle_deg, plus t_s and steps (not the wall times)
+  diff <(cut -d, -f1-9 "$work/a/summary.csv") <(cut -d, -f1-9 "$work/m/summary.csv") \
+    || { echo "mpirun -n 2 differs from --jobs 2"; cat "$work/m.log"; exit 1; }
+  echo "mpirun -n 2: same summary as --jobs 2"
+else
+  echo "no MPI in this build: mpirun check skipped"
+fi
+
+# An invalid case stops the sweep before anything runs, naming the case.
+sed 's/fill = \[0.5, 0.6, 0.7\]/fill = [0.5, 1.5]/' "$work/sweep.toml" > "$work/bad.toml"
+set +e
+"$drumseg" batch "$work/bad.toml" --out "$work/c" > "$work/c.log" 2>&1
+st=$?
+set -e
+[ $st -eq 2 ] && grep -q "case fill_1.5" "$work/c.log" && [ ! -e "$work/c" ] \
+  || { echo "invalid sweep: status $st"; cat "$work/c.log"; exit 1; }
+# The shipped sweeps expand to valid cases (--list validates every case first).
+for f in "$src"/configs/sweeps/*.toml; do
+  "$drumseg" batch "$f" --out "$work/list_only" --list > "$work/sweep_list.txt" \
+    || { echo "$f: invalid"; exit 1; }
+  [ "$(wc -l < "$work/sweep_list.txt")" -ge 2 ] || { echo "$f: fewer than 2 cases"; exit 1; }
+done
+[ ! -e "$work/list_only" ]
+echo "batch: OK"
