@@ -182,7 +182,15 @@ class Batch {
     else if (st == Status::Interrupted)
       what = "interrupted (checkpoint kept; rerun the batch to continue)";
     else {
-      what = "FAILED: " + failure_reason(dir, ws);
+      const std::string reason = failure_reason(dir, ws);
+      what = "FAILED: " + reason;
+      if (st == Status::Missing) {  // the run left no summary (crash, error before its loop)
+        std::string esc;
+        for (char ch : reason) esc += (ch == '"' || ch == '\\') ? '\'' : ch;
+        write_file_atomic(dir + "/summary.json", "{\n  \"status\": \"failed\",\n  \"reason\": \"" +
+                                                     esc + "\",\n  \"config\": \"" + c.name +
+                                                     "\"\n}\n");
+      }
     }
     std::printf("[%s%s] %s %s in %.1f s\n", now().c_str(), tag_.c_str(), c.name.c_str(), what.c_str(), wall);
     std::fflush(stdout);
@@ -349,7 +357,8 @@ class Batch {
       if (st == Status::Finished && !json_field(s, "S").empty())
         points.push_back({vals, std::strtod(json_field(s, "S").c_str(), nullptr)});
       std::string last;
-      if (fs::exists(dir + "/frames"))
+      std::error_code fe;
+      if (fs::is_directory(dir + "/frames", fe))
         for (const auto& e : fs::directory_iterator(dir + "/frames"))
           if (e.path().extension() == ".png" && e.path().string() > last) last = e.path().string();
       if (!last.empty()) frames.emplace_back(c.name + (st == Status::Finished ? "" : " (" + status + ")"), last);

@@ -71,7 +71,15 @@ PcgResult MgPcg::solve(const RealArray2D& b, const RealArray2D& x, double rel_to
   const auto r = r_, z = z_, p = p_, ap = ap_;
   for (int it = 1; it <= max_iterations; ++it) {
     mg_.apply(p_, ap_);
-    const Real alpha = rz / dot(p_, ap_);
+    const double pap = dot(p_, ap_);
+    // Breakdown: r = 0 exactly (solved), or p·Ap ≤ 0 (round-off has made the
+    // direction useless): stop instead of dividing by it.
+    if (rz == 0) {
+      res.converged = true, res.relative_residual = 0;
+      break;
+    }
+    if (!(pap > 0)) break;
+    const Real alpha = rz / pap;
     par_for_2d(
         "pcg_update", 1, lv.nz, 1, lv.nx, KOKKOS_LAMBDA(int j, int i) {
           x(j, i) += alpha * p(j, i);

@@ -344,7 +344,15 @@ PcgResult ViscousSolver::solve_with_rhs(const RealArray2D& bu, const RealArray2D
   double rz = dot(ru_, rw_, zu_, zw_);
   for (int it = 1; it <= max_iterations; ++it) {
     apply(pu_, pw_, qu_, qw_);
-    const Real alpha = rz / dot(pu_, pw_, qu_, qw_);
+    const double pap = dot(pu_, pw_, qu_, qw_);
+    // Breakdown: r = 0 exactly (solved), or p·Ap ≤ 0 (round-off): stop
+    // instead of dividing by it.
+    if (rz == 0) {
+      res.converged = true, res.relative_residual = 0;
+      break;
+    }
+    if (!(pap > 0)) break;
+    const Real alpha = rz / pap;
     par_for_2d(
         "viscous_update", r.js, r.je + 1, r.is, r.ie + 1, KOKKOS_LAMBDA(const int j, const int i) {
           if (j <= r.je) u(j, i) += alpha * pu(j, i), ru(j, i) -= alpha * qu(j, i);

@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # `drumseg batch`: a 4-case sweep on a tiny grid with one case made to fail
-# (its viscous solve cannot reach a relative residual of 1e-300) ends with
-# 3 finished and 1 failed (reason in summary.csv) and a non-zero exit; a rerun
+# (a file stands where its run must create its frames folder, so its run
+# stops with an error) ends with 3 finished and 1 failed (reason in
+# summary.csv) and a non-zero exit; a rerun
 # skips the finished cases; --list and --case agree with the folders;
 # mpirun -n 2 (when this build has MPI) gives the same summary as --jobs 2;
 # an invalid case stops the sweep before anything runs.
@@ -20,8 +21,9 @@ output.frame_interval = 0.1
 drum.fill = [0.5, 0.6, 0.7]
 [[case]]
 name = "broken"
-numerics.viscous_tolerance = 1e-300
+drum.fill = 0.65
 TOML
+mkdir -p "$work/a/broken" && touch "$work/a/broken/frames"
 
 set +e
 t0=$(date +%s.%N)
@@ -33,22 +35,24 @@ echo "first batch took $(echo "$t1 - $t0" | bc) s"
 [ $st -eq 1 ] || { echo "first batch: status $st, expected 1"; cat "$work/a.log"; exit 1; }
 csv="$work/a/summary.csv"
 [ "$(grep -c ',finished,' "$csv")" -eq 3 ] || { cat "$csv"; exit 1; }
-grep -q '^broken,.*,failed,"a solver did not converge' "$csv" || { cat "$csv"; exit 1; }
+grep -q '^broken,.*,failed,"exit status 1: drumseg: run failed: .*frames' "$csv" || { cat "$csv"; exit 1; }
 grep -q "not finished: broken" "$work/a.log"
 for f in S_vs_drum.fill.png contact_sheet.png; do [ -s "$work/a/$f" ] || { echo "missing $f"; exit 1; }; done
 # S of every finished case is a number in [0, 1].
 awk -F, 'NR > 1 && $4 == "finished" { if (!($6 >= 0 && $6 <= 1)) { print "bad S: " $0; exit 1 } }' "$csv"
 
-# Rerun: the three finished cases are skipped, the broken one tried again.
+# Rerun: the three finished cases are skipped; the failed one is rerun from
+# scratch (its folder cleared, the blocking file with it), so it now finishes.
 set +e
 t0=$(date +%s.%N)
 OMP_NUM_THREADS=2 "$drumseg" batch "$work/sweep.toml" --out "$work/a" --jobs 2 > "$work/a2.log" 2>&1
 st=$?
 t1=$(date +%s.%N)
 set -e
-[ $st -eq 1 ] && [ "$(grep -c 'finished before, skipped' "$work/a2.log")" -eq 3 ] \
+[ $st -eq 0 ] && [ "$(grep -c 'finished before, skipped' "$work/a2.log")" -eq 3 ] \
   || { echo "rerun: status $st"; cat "$work/a2.log"; exit 1; }
 grep -q "start broken" "$work/a2.log" && ! grep -q "start fill" "$work/a2.log"
+[ "$(grep -c ',finished,' "$csv")" -eq 4 ]
 echo "rerun took $(echo "$t1 - $t0" | bc) s (3 cases skipped)"
 
 # --list names the folders; --case K runs exactly the K-th.
@@ -71,7 +75,9 @@ if command -v mpirun > /dev/null && "$drumseg" --version | grep -q "batch: MPI";
   # columns up to surface_angle_deg, plus t_s and steps (not the wall times)
   diff <(cut -d, -f1-9 "$work/a/summary.csv") <(cut -d, -f1-9 "$work/m/summary.csv") \
     || { echo "mpirun -n 2 differs from --jobs 2"; cat "$work/m.log"; exit 1; }
-  echo "mpirun -n 2: same summary as --jobs 2"
+  grep -q "rank 1\] start" "$work/m.log" && grep -q "rank 0\] start" "$work/m.log" \
+    || { echo "mpirun -n 2: not both ranks ran cases"; cat "$work/m.log"; exit 1; }
+  echo "mpirun -n 2: same summary as --jobs 2, cases on both ranks"
 else
   echo "no MPI in this build: mpirun check skipped"
 fi
