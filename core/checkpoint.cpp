@@ -69,6 +69,34 @@ H5Handle open_file(const std::string& path) {
   return H5Handle(H5Fopen(path.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT), H5Fclose, "open " + path);
 }
 
+// The counters and fields of a checkpoint, one list for writing and reading.
+template <class C, class F>
+void each_counter(C& c, F&& f) {
+  f("time", c.t);
+  f("step", c.step);
+  f("snapshots", c.snapshots);
+  f("diagnostics", c.diagnostics);
+  f("frames", c.frames);
+  f("snapshot_files", c.snapshot_files);
+  f("frame_files", c.frame_files);
+  f("wall_s", c.wall_s);
+  f("worst_min", c.worst_min);
+  f("worst_max", c.worst_max);
+  f("worst_sum", c.worst_sum);
+  f("worst_drift", c.worst_drift);
+}
+
+template <class F>
+void each_field(const Fields& f, const RealArray2D& viscous_u, const RealArray2D& viscous_w, F&& g) {
+  g("phase_fraction", f.phase_fraction);
+  g("velocity_x", f.velocity_x);
+  g("velocity_z", f.velocity_z);
+  g("pressure", f.pressure);
+  g("core_marker", f.core_marker);
+  g("viscous_velocity_x", viscous_u);
+  g("viscous_velocity_z", viscous_w);
+}
+
 }  // namespace
 
 void write_checkpoint(const std::string& path, const Problem& p, const RunCounters& c,
@@ -78,30 +106,11 @@ void write_checkpoint(const std::string& path, const Problem& p, const RunCounte
   {
     H5Handle file(H5Fcreate(tmp.c_str(), H5F_ACC_TRUNC, H5P_DEFAULT, H5P_DEFAULT), H5Fclose,
                   "create " + tmp);
-    attr_string(file, "config", config_toml);
-    attr_string(file, "drumseg_version", version());
-    attr_string(file, "git_hash", git_hash());
-    attr_scalar(file, "time", c.t);
-    attr_scalar(file, "step", c.step);
-    attr_scalar(file, "snapshots", c.snapshots);
-    attr_scalar(file, "diagnostics", c.diagnostics);
-    attr_scalar(file, "frames", c.frames);
-    attr_scalar(file, "snapshot_files", c.snapshot_files);
-    attr_scalar(file, "frame_files", c.frame_files);
-    attr_scalar(file, "wall_s", c.wall_s);
-    attr_scalar(file, "worst_min", c.worst_min);
-    attr_scalar(file, "worst_max", c.worst_max);
-    attr_scalar(file, "worst_sum", c.worst_sum);
-    attr_scalar(file, "worst_drift", c.worst_drift);
+    attr_provenance(file, config_toml);
+    each_counter(c, [&](const char* name, const auto& v) { attr_scalar(file, name, v); });
     dataset(file, "mass0", {hsize_t(c.mass0.size())}, c.mass0);
-    const Fields& f = p.fields;
-    put(file, "phase_fraction", f.phase_fraction);
-    put(file, "velocity_x", f.velocity_x);
-    put(file, "velocity_z", f.velocity_z);
-    put(file, "pressure", f.pressure);
-    put(file, "core_marker", f.core_marker);
-    put(file, "viscous_velocity_x", viscous_u);
-    put(file, "viscous_velocity_z", viscous_w);
+    each_field(p.fields, viscous_u, viscous_w,
+               [&](const char* name, const auto& v) { put(file, name, v); });
     check(H5Fflush(file, H5F_SCOPE_GLOBAL), "flush " + tmp);
   }
   std::filesystem::rename(tmp, path);
@@ -116,27 +125,15 @@ RunCounters read_checkpoint(const std::string& path, Problem& p, const RealArray
                             const RealArray2D& viscous_w) {
   H5Handle file = open_file(path);
   RunCounters c;
-  c.t = read_attr_double(file, "time");
-  c.step = read_attr_llong(file, "step");
-  c.snapshots = read_attr_llong(file, "snapshots");
-  c.diagnostics = read_attr_llong(file, "diagnostics");
-  c.frames = read_attr_llong(file, "frames");
-  c.snapshot_files = read_attr_llong(file, "snapshot_files");
-  c.frame_files = read_attr_llong(file, "frame_files");
-  c.wall_s = read_attr_double(file, "wall_s");
-  c.worst_min = read_attr_double(file, "worst_min");
-  c.worst_max = read_attr_double(file, "worst_max");
-  c.worst_sum = read_attr_double(file, "worst_sum");
-  c.worst_drift = read_attr_double(file, "worst_drift");
+  each_counter(c, [&](const char* name, auto& v) {
+    if constexpr (std::is_floating_point_v<std::decay_t<decltype(v)>>)
+      v = read_attr_double(file, name);
+    else
+      v = read_attr_llong(file, name);
+  });
   c.mass0 = read_dataset(file, "mass0", {hsize_t(p.fields.species + 1)});
-  Fields& f = p.fields;
-  get(file, "phase_fraction", f.phase_fraction);
-  get(file, "velocity_x", f.velocity_x);
-  get(file, "velocity_z", f.velocity_z);
-  get(file, "pressure", f.pressure);
-  get(file, "core_marker", f.core_marker);
-  get(file, "viscous_velocity_x", viscous_u);
-  get(file, "viscous_velocity_z", viscous_w);
+  each_field(p.fields, viscous_u, viscous_w,
+             [&](const char* name, const auto& v) { get(file, name, v); });
   return c;
 }
 

@@ -74,6 +74,10 @@ inline void dataset(hid_t loc, const std::string& name, const std::vector<hsize_
         "write dataset " + name);
 }
 
+// The provenance every file carries: the resolved configuration (TOML),
+// version and git hash of the code that wrote it.
+void attr_provenance(hid_t file, const std::string& config_toml);
+
 inline bool has_attr(hid_t obj, const std::string& name) {
   return H5Aexists(obj, name.c_str()) > 0;
 }

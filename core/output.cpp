@@ -16,6 +16,13 @@ namespace drumseg {
 
 namespace fs = std::filesystem;
 
+void h5::attr_provenance(hid_t file, const std::string& config_toml) {
+  h5::attr_string(file, "config", config_toml);
+  h5::attr_string(file, "drumseg_version", version());
+  h5::attr_string(file, "git_hash", git_hash());
+  h5::attr_string(file, "kokkos_version", kokkos_version());
+}
+
 void write_file_atomic(const std::string& path, const std::string& text) {
   const std::string tmp = path + ".tmp";
   {
@@ -129,10 +136,7 @@ std::string SnapshotWriter::write(const Problem& p, double time, long step,
   {
     H5Handle file(H5Fcreate(tmp.c_str(), H5F_ACC_TRUNC, H5P_DEFAULT, H5P_DEFAULT), H5Fclose,
                   "create " + tmp);
-    attr_string(file, "config", config_toml_);
-    attr_string(file, "drumseg_version", version());
-    attr_string(file, "git_hash", git_hash());
-    attr_string(file, "kokkos_version", kokkos_version());
+    attr_provenance(file, config_toml_);
     attr_scalar(file, "time", time);
     attr_scalar(file, "step", step);
     attr_scalar(file, "drum_rotation_angle", p.config.omega() * time);  // lab = drum rotated by Ωt
