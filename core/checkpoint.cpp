@@ -109,6 +109,7 @@ void write_checkpoint(const std::string& path, const Problem& p, const RunCounte
     attr_provenance(file, config_toml);
     each_counter(c, [&](const char* name, const auto& v) { attr_scalar(file, name, v); });
     dataset(file, "mass0", {hsize_t(c.mass0.size())}, c.mass0);
+    if (!c.last_S.empty()) dataset(file, "last_S", {hsize_t(c.last_S.size())}, c.last_S);
     each_field(p.fields, viscous_u, viscous_w,
                [&](const char* name, const auto& v) { put(file, name, v); });
     check(H5Fflush(file, H5F_SCOPE_GLOBAL), "flush " + tmp);
@@ -119,6 +120,11 @@ void write_checkpoint(const std::string& path, const Problem& p, const RunCounte
 std::string read_checkpoint_config(const std::string& path) {
   H5Handle file = open_file(path);
   return read_attr_string(file, "config");
+}
+
+double read_checkpoint_time(const std::string& path) {
+  H5Handle file = open_file(path);
+  return read_attr_double(file, "time");
 }
 
 RunCounters read_checkpoint(const std::string& path, Problem& p, const RealArray2D& viscous_u,
@@ -132,6 +138,8 @@ RunCounters read_checkpoint(const std::string& path, Problem& p, const RealArray
       v = read_attr_llong(file, name);
   });
   c.mass0 = read_dataset(file, "mass0", {hsize_t(p.fields.species + 1)});
+  if (H5Lexists(file, "last_S", H5P_DEFAULT) > 0)
+    c.last_S = read_dataset(file, "last_S", {hsize_t(p.fields.species)});
   each_field(p.fields, viscous_u, viscous_w,
              [&](const char* name, const auto& v) { get(file, name, v); });
   return c;

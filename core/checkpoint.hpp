@@ -27,14 +27,16 @@ struct RunCounters {
   double wall_s = 0;     // wall time spent up to the checkpoint, over all sessions
   std::vector<double> mass0;  // per phase at t = 0, m²
   double worst_min = 0, worst_max = 0, worst_sum = 0, worst_drift = 0;
+  std::vector<double> last_S;  // S per species of the last diagnostics row
 };
 
 void write_checkpoint(const std::string& path, const Problem& p, const RunCounters& c,
                       const RealArray2D& viscous_u, const RealArray2D& viscous_w,
                       const std::string& config_toml);
 
-// The resolved configuration stored in a checkpoint (TOML text).
+// The resolved configuration stored in a checkpoint (TOML text), and its time.
 std::string read_checkpoint_config(const std::string& path);
+double read_checkpoint_time(const std::string& path);
 
 // Puts the checkpoint's fields into p (made from the same configuration) and
 // the viscous velocity into viscous_u/w; returns the counters.

@@ -75,6 +75,7 @@ struct NumericsConfig {
   double max_dt = 1e-2;  // s
   double viscous_tolerance = 1e-10;  // relative residual of the implicit viscous solve
   ViscousPreconditioner viscous_preconditioner = ViscousPreconditioner::BlockGaussSeidel;
+  int viscous_smoothing = 2;  // RB-GS sweeps before/after each coarse correction
 };
 
 // The verification problem of SPEC §6.3: a gravity-free 1-D column of grains

@@ -415,6 +415,11 @@ std::vector<KeySpec> build() {
        {"block_gauss_seidel", ViscousPreconditioner::BlockGaussSeidel}},
       "preconditioner of the viscous CG: one V-cycle per velocity component, or block "
       "symmetric Gauss-Seidel over the components (3 V-cycles, couples u and w)"));
+  k.push_back(integer(
+      "numerics.viscous_smoothing",
+      [](auto& c) -> auto& { return c.numerics.viscous_smoothing; }, 1, 16,
+      "red-black Gauss-Seidel sweeps before and after each coarse correction in the V-cycles "
+      "that precondition the viscous CG"));
   // [run]
   k.push_back(real(
       "run.end_time", [](auto& c) -> auto& { return c.run.end_time; }, kNonNegative,

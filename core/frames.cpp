@@ -171,7 +171,7 @@ std::string FrameWriter::make_movie(const std::string& dir) const {
            "/movie.mp4; the frames are in " + frames_dir_;
   const std::string out = dir + "/movie.mp4";
   const std::string cmd = "ffmpeg -y -loglevel error -framerate 12 -i '" + frames_dir_ +
-                          "/frame_%05d.png' -c:v libx264 -pix_fmt yuv420p '" + out + ".tmp.mp4' && mv '" +
+                          "/frame_%05d.png' -frames:v " + std::to_string(count_) + " -c:v libx264 -pix_fmt yuv420p '" + out + ".tmp.mp4' && mv '" +
                           out + ".tmp.mp4' '" + out + "'";
   if (std::system(cmd.c_str()) != 0) return "movie: ffmpeg failed (" + cmd + ")";
   return "wrote " + out + " (" + std::to_string(count_) + " frames at 12 per second)";

@@ -13,7 +13,8 @@ namespace fs = std::filesystem;
 
 namespace {
 
-// Flattens nested tables into dotted keys ("drum.fill"), keeping file order.
+// Flattens nested tables into dotted keys ("drum.fill"), in key-name order
+// (toml++ tables are ordered maps).
 void flatten(const toml::table& t, const std::string& prefix,
              std::vector<std::pair<std::string, const toml::node*>>& out) {
   for (const auto& [k, v] : t) {
@@ -154,9 +155,12 @@ Sweep read_sweep(const std::string& path) {
   }
   if (s.cases.empty()) throw InputError(path, "sweep", "no cases: give [sweep] lists and/or [[case]] tables");
   std::set<std::string> seen;
-  for (auto& c : s.cases)
+  for (auto& c : s.cases) {
+    if (c.name.empty() || c.name[0] == '.')
+      throw InputError(path, c.name, "case name \"" + c.name + "\" is not a folder name (empty or starting with '.')");
     if (!seen.insert(c.name).second)
       throw InputError(path, c.name, "two cases are both named " + c.name);
+  }
   return s;
 }
 

@@ -9,6 +9,7 @@
 #include <signal.h>
 #include <spawn.h>
 #include <sys/wait.h>
+#include <sched.h>
 #include <unistd.h>
 
 #include <algorithm>
@@ -92,29 +93,50 @@ std::string self_exe() {
   return p.string();
 }
 
+int available_cpus();
+
 int hardware_threads() {
   if (const char* e = std::getenv("OMP_NUM_THREADS")) {
     const int n = std::atoi(e);
     if (n > 0) return n;
   }
-  return std::max(1u, std::thread::hardware_concurrency());
+  return available_cpus();
 }
 
 enum class Status { Finished, Failed, Interrupted, Missing };
 
+// From DIR/summary.json: finished, failed, or (running / interrupted / none)
+// continued from its checkpoint when there is one, else not run.
 Status case_status(const std::string& dir) {
-  const std::string s = read_text(dir + "/summary.json");
-  if (s.empty()) return fs::exists(dir + "/checkpoint.h5") ? Status::Interrupted : Status::Missing;
-  const std::string st = json_field(s, "status");
+  const std::string st = json_field(read_text(dir + "/summary.json"), "status");
   if (st == "finished") return Status::Finished;
   if (st == "failed") return Status::Failed;
-  return Status::Interrupted;
+  return fs::exists(dir + "/checkpoint.h5") ? Status::Interrupted : Status::Missing;
+}
+
+// CPUs this process may use (affinity mask, so cgroup/Slurm limits count).
+int available_cpus() {
+  cpu_set_t set;
+  CPU_ZERO(&set);
+  if (sched_getaffinity(0, sizeof set, &set) == 0) return std::max(1, CPU_COUNT(&set));
+  return std::max(1u, std::thread::hardware_concurrency());
+}
+
+std::string json_escape(const std::string& in) {
+  std::string o;
+  for (char c : in) {
+    if (c == '"' || c == '\\') o += '\\', o += c;
+    else if (static_cast<unsigned char>(c) < 0x20) o += ' ';
+    else o += c;
+  }
+  return o;
 }
 
 struct Launch {
   pid_t pid = -1;
   size_t index = 0;
   bool restarted = false;
+  bool stopped = false;  // the batch sent it SIGTERM (once)
   std::chrono::steady_clock::time_point start;
 };
 
@@ -146,8 +168,13 @@ class Batch {
     }
     fs::create_directories(dir);
     std::vector<std::string> env;
-    for (char** e = environ; *e; ++e)
-      if (std::strncmp(*e, "OMP_NUM_THREADS=", 16) != 0) env.emplace_back(*e);
+    for (char** e = environ; *e; ++e) {
+      if (std::strncmp(*e, "OMP_NUM_THREADS=", 16) == 0) continue;
+      // Several cases side by side must not pin their threads to the same cores.
+      if (unbind_ && (std::strncmp(*e, "OMP_PROC_BIND=", 14) == 0 || std::strncmp(*e, "OMP_PLACES=", 11) == 0))
+        continue;
+      env.emplace_back(*e);
+    }
     env.push_back("OMP_NUM_THREADS=" + std::to_string(threads));
     std::vector<char*> argv, envp;
     for (auto& a : args) argv.push_back(a.data());
@@ -159,7 +186,14 @@ class Batch {
     const std::string log = dir + "/run.log";
     posix_spawn_file_actions_addopen(&fa, 1, log.c_str(), O_WRONLY | O_CREAT | (l.restarted ? O_APPEND : O_TRUNC), 0644);
     posix_spawn_file_actions_adddup2(&fa, 1, 2);
-    const int e = posix_spawn(&l.pid, exe_.c_str(), &fa, nullptr, argv.data(), envp.data());
+    // Its own process group: a Ctrl-C reaches the batch alone, which stops
+    // every case once, with SIGTERM (they checkpoint).
+    posix_spawnattr_t at;
+    posix_spawnattr_init(&at);
+    posix_spawnattr_setflags(&at, POSIX_SPAWN_SETPGROUP);
+    posix_spawnattr_setpgroup(&at, 0);
+    const int e = posix_spawn(&l.pid, exe_.c_str(), &fa, &at, argv.data(), envp.data());
+    posix_spawnattr_destroy(&at);
     posix_spawn_file_actions_destroy(&fa);
     if (e != 0) throw RunError("cannot start " + exe_ + ": " + std::strerror(e));
     l.start = std::chrono::steady_clock::now();
@@ -175,22 +209,26 @@ class Batch {
     const double wall =
         std::chrono::duration<double>(std::chrono::steady_clock::now() - l.start).count();
     const std::string dir = out_ + "/" + c.name;
-    const Status st = case_status(dir);
+    Status st = case_status(dir);
+    // Stopped by a signal (ours, or SIGKILL from outside: the node, the OOM
+    // killer) with a checkpoint: interrupted, continued by a rerun. Any other
+    // abnormal end is a failure, recorded with its reason.
+    const bool by_signal = (WIFEXITED(ws) && (WEXITSTATUS(ws) == 130 || WEXITSTATUS(ws) == 143)) ||
+                           (WIFSIGNALED(ws) && (WTERMSIG(ws) == SIGTERM || WTERMSIG(ws) == SIGINT ||
+                                                WTERMSIG(ws) == SIGKILL));
+    const bool clean = WIFEXITED(ws) && WEXITSTATUS(ws) == 0;
     std::string what;
-    if (st == Status::Finished)
+    if (st == Status::Finished && clean) {
       what = "finished";
-    else if (st == Status::Interrupted)
+    } else if (by_signal && fs::exists(dir + "/checkpoint.h5")) {
       what = "interrupted (checkpoint kept; rerun the batch to continue)";
-    else {
+    } else {
       const std::string reason = failure_reason(dir, ws);
       what = "FAILED: " + reason;
-      if (st == Status::Missing) {  // the run left no summary (crash, error before its loop)
-        std::string esc;
-        for (char ch : reason) esc += (ch == '"' || ch == '\\') ? '\'' : ch;
+      if (st != Status::Failed)  // the run left no failed summary (crash, error before its loop)
         write_file_atomic(dir + "/summary.json", "{\n  \"status\": \"failed\",\n  \"reason\": \"" +
-                                                     esc + "\",\n  \"config\": \"" + c.name +
-                                                     "\"\n}\n");
-      }
+                                                     json_escape(reason) + "\",\n  \"config\": \"" +
+                                                     json_escape(c.name) + "\"\n}\n");
     }
     std::printf("[%s%s] %s %s in %.1f s\n", now().c_str(), tag_.c_str(), c.name.c_str(), what.c_str(), wall);
     std::fflush(stdout);
@@ -198,7 +236,7 @@ class Batch {
 
   static std::string failure_reason(const std::string& dir, int ws) {
     const std::string s = read_text(dir + "/summary.json");
-    std::string r = json_field(s, "reason");
+    std::string r = json_field(s, "status") == "failed" ? json_field(s, "reason") : "";
     if (!r.empty()) return r;
     std::string st = WIFEXITED(ws)     ? "exit status " + std::to_string(WEXITSTATUS(ws))
                      : WIFSIGNALED(ws) ? "killed by signal " + std::to_string(WTERMSIG(ws))
@@ -233,15 +271,18 @@ class Batch {
         running[l.pid] = l;
       }
       if (g_batch_signal != 0) {
-        for (auto& [pid, l] : running) kill(pid, SIGTERM);
+        for (auto& [pid, l] : running)
+          if (!l.stopped) kill(pid, SIGTERM), l.stopped = true;
         todo.clear();
       }
+      // Poll (a signal between the check above and a blocking wait would go unseen).
       int ws = 0;
-      const pid_t pid = waitpid(-1, &ws, 0);
-      if (pid < 0) {
-        if (errno == EINTR) continue;
-        break;
+      const pid_t pid = waitpid(-1, &ws, WNOHANG);
+      if (pid == 0 || (pid < 0 && errno == EINTR)) {
+        std::this_thread::sleep_for(std::chrono::milliseconds(50));
+        continue;
       }
+      if (pid < 0) break;
       auto it = running.find(pid);
       if (it == running.end()) continue;
       finished(it->second, ws);
@@ -271,8 +312,12 @@ class Batch {
         MPI_Status st;
         MPI_Iprobe(MPI_ANY_SOURCE, kRequest, MPI_COMM_WORLD, &flag, &st);
         if (flag) {
-          int dummy;
-          MPI_Recv(&dummy, 1, MPI_INT, st.MPI_SOURCE, kRequest, MPI_COMM_WORLD, MPI_STATUS_IGNORE);
+          int quit = 0;  // 1: the worker stops (signal) and wants no answer
+          MPI_Recv(&quit, 1, MPI_INT, st.MPI_SOURCE, kRequest, MPI_COMM_WORLD, MPI_STATUS_IGNORE);
+          if (quit) {
+            ++done_workers;
+            continue;
+          }
           long next = -1;
           if (!todo.empty() && g_batch_signal == 0) next = static_cast<long>(todo.back()), todo.pop_back();
           MPI_Send(&next, 1, MPI_LONG, st.MPI_SOURCE, kReply, MPI_COMM_WORLD);
@@ -280,24 +325,30 @@ class Batch {
           continue;
         }
         if (own) {
-          if (g_batch_signal != 0) kill(mine.pid, SIGTERM);
+          if (g_batch_signal != 0 && !mine.stopped) kill(mine.pid, SIGTERM), mine.stopped = true;
           int ws = 0;
           const pid_t pid = waitpid(mine.pid, &ws, WNOHANG);
           if (pid == mine.pid) finished(mine, ws), own = false;
+          else if (pid < 0 && errno != EINTR) own = false;
         }
         std::this_thread::sleep_for(std::chrono::milliseconds(20));
       }
     } else {
       while (true) {
-        int dummy = 0;
+        int quit = g_batch_signal != 0 ? 1 : 0;
+        MPI_Send(&quit, 1, MPI_INT, 0, kRequest, MPI_COMM_WORLD);
+        if (quit) break;
         long next = -1;
-        MPI_Send(&dummy, 1, MPI_INT, 0, kRequest, MPI_COMM_WORLD);
         MPI_Recv(&next, 1, MPI_LONG, 0, kReply, MPI_COMM_WORLD, MPI_STATUS_IGNORE);
         if (next < 0) break;
         Launch l = start(static_cast<size_t>(next), threads);
         int ws = 0;
-        while (waitpid(l.pid, &ws, 0) < 0 && errno == EINTR)
-          if (g_batch_signal != 0) kill(l.pid, SIGTERM);
+        while (true) {
+          if (g_batch_signal != 0 && !l.stopped) kill(l.pid, SIGTERM), l.stopped = true;
+          const pid_t pid = waitpid(l.pid, &ws, WNOHANG);
+          if (pid == l.pid || (pid < 0 && errno != EINTR)) break;
+          std::this_thread::sleep_for(std::chrono::milliseconds(50));
+        }
         finished(l, ws);
       }
     }
@@ -310,17 +361,17 @@ class Batch {
     std::ostringstream csv;
     csv << "case";
     for (const auto& k : sweep_.keys) csv << "," << k;
+    // Per-species S columns: the names of the first polydisperse case.
     std::vector<std::string> species;
-    {
-      const Config base = parse_config_file(sweep_.base, sweep_.cases[0].overrides);
-      species = base.mixture.names;
+    for (const auto& c : sweep_.cases) {
+      const Config cfg = parse_config_file(sweep_.base, c.overrides);
+      if (cfg.species() >= 3) {
+        species = cfg.mixture.names;
+        break;
+      }
     }
-    bool poly = false;
-    for (const auto& c : sweep_.cases)
-      if (parse_config_file(sweep_.base, c.overrides).species() >= 3) poly = true;
     csv << ",status,reason,S";
-    if (poly)
-      for (const auto& n : {"S_small", "S_medium", "S_large"}) csv << "," << n;
+    for (const auto& n : species) csv << ",S_" << n;
     csv << ",core_area_m2,max_speed_mps,surface_angle_deg,t_s,steps,wall_s,cell_updates_per_s\n";
     int not_done = 0;
     struct Point {
@@ -345,16 +396,16 @@ class Batch {
       std::map<std::string, std::string> vals(c.values.begin(), c.values.end());
       for (const auto& k : sweep_.keys) csv << "," << (vals.count(k) ? vals[k] : "");
       csv << "," << status << ",\"" << reason << "\"," << json_field(s, "S");
-      if (poly) {
+      {
         const auto p = s.find("\"S_species\": {");
-        for (const auto& n : {"small", "medium", "large"})
+        for (const auto& n : species)
           csv << "," << (p == std::string::npos ? "" : json_field(s.substr(p), n));
       }
       for (const auto& f : {"core_area_m2", "max_speed_mps", "surface_angle_deg", "t_s", "steps", "wall_s",
                             "cell_updates_per_s"})
         csv << "," << json_field(s, f);
       csv << "\n";
-      if (st == Status::Finished && !json_field(s, "S").empty())
+      if (st == Status::Finished && !json_field(s, "S").empty() && json_field(s, "S") != "null")
         points.push_back({vals, std::strtod(json_field(s, "S").c_str(), nullptr)});
       std::string last;
       std::error_code fe;
@@ -400,6 +451,11 @@ class Batch {
     }
 
     // Contact sheet: the last frame of every case, side by side.
+    constexpr size_t kSheetMax = 100;
+    if (frames.size() > kSheetMax) {
+      std::printf("contact sheet: the first %zu of %zu cases\n", kSheetMax, frames.size());
+      frames.resize(kSheetMax);
+    }
     if (!frames.empty()) {
       const int cols = static_cast<int>(std::ceil(std::sqrt(static_cast<double>(frames.size()))));
       const int rows = static_cast<int>((frames.size() + cols - 1) / cols);
@@ -432,6 +488,8 @@ class Batch {
   const Sweep& sweep_;
   std::string exe_, out_;
   std::string tag_;  // " rank R" under MPI
+ public:
+  bool unbind_ = false;  // several cases at once on this machine: drop OMP_PROC_BIND / OMP_PLACES
 };
 
 // Every case's configuration must be valid before anything runs.
@@ -499,6 +557,17 @@ int batch_command(const BatchOptions& opt) {
     MPI_Comm_size(MPI_COMM_WORLD, &size);
   }
 #endif
+  for (const char* v : {"OMPI_COMM_WORLD_SIZE", "PMI_SIZE", "PMIX_SIZE"}) {
+    const char* e = std::getenv(v);
+    if (size == 1 && e && std::atoi(e) > 1)
+      throw RunError(std::string("launched as ") + e + " tasks (" + v + ") but this drumseg " +
+#ifdef DRUMSEG_HAVE_MPI
+                     "did not join them through MPI"
+#else
+                     "was built without MPI"
+#endif
+                     "; every task would run every case. Run it once, or rebuild with MPI");
+  }
   int failed = 0;
   if (size > 1) {
 #ifdef DRUMSEG_HAVE_MPI
@@ -523,6 +592,7 @@ int batch_command(const BatchOptions& opt) {
     const int cores = hardware_threads();
     const int jobs = opt.jobs > 0 ? opt.jobs : default_jobs(sweep, cores, std::max<size_t>(1, todo.size()));
     const int threads = std::max(1, cores / jobs);
+    batch.unbind_ = jobs > 1;
     std::printf("batch: %zu cases (%zu to run), %d at a time with %d thread%s each, into %s\n",
                 sweep.cases.size(), todo.size(), jobs, threads, threads == 1 ? "" : "s",
                 batch.out().c_str());

@@ -23,8 +23,8 @@ int main(int argc, char** argv) {
   auto* run_out = run->add_option("--out", opt.out_dir, "output folder (default runs/<config name>)");
   auto* run_restart = run->add_option(
       "--restart", opt.restart_dir,
-      "continue the run in this folder from its checkpoint.h5 (with --set only run.end_time and "
-      "output.* may change)");
+      "continue the run in this folder from its checkpoint.h5 (with --set only run.end_time, "
+      "output.checkpoint_interval and output.movie may change)");
   run_restart->excludes(run_config)->excludes(run_out);
   run->callback([&] {
     if (opt.config_path.empty() && opt.restart_dir.empty())

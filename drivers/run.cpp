@@ -126,7 +126,13 @@ void truncate_csv(const std::string& path, double limit) {
   std::string line, kept;
   bool header = true;
   while (std::getline(in, line)) {
-    if (header || (!line.empty() && std::strtod(line.c_str(), nullptr) <= limit)) kept += line + "\n";
+    // A row must be complete (a killed run may leave a cut-off last line
+    // without its newline) and start with a number followed by a comma.
+    const bool complete = !in.eof();
+    char* end = nullptr;
+    const double first = std::strtod(line.c_str(), &end);
+    if (header || (complete && end != line.c_str() && *end == ',' && first <= limit))
+      kept += line + "\n";
     header = false;
   }
   write_file_atomic(path, kept);
@@ -278,7 +284,10 @@ class TimeLoop {
         c_.frames = c_.frame_files = 1;
       }
     } else {
+      // The S of the last diagnostics row (frame labels between rows use it).
       row_ = diagnostics_->compute(p, c_.t, mass_drift(check_phases(p)));
+      row_.S = c_.last_S.empty() ? row_.S : c_.last_S[0];
+      if (c_.last_S.size() == row_.S_species.size()) row_.S_species = c_.last_S;
     }
   }
 
@@ -297,9 +306,13 @@ class TimeLoop {
     g_signal = 0;
     std::signal(SIGINT, on_signal);
     std::signal(SIGTERM, on_signal);
+    // Until it ends, the summary says the run is going (a run killed outright
+    // leaves "running": not finished, continue it from its checkpoint).
+    write_summary(dir_, p_, SummaryInput{"running", "", name_, &c_, &row_, 0, 0});
     auto finish_checkpoint = [&] {
       std::fflush(log_.get());  // steps.csv holds every step up to the checkpoint
       c_.wall_s = wall_before + wall();
+      c_.last_S = row_.S_species;
       write_checkpoint(dir_ + "/checkpoint.h5", p_, c_, solver_.viscous_velocity_x(),
                        solver_.viscous_velocity_z(), to_toml(cfg));
       last_checkpoint = wall();
@@ -313,6 +326,9 @@ class TimeLoop {
       double target = next_output();
       if (end < target * (1 - 1e-9)) target = end;
       if (c_.t + dt >= target * (1 - 1e-12)) dt = target - c_.t, limit = "output";
+      if (!(dt > 0))
+        throw RunError("internal: time step " + fmt_sci(dt) + " s at t = " + fmt_sci(c_.t) +
+                       " s (next output at " + fmt_sci(target) + " s)");
       step(dt, limit, rep, tr);
       outputs();
       const double w = wall();
@@ -331,9 +347,7 @@ class TimeLoop {
       }
     }
     if (tty_) std::printf("\n");
-    std::signal(SIGINT, SIG_DFL);
-    std::signal(SIGTERM, SIG_DFL);
-    finish_checkpoint();
+    finish_checkpoint();  // the handlers stay until the summary is written: a second signal waits
     const int sig = g_signal;
     const double w = wall();
     std::printf("%s: %ld steps to t = %g s in %.1f s wall (%s in all), %.3g cell-updates/s\n",
@@ -347,6 +361,8 @@ class TimeLoop {
     plot_segregation(dir_, cfg, name_ + ": S(t)");
     std::printf("wrote %s/checkpoint.h5, %s/summary.json, %s/S.png\n", dir_.c_str(), dir_.c_str(),
                 dir_.c_str());
+    std::signal(SIGINT, SIG_DFL);
+    std::signal(SIGTERM, SIG_DFL);
     if (sig) {
       std::printf("continue with: drumseg run --restart %s\n", dir_.c_str());
       return 128 + sig;
@@ -502,10 +518,11 @@ int check_command(const RunOptions& opt) {
 Config restart_config(const RunOptions& opt, const std::string& checkpoint) {
   for (const auto& o : opt.overrides) {
     const std::string key = o.substr(0, o.find('='));
-    if (key != "run.end_time" && key.rfind("output.", 0) != 0)
+    if (key != "run.end_time" && key != "output.checkpoint_interval" && key != "output.movie")
       throw InputError("--set", key,
-                       "on --restart only run.end_time and output.* may change (" + key +
-                           " would change the run being continued)");
+                       "on --restart only run.end_time, output.checkpoint_interval and "
+                       "output.movie may change (" + key +
+                           " would change the run being continued or its output schedule)");
   }
   Config cfg = parse_config_string(read_checkpoint_config(checkpoint), checkpoint, opt.overrides);
   for (const auto& w : cfg.warnings) std::fprintf(stderr, "drumseg: warning: %s\n", w.c_str());
@@ -524,6 +541,11 @@ int run_command(const RunOptions& opt) {
                        "no checkpoint.h5 in it (a run writes one every output.checkpoint_interval "
                        "of wall time, at its end and when stopped by SIGINT/SIGTERM)");
     cfg = restart_config(opt, ck);
+    const double t = read_checkpoint_time(ck);
+    if (cfg.run.end_time < t * (1 - 1e-12))
+      throw InputError("--set", "run.end_time",
+                       "run.end_time = " + fmt_sci(cfg.run.end_time) +
+                           " s is before the checkpoint's t = " + fmt_sci(t) + " s");
   } else {
     cfg = load(opt);
     dir = opt.out_dir.empty() ? "runs/" + fs::path(opt.config_path).stem().string() : opt.out_dir;
@@ -562,11 +584,17 @@ int run_command(const RunOptions& opt) {
                                               "); `drumseg run` reads it back.\n" + to_toml(cfg));
   const std::string name =
       restart ? fs::path(dir).filename().string() : fs::path(opt.config_path).stem().string();
-  TimeLoop loop(p, dir, name, restart);
+  std::unique_ptr<TimeLoop> loop;
   try {
-    return loop.run();
-  } catch (const RunError& e) {
-    loop.write_failure_summary(e.what());
+    loop = std::make_unique<TimeLoop>(p, dir, name, restart);
+    return loop->run();
+  } catch (const InputError&) {
+    throw;
+  } catch (const std::exception& e) {
+    if (loop)
+      loop->write_failure_summary(e.what());
+    else
+      write_summary(dir, p, SummaryInput{"failed", e.what(), name, nullptr, nullptr, 0, 0});
     throw;
   }
 }

@@ -55,11 +55,12 @@ void from_mg(const RealArray2D& mg, const RealArray2D& field, int j0, int i0, in
 
 }  // namespace
 
-ViscousSolver::ViscousSolver(const Grid& grid, const CutCells& cut, const DrumShape& drum)
+ViscousSolver::ViscousSolver(const Grid& grid, const CutCells& cut, const DrumShape& drum,
+                             int smoothing)
     : grid_(grid),
       cut_(cut),
-      mg_u_(grid.range.nx + 1, grid.range.nz),
-      mg_w_(grid.range.nx, grid.range.nz + 1) {
+      mg_u_(grid.range.nx + 1, grid.range.nz, Multigrid::Options{smoothing, smoothing, 1024}),
+      mg_w_(grid.range.nx, grid.range.nz + 1, Multigrid::Options{smoothing, smoothing, 1024}) {
   const IndexRange r = grid.range;
   const int cx = r.cells_x(), cz = r.cells_z();
   open_u_ = RealArray2D("visc_open_u", cz, cx + 1);

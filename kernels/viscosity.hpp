@@ -29,7 +29,9 @@ namespace drumseg {
 
 class ViscousSolver {
  public:
-  ViscousSolver(const Grid& grid, const CutCells& cut, const DrumShape& drum);
+  // smoothing: red–black Gauss–Seidel sweeps before and after each coarse
+  // correction of the V-cycles that precondition the CG.
+  ViscousSolver(const Grid& grid, const CutCells& cut, const DrumShape& drum, int smoothing = 2);
 
   // Coefficients for cell viscosities η (Pa s), densities ρ (kg/m^3) and Δt;
   // rebuilds the two multigrid hierarchies.

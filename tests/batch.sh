@@ -35,11 +35,13 @@ echo "first batch took $(echo "$t1 - $t0" | bc) s"
 [ $st -eq 1 ] || { echo "first batch: status $st, expected 1"; cat "$work/a.log"; exit 1; }
 csv="$work/a/summary.csv"
 [ "$(grep -c ',finished,' "$csv")" -eq 3 ] || { cat "$csv"; exit 1; }
-grep -q '^broken,.*,failed,"exit status 1: drumseg: run failed: .*frames' "$csv" || { cat "$csv"; exit 1; }
+grep -q '^broken,.*,failed,".*Not a directory.*frames' "$csv" || { cat "$csv"; exit 1; }
 grep -q "not finished: broken" "$work/a.log"
 for f in S_vs_drum.fill.png contact_sheet.png; do [ -s "$work/a/$f" ] || { echo "missing $f"; exit 1; }; done
 # S of every finished case is a number in [0, 1].
-awk -F, 'NR > 1 && $4 == "finished" { if (!($6 >= 0 && $6 <= 1)) { print "bad S: " $0; exit 1 } }' "$csv"
+# (columns: case, drum.fill, status, reason, S, ...)
+[ "$(awk -F, 'NR > 1 && $3 == "finished" && $5 >= 0 && $5 <= 1 && $5 != "" { n++ } END { print n + 0 }' "$csv")" -eq 3 ] \
+  || { echo "S of the finished cases not in [0, 1]"; cat "$csv"; exit 1; }
 
 # Rerun: the three finished cases are skipped; the failed one is rerun from
 # scratch (its folder cleared, the blocking file with it), so it now finishes.
@@ -68,12 +70,12 @@ grep -q '"status": "finished"' "$work/b/$(basename "$dir")/summary.json"
 
 # MPI: the same cases over 2 ranks give the same values.
 if command -v mpirun > /dev/null && "$drumseg" --version | grep -q "batch: MPI"; then
-  set +e
   OMPI_ALLOW_RUN_AS_ROOT=1 OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1 OMP_NUM_THREADS=1 \
-    mpirun -n 2 --oversubscribe "$drumseg" batch "$work/sweep.toml" --out "$work/m" > "$work/m.log" 2>&1
-  set -e
-  # columns up to surface_angle_deg, plus t_s and steps (not the wall times)
-  diff <(cut -d, -f1-9 "$work/a/summary.csv") <(cut -d, -f1-9 "$work/m/summary.csv") \
+    mpirun -n 2 --oversubscribe --bind-to none "$drumseg" batch "$work/sweep.toml" --out "$work/m" \
+    > "$work/m.log" 2>&1 || { echo "mpirun -n 2 batch failed"; cat "$work/m.log"; exit 1; }
+  # every column but the wall times: case, fill, status, reason, S, core area,
+  # peak speed, surface angle, t_s, steps
+  diff <(cut -d, -f1-10 "$work/a/summary.csv") <(cut -d, -f1-10 "$work/m/summary.csv") \
     || { echo "mpirun -n 2 differs from --jobs 2"; cat "$work/m.log"; exit 1; }
   grep -q "rank 1\] start" "$work/m.log" && grep -q "rank 0\] start" "$work/m.log" \
     || { echo "mpirun -n 2: not both ranks ran cases"; cat "$work/m.log"; exit 1; }

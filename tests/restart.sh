@@ -15,6 +15,15 @@ T=0.6 T2=1.2
 "$drumseg" run "$cfg" --out "$work/once" "${common[@]}" --set run.end_time=$T2 > "$work/once.log"
 "$drumseg" run "$cfg" --out "$work/split" "${common[@]}" --set run.end_time=$T > "$work/split1.log"
 grep -q '"status": "finished"' "$work/split/summary.json"
+# A killed run can leave a cut-off last row (stdio buffers): the restart drops it.
+printf '7' >> "$work/split/steps.csv"
+printf '0.6' >> "$work/split/timeseries.csv"
+# An end before the checkpoint is refused.
+set +e
+"$drumseg" run --restart "$work/split" --set run.end_time=0.3 > "$work/early.log" 2>&1
+st=$?
+set -e
+[ $st -eq 2 ] && grep -q "before the checkpoint" "$work/early.log" || { echo "early end: status $st"; exit 1; }
 "$drumseg" run --restart "$work/split" --set run.end_time=$T2 > "$work/split2.log"
 grep -q "restart from .*t = 0.6 s" "$work/split2.log"
 

@@ -27,8 +27,9 @@ IFS=';' read -ra grids <<< "${RESOLUTION_GRIDS:-1.0mm 257;0.7mm 367;0.5mm 514}"
 for g in "${grids[@]}"; do
   set -- $g
   dir=$out/dx$1 cells=$2
-  if [ -f "$dir/summary.json" ] && grep -q '"status": "finished"' "$dir/summary.json"; then
-    echo "== dx $1: finished before, skipped"
+  if [ -f "$dir/summary.json" ] && grep -q '"status": "finished"' "$dir/summary.json" \
+     && [ ${#extra[@]} -eq 0 ]; then
+    echo "== dx $1: finished before, skipped (give --set run.end_time=T to extend it)"
     continue
   fi
   if [ -f "$dir/checkpoint.h5" ]; then
