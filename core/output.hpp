@@ -38,6 +38,10 @@ class SnapshotWriter {
   std::vector<std::string> phase_names_;
 };
 
+// `s` as the inside of a JSON string: quotes and backslashes escaped, control
+// characters as spaces (summary.json).
+std::string json_escape(const std::string& s);
+
 // Write `text` to `path` atomically (temporary file in the same folder, then rename).
 void write_file_atomic(const std::string& path, const std::string& text);
 

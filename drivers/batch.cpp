@@ -122,16 +122,6 @@ int available_cpus() {
   return std::max(1u, std::thread::hardware_concurrency());
 }
 
-std::string json_escape(const std::string& in) {
-  std::string o;
-  for (char c : in) {
-    if (c == '"' || c == '\\') o += '\\', o += c;
-    else if (static_cast<unsigned char>(c) < 0x20) o += ' ';
-    else o += c;
-  }
-  return o;
-}
-
 struct Launch {
   pid_t pid = -1;
   size_t index = 0;

@@ -171,16 +171,6 @@ void plot_segregation(const std::string& dir, const Config& cfg, const std::stri
   line_plot(series, title, "t (s)", "S").write_png(dir + "/S.png");
 }
 
-std::string json_escape(const std::string& s) {
-  std::string o;
-  for (char c : s) {
-    if (c == '"' || c == '\\') o += '\\', o += c;
-    else if (static_cast<unsigned char>(c) < 0x20) o += ' ';
-    else o += c;
-  }
-  return o;
-}
-
 std::string json_number(double v) {
   if (!std::isfinite(v)) return "null";
   char b[40];
