@@ -25,18 +25,16 @@ Rgb species_colour(int k, int n) {
   return palette[k % 8];
 }
 
-Rgb mix(Rgb a, Rgb b, double s);
+Rgb mix(Rgb a, Rgb b, double s) {  // (1 − s) a + s b
+  s = std::clamp(s, 0.0, 1.0);
+  auto m = [s](int x, int y) { return static_cast<std::uint8_t>(std::lround((1 - s) * x + s * y)); };
+  return {m(a.r, b.r), m(a.g, b.g), m(a.b, b.b)};
+}
 
 // Bidisperse: green (c = 0, all large) through yellow (mixed) to red (all small).
 Rgb bidisperse_colour(double c) {
   const Rgb green = species_colour(1, 2), yellow{235, 200, 40}, red = species_colour(0, 2);
   return c < 0.5 ? mix(green, yellow, 2 * c) : mix(yellow, red, 2 * c - 1);
-}
-
-Rgb mix(Rgb a, Rgb b, double s) {  // (1 − s) a + s b
-  s = std::clamp(s, 0.0, 1.0);
-  auto m = [s](int x, int y) { return static_cast<std::uint8_t>(std::lround((1 - s) * x + s * y)); };
-  return {m(a.r, b.r), m(a.g, b.g), m(a.b, b.b)};
 }
 
 double circumradius(const DrumShape& d) {

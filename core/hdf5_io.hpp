@@ -78,10 +78,6 @@ inline void dataset(hid_t loc, const std::string& name, const std::vector<hsize_
 // version and git hash of the code that wrote it.
 void attr_provenance(hid_t file, const std::string& config_toml);
 
-inline bool has_attr(hid_t obj, const std::string& name) {
-  return H5Aexists(obj, name.c_str()) > 0;
-}
-
 inline std::string read_attr_string(hid_t obj, const std::string& name) {
   H5Handle a(H5Aopen(obj, name.c_str(), H5P_DEFAULT), H5Aclose, "open attribute " + name);
   H5Handle type(H5Aget_type(a), H5Tclose, "type of attribute " + name);

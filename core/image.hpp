@@ -31,7 +31,6 @@ class Image {
   static int text_width(const std::string& s, int scale = 2) {
     return static_cast<int>(s.size()) * 6 * scale;
   }
-  static int text_height(int scale = 2) { return 7 * scale; }
 
   // A copy resampled to width × height (box filter when shrinking).
   Image scaled(int width, int height) const;

@@ -54,6 +54,23 @@ void check_key(const std::string& file, const std::string& key) {
   throw InputError(file, key, key + " is not a configuration key (drumseg keys lists them)");
 }
 
+using KeyValues = std::vector<std::pair<std::string, const toml::node*>>;
+
+// The entries of a table as dotted keys, each checked to be a configuration key.
+KeyValues config_entries(const std::string& file, const toml::table& t) {
+  KeyValues kv;
+  flatten(t, "", kv);
+  for (const auto& [key, v] : kv) check_key(file, key);
+  return kv;
+}
+
+// Sets key = v in case c: its override, its value and its part of the name.
+void add_setting(SweepCase& c, const std::string& key, const toml::node& v) {
+  c.overrides.push_back(key + "=" + detail::show(v));
+  c.values.emplace_back(key, display(v));
+  c.name += (c.name.empty() ? "" : "__") + leaf(key) + "_" + display(v);
+}
+
 }  // namespace
 
 Sweep read_sweep(const std::string& path) {
@@ -80,22 +97,15 @@ Sweep read_sweep(const std::string& path) {
   std::vector<std::string> fixed;
   if (const auto* set = root.get("set")) {
     if (!set->as_table()) throw InputError(path, "set", "[set] must be a table of key = value");
-    std::vector<std::pair<std::string, const toml::node*>> kv;
-    flatten(*set->as_table(), "", kv);
-    for (const auto& [key, v] : kv) {
-      check_key(path, key);
+    for (const auto& [key, v] : config_entries(path, *set->as_table()))
       fixed.push_back(key + "=" + detail::show(*v));
-    }
   }
 
   // The Cartesian product of [sweep].
   std::vector<std::pair<std::string, const toml::array*>> axes;
   if (const auto* sw = root.get("sweep")) {
     if (!sw->as_table()) throw InputError(path, "sweep", "[sweep] must be a table of key = [values]");
-    std::vector<std::pair<std::string, const toml::node*>> kv;
-    flatten(*sw->as_table(), "", kv);
-    for (const auto& [key, v] : kv) {
-      check_key(path, key);
+    for (const auto& [key, v] : config_entries(path, *sw->as_table())) {
       const auto* a = v->as_array();
       if (!a || a->empty())
         throw InputError(path, key, key + " in [sweep] must be a non-empty list of values");
@@ -108,12 +118,7 @@ Sweep read_sweep(const std::string& path) {
     while (true) {
       SweepCase c;
       c.overrides = fixed;
-      for (size_t a = 0; a < axes.size(); ++a) {
-        const toml::node& v = *axes[a].second->get(idx[a]);
-        c.overrides.push_back(axes[a].first + "=" + detail::show(v));
-        c.values.emplace_back(axes[a].first, display(v));
-        c.name += (a ? "__" : "") + leaf(axes[a].first) + "_" + display(v);
-      }
+      for (size_t a = 0; a < axes.size(); ++a) add_setting(c, axes[a].first, *axes[a].second->get(idx[a]));
       s.cases.push_back(c);
       size_t a = axes.size();
       while (a > 0 && ++idx[a - 1] == axes[a - 1].second->size()) idx[--a] = 0;
@@ -131,23 +136,17 @@ Sweep read_sweep(const std::string& path) {
       SweepCase c;
       c.overrides = fixed;
       std::string given;
-      std::vector<std::pair<std::string, const toml::node*>> kv;
-      for (const auto& [k, v] : t) {
-        if (k.str() == "name") {
-          if (!v.as_string()) throw InputError(path, "case.name", "a case's name must be a string");
-          given = display(v);
-        }
+      if (const auto* n = t.get("name")) {
+        if (!n->as_string()) throw InputError(path, "case.name", "a case's name must be a string");
+        given = display(*n);
       }
       toml::table rest = t;
       rest.erase("name");
-      flatten(rest, "", kv);
+      const KeyValues kv = config_entries(path, rest);
       if (kv.empty()) throw InputError(path, "case", "a [[case]] without any key");
       for (const auto& [key, v] : kv) {
-        check_key(path, key);
-        c.overrides.push_back(key + "=" + detail::show(*v));
-        c.values.emplace_back(key, display(*v));
+        add_setting(c, key, *v);
         if (std::find(s.keys.begin(), s.keys.end(), key) == s.keys.end()) s.keys.push_back(key);
-        if (given.empty()) c.name += (c.name.empty() ? "" : "__") + leaf(key) + "_" + display(*v);
       }
       if (!given.empty()) c.name = given;
       s.cases.push_back(c);

@@ -93,7 +93,13 @@ std::string self_exe() {
   return p.string();
 }
 
-int available_cpus();
+// CPUs this process may use (affinity mask, so cgroup/Slurm limits count).
+int available_cpus() {
+  cpu_set_t set;
+  CPU_ZERO(&set);
+  if (sched_getaffinity(0, sizeof set, &set) == 0) return std::max(1, CPU_COUNT(&set));
+  return std::max(1u, std::thread::hardware_concurrency());
+}
 
 int hardware_threads() {
   if (const char* e = std::getenv("OMP_NUM_THREADS")) {
@@ -114,14 +120,6 @@ Status case_status(const std::string& dir) {
   return fs::exists(dir + "/checkpoint.h5") ? Status::Interrupted : Status::Missing;
 }
 
-// CPUs this process may use (affinity mask, so cgroup/Slurm limits count).
-int available_cpus() {
-  cpu_set_t set;
-  CPU_ZERO(&set);
-  if (sched_getaffinity(0, sizeof set, &set) == 0) return std::max(1, CPU_COUNT(&set));
-  return std::max(1u, std::thread::hardware_concurrency());
-}
-
 struct Launch {
   pid_t pid = -1;
   size_t index = 0;
@@ -132,7 +130,8 @@ struct Launch {
 
 class Batch {
  public:
-  Batch(const BatchOptions& opt, const Sweep& sweep) : opt_(opt), sweep_(sweep), exe_(self_exe()) {
+  Batch(const BatchOptions& opt, const Sweep& sweep, const std::vector<Config>& configs)
+      : opt_(opt), sweep_(sweep), configs_(configs), exe_(self_exe()) {
     out_ = opt.out_dir.empty() ? "runs/" + fs::path(opt.sweep_path).stem().string() : opt.out_dir;
   }
   const std::string& out() const { return out_; }
@@ -353,8 +352,7 @@ class Batch {
     for (const auto& k : sweep_.keys) csv << "," << k;
     // Per-species S columns: the names of the first polydisperse case.
     std::vector<std::string> species;
-    for (const auto& c : sweep_.cases) {
-      const Config cfg = parse_config_file(sweep_.base, c.overrides);
+    for (const auto& cfg : configs_) {
       if (cfg.species() >= 3) {
         species = cfg.mixture.names;
         break;
@@ -476,19 +474,22 @@ class Batch {
  private:
   const BatchOptions& opt_;
   const Sweep& sweep_;
+  const std::vector<Config>& configs_;  // of every case, validated
   std::string exe_, out_;
   std::string tag_;  // " rank R" under MPI
  public:
   bool unbind_ = false;  // several cases at once on this machine: drop OMP_PROC_BIND / OMP_PLACES
 };
 
-// Every case's configuration must be valid before anything runs.
-void validate(const Sweep& sweep) {
+// Every case's configuration must be valid before anything runs; returns
+// them, in case order.
+std::vector<Config> validate(const Sweep& sweep) {
   std::string errors;
   int bad = 0;
+  std::vector<Config> configs;
   for (const auto& c : sweep.cases) {
     try {
-      (void)parse_config_file(sweep.base, c.overrides);
+      configs.push_back(parse_config_file(sweep.base, c.overrides));
     } catch (const InputError& e) {
       errors += "  case " + c.name + ": " + e.what() + "\n";
       ++bad;
@@ -498,14 +499,14 @@ void validate(const Sweep& sweep) {
     throw InputError(sweep.path, "",
                      std::to_string(bad) + " of " + std::to_string(sweep.cases.size()) +
                          " cases are invalid, nothing was run:\n" + errors);
+  return configs;
 }
 
 // Default jobs: one per core, one thread each (the most cases per hour on
 // small grids); fewer, with more threads, for big grids, which scale better.
-int default_jobs(const Sweep& sweep, int cores, size_t cases) {
+int default_jobs(const std::vector<Config>& configs, int cores, size_t cases) {
   int cells = 0;
-  for (const auto& c : sweep.cases)
-    cells = std::max(cells, parse_config_file(sweep.base, c.overrides).numerics.cells_across);
+  for (const auto& cfg : configs) cells = std::max(cells, cfg.numerics.cells_across);
   const int per_job = cells > 1024 ? 8 : (cells > 512 ? 4 : 1);
   return std::max(1, std::min<int>(static_cast<int>(cases), cores / per_job));
 }
@@ -514,12 +515,12 @@ int default_jobs(const Sweep& sweep, int cores, size_t cases) {
 
 int batch_command(const BatchOptions& opt) {
   const Sweep sweep = read_sweep(opt.sweep_path);
-  validate(sweep);
+  const std::vector<Config> configs = validate(sweep);
   if (opt.only_case >= static_cast<long>(sweep.cases.size()))
     throw InputError("--case", std::to_string(opt.only_case),
                      "there are " + std::to_string(sweep.cases.size()) + " cases (0 to " +
                          std::to_string(sweep.cases.size() - 1) + ")");
-  Batch batch(opt, sweep);
+  Batch batch(opt, sweep, configs);
   if (opt.list) {
     for (size_t k = 0; k < sweep.cases.size(); ++k) {
       std::printf("%zu %s/%s", k, batch.out().c_str(), sweep.cases[k].name.c_str());
@@ -580,7 +581,7 @@ int batch_command(const BatchOptions& opt) {
   } else {
     const std::vector<size_t> todo = batch.pending();
     const int cores = hardware_threads();
-    const int jobs = opt.jobs > 0 ? opt.jobs : default_jobs(sweep, cores, std::max<size_t>(1, todo.size()));
+    const int jobs = opt.jobs > 0 ? opt.jobs : default_jobs(configs, cores, std::max<size_t>(1, todo.size()));
     const int threads = std::max(1, cores / jobs);
     batch.unbind_ = jobs > 1;
     std::printf("batch: %zu cases (%zu to run), %d at a time with %d thread%s each, into %s\n",

@@ -66,10 +66,13 @@ double grain_area(const Problem& p) {
 }  // namespace
 
 namespace {
-Config load(const RunOptions& opt) {
-  Config cfg = parse_config_file(opt.config_path, opt.overrides);
+// The configuration's warnings (keys it ignores) on stderr; returns it.
+Config warned(Config cfg) {
   for (const auto& w : cfg.warnings) std::fprintf(stderr, "drumseg: warning: %s\n", w.c_str());
   return cfg;
+}
+Config load(const RunOptions& opt) {
+  return warned(parse_config_file(opt.config_path, opt.overrides));
 }
 std::string fmt_sci(double v) {
   char b[32];
@@ -514,9 +517,7 @@ Config restart_config(const RunOptions& opt, const std::string& checkpoint) {
                        "output.movie may change (" + key +
                            " would change the run being continued or its output schedule)");
   }
-  Config cfg = parse_config_string(read_checkpoint_config(checkpoint), checkpoint, opt.overrides);
-  for (const auto& w : cfg.warnings) std::fprintf(stderr, "drumseg: warning: %s\n", w.c_str());
-  return cfg;
+  return warned(parse_config_string(read_checkpoint_config(checkpoint), checkpoint, opt.overrides));
 }
 
 int run_command(const RunOptions& opt) {

@@ -70,14 +70,14 @@ PcgResult MgPcg::solve(const RealArray2D& b, const RealArray2D& x, double rel_to
   double rz = dot(r_, z_);
   const auto r = r_, z = z_, p = p_, ap = ap_;
   for (int it = 1; it <= max_iterations; ++it) {
-    mg_.apply(p_, ap_);
-    const double pap = dot(p_, ap_);
     // Breakdown: r = 0 exactly (solved), or p·Ap ≤ 0 (round-off has made the
     // direction useless): stop instead of dividing by it.
     if (rz == 0) {
       res.converged = true, res.relative_residual = 0;
       break;
     }
+    mg_.apply(p_, ap_);
+    const double pap = dot(p_, ap_);
     if (!(pap > 0)) break;
     const Real alpha = rz / pap;
     par_for_2d(

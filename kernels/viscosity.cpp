@@ -344,14 +344,14 @@ PcgResult ViscousSolver::solve_with_rhs(const RealArray2D& bu, const RealArray2D
   Kokkos::deep_copy(pw_, zw_);
   double rz = dot(ru_, rw_, zu_, zw_);
   for (int it = 1; it <= max_iterations; ++it) {
-    apply(pu_, pw_, qu_, qw_);
-    const double pap = dot(pu_, pw_, qu_, qw_);
-    // Breakdown: r = 0 exactly (solved), or p·Ap ≤ 0 (round-off): stop
-    // instead of dividing by it.
+    // Breakdown: r = 0 exactly (solved), or p·Ap ≤ 0 (round-off has made the
+    // direction useless): stop instead of dividing by it.
     if (rz == 0) {
       res.converged = true, res.relative_residual = 0;
       break;
     }
+    apply(pu_, pw_, qu_, qw_);
+    const double pap = dot(pu_, pw_, qu_, qw_);
     if (!(pap > 0)) break;
     const Real alpha = rz / pap;
     par_for_2d(

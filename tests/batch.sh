@@ -25,13 +25,19 @@ drum.fill = 0.65
 TOML
 mkdir -p "$work/a/broken" && touch "$work/a/broken/frames"
 
-set +e
-t0=$(date +%s.%N)
-OMP_NUM_THREADS=2 "$drumseg" batch "$work/sweep.toml" --out "$work/a" --jobs 2 > "$work/a.log" 2>&1
-st=$?
-t1=$(date +%s.%N)
-set -e
-echo "first batch took $(echo "$t1 - $t0" | bc) s"
+# Runs the sweep into $work/a (log $1), sets st to its exit status, prints its wall time ($2).
+timed_batch() {
+  local t0 t1
+  set +e
+  t0=$(date +%s.%N)
+  OMP_NUM_THREADS=2 "$drumseg" batch "$work/sweep.toml" --out "$work/a" --jobs 2 > "$work/$1" 2>&1
+  st=$?
+  t1=$(date +%s.%N)
+  set -e
+  echo "$2 took $(echo "$t1 - $t0" | bc) s"
+}
+
+timed_batch a.log "first batch"
 [ $st -eq 1 ] || { echo "first batch: status $st, expected 1"; cat "$work/a.log"; exit 1; }
 csv="$work/a/summary.csv"
 [ "$(grep -c ',finished,' "$csv")" -eq 3 ] || { cat "$csv"; exit 1; }
@@ -45,17 +51,11 @@ for f in S_vs_drum.fill.png contact_sheet.png; do [ -s "$work/a/$f" ] || { echo 
 
 # Rerun: the three finished cases are skipped; the failed one is rerun from
 # scratch (its folder cleared, the blocking file with it), so it now finishes.
-set +e
-t0=$(date +%s.%N)
-OMP_NUM_THREADS=2 "$drumseg" batch "$work/sweep.toml" --out "$work/a" --jobs 2 > "$work/a2.log" 2>&1
-st=$?
-t1=$(date +%s.%N)
-set -e
+timed_batch a2.log "rerun (3 cases skipped)"
 [ $st -eq 0 ] && [ "$(grep -c 'finished before, skipped' "$work/a2.log")" -eq 3 ] \
   || { echo "rerun: status $st"; cat "$work/a2.log"; exit 1; }
 grep -q "start broken" "$work/a2.log" && ! grep -q "start fill" "$work/a2.log"
 [ "$(grep -c ',finished,' "$csv")" -eq 4 ]
-echo "rerun took $(echo "$t1 - $t0" | bc) s (3 cases skipped)"
 
 # --list names the folders; --case K runs exactly the K-th.
 "$drumseg" batch "$work/sweep.toml" --out "$work/a" --list > "$work/list.txt"
