@@ -107,6 +107,7 @@ void write_checkpoint(const std::string& path, const Problem& p, const RunCounte
     H5Handle file(H5Fcreate(tmp.c_str(), H5F_ACC_TRUNC, H5P_DEFAULT, H5P_DEFAULT), H5Fclose,
                   "create " + tmp);
     attr_provenance(file, config_toml);
+    attr_string(file, "run_name", c.name);
     each_counter(c, [&](const char* name, const auto& v) { attr_scalar(file, name, v); });
     dataset(file, "mass0", {hsize_t(c.mass0.size())}, c.mass0);
     if (!c.last_S.empty()) dataset(file, "last_S", {hsize_t(c.last_S.size())}, c.last_S);
@@ -138,6 +139,7 @@ RunCounters read_checkpoint(const std::string& path, Problem& p, const RealArray
       v = read_attr_llong(file, name);
   });
   c.mass0 = read_dataset(file, "mass0", {hsize_t(p.fields.species + 1)});
+  if (H5Aexists(file, "run_name") > 0) c.name = read_attr_string(file, "run_name");
   if (H5Lexists(file, "last_S", H5P_DEFAULT) > 0)
     c.last_S = read_dataset(file, "last_S", {hsize_t(p.fields.species)});
   each_field(p.fields, viscous_u, viscous_w,

@@ -28,6 +28,7 @@ struct RunCounters {
   std::vector<double> mass0;  // per phase at t = 0, m²
   double worst_min = 0, worst_max = 0, worst_sum = 0, worst_drift = 0;
   std::vector<double> last_S;  // S per species of the last diagnostics row
+  std::string name;            // the run's name (its config file's stem), for summaries and plots
 };
 
 void write_checkpoint(const std::string& path, const Problem& p, const RunCounters& c,

@@ -246,6 +246,7 @@ class TimeLoop {
     if (restart) {
       c_ = read_checkpoint(dir + "/checkpoint.h5", p, solver_.viscous_velocity_x(),
                            solver_.viscous_velocity_z());
+      if (!c_.name.empty()) name_ = c_.name;  // the name the run started with
       writer_.adopt_existing(c_.snapshot_files);
       frames_.set_count(static_cast<int>(c_.frame_files));
       truncate_csv(dir + "/timeseries.csv", c_.t * (1 + 1e-12));
@@ -254,6 +255,7 @@ class TimeLoop {
                   dir.c_str(), c_.t, c_.step, hms(c_.wall_s).c_str());
     } else {
       const PhaseCheck first = check_phases(p);
+      c_.name = name_;
       c_.mass0 = first.mass;
       c_.worst_min = first.min_phi, c_.worst_max = first.max_phi, c_.worst_sum = first.max_sum_error;
     }
@@ -573,8 +575,11 @@ int run_command(const RunOptions& opt) {
   write_file_atomic(dir + "/config.toml", "# Resolved configuration of this run (drumseg " +
                                               version() + ", git " + git_hash() +
                                               "); `drumseg run` reads it back.\n" + to_toml(cfg));
+  // On restart the checkpoint has the run's name; the folder's is the fallback.
+  std::string folder = dir;
+  while (folder.size() > 1 && folder.back() == '/') folder.pop_back();
   const std::string name =
-      restart ? fs::path(dir).filename().string() : fs::path(opt.config_path).stem().string();
+      restart ? fs::path(folder).filename().string() : fs::path(opt.config_path).stem().string();
   std::unique_ptr<TimeLoop> loop;
   try {
     loop = std::make_unique<TimeLoop>(p, dir, name, restart);

@@ -26,6 +26,8 @@ set -e
 [ $st -eq 2 ] && grep -q "before the checkpoint" "$work/early.log" || { echo "early end: status $st"; exit 1; }
 "$drumseg" run --restart "$work/split" --set run.end_time=$T2 > "$work/split2.log"
 grep -q "restart from .*t = 0.6 s" "$work/split2.log"
+# The continued run keeps its name (the config's, not the folder's).
+grep -q '"config": "triangle_fill70_small50"' "$work/split/summary.json"
 
 # Only run.end_time and output.* may change on restart.
 set +e
