@@ -76,6 +76,7 @@ struct NumericsConfig {
   double viscous_tolerance = 1e-10;  // relative residual of the implicit viscous solve
   ViscousPreconditioner viscous_preconditioner = ViscousPreconditioner::BlockGaussSeidel;
   int viscous_smoothing = 2;  // RB-GS sweeps before/after each coarse correction
+  double viscous_link_fraction = 0.5;  // smaller cut cells take the fullest neighbour's η
 };
 
 // The verification problem of SPEC §6.3: a gravity-free 1-D column of grains

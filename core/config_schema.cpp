@@ -420,6 +420,11 @@ std::vector<KeySpec> build() {
       [](auto& c) -> auto& { return c.numerics.viscous_smoothing; }, 1, 16,
       "red-black Gauss-Seidel sweeps before and after each coarse correction in the V-cycles "
       "that precondition the viscous CG"));
+  k.push_back(real(
+      "numerics.viscous_link_fraction",
+      [](auto& c) -> auto& { return c.numerics.viscous_link_fraction; }, kUnit,
+      "cut cells with less than this fraction of their area inside the drum take the viscosity "
+      "of their fullest edge neighbour in the implicit viscous solve (0: never)"));
   // [run]
   k.push_back(real(
       "run.end_time", [](auto& c) -> auto& { return c.run.end_time; }, kNonNegative,

@@ -56,9 +56,10 @@ void from_mg(const RealArray2D& mg, const RealArray2D& field, int j0, int i0, in
 }  // namespace
 
 ViscousSolver::ViscousSolver(const Grid& grid, const CutCells& cut, const DrumShape& drum,
-                             int smoothing)
+                             int smoothing, double link_fraction)
     : grid_(grid),
       cut_(cut),
+      link_fraction_(static_cast<Real>(link_fraction)),
       mg_u_(grid.range.nx + 1, grid.range.nz, Multigrid::Options{smoothing, smoothing, 1024}),
       mg_w_(grid.range.nx, grid.range.nz + 1, Multigrid::Options{smoothing, smoothing, 1024}) {
   const IndexRange r = grid.range;
@@ -70,6 +71,7 @@ ViscousSolver::ViscousSolver(const Grid& grid, const CutCells& cut, const DrumSh
   uz_w_ = RealArray3D("visc_uz_w", 3, cz + 1, cx + 1);
   wx_w_ = RealArray3D("visc_wx_w", 3, cz + 1, cx + 1);
   wc_ = RealArray2D("visc_wc", cz, cx);
+  eta_linked_ = RealArray2D("visc_eta_linked", cz, cx);
   wk_ = RealArray2D("visc_wk", cz + 1, cx + 1);
   du_ = RealArray2D("visc_du", cz, cx + 1);
   dw_ = RealArray2D("visc_dw", cz + 1, cx);
@@ -138,10 +140,29 @@ void ViscousSolver::setup_geometry(const DrumShape& drum) {
   Kokkos::fence();
 }
 
-void ViscousSolver::set_coefficients(const RealArray2D& eta, const RealArray2D& rho, double dt) {
+void ViscousSolver::set_coefficients(const RealArray2D& eta_cells, const RealArray2D& rho,
+                                     double dt) {
   const IndexRange r = grid_.range;
   const Real h2_dt = grid_.dx * grid_.dx / dt;
   const auto kappa = cut_.volume_fraction;
+  // Cell linking: a cut cell with less than link_fraction of its area inside
+  // the drum takes the viscosity of its fullest edge neighbour.
+  const auto eta = eta_linked_;
+  const Real link = link_fraction_;
+  par_for_2d(
+      "viscous_link", r.js - 1, r.je + 1, r.is - 1, r.ie + 1,
+      KOKKOS_LAMBDA(const int j, const int i) {
+        Real k_best = kappa(j, i), e = eta_cells(j, i);
+        const bool inner = j >= r.js && j <= r.je && i >= r.is && i <= r.ie;
+        if (inner && k_best > 0 && k_best < link) {
+          const int dj[4] = {-1, 1, 0, 0}, di[4] = {0, 0, -1, 1};
+          for (int q = 0; q < 4; ++q) {
+            const Real kq = kappa(j + dj[q], i + di[q]);
+            if (kq > k_best) k_best = kq, e = eta_cells(j + dj[q], i + di[q]);
+          }
+        }
+        eta(j, i) = e;
+      });
   const auto ou = open_u_, ow = open_w_, wc = wc_, wk = wk_, du = du_, dw = dw_;
   par_for_2d(
       "viscous_weights", r.js, r.je + 1, r.is, r.ie + 1, KOKKOS_LAMBDA(const int j, const int i) {

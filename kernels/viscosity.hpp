@@ -16,6 +16,16 @@
 // the drum are not unknowns here; solve() sets them to 0. Faces whose velocity point lies outside
 // the drum are not unknowns here and keep their values.
 //
+// Small cut cells: a cell with less than `link_fraction` of its area inside
+// the drum takes the viscosity of its fullest edge neighbour (cell linking) in
+// this operator. Such slivers along the wall can keep a few grains at rest
+// (η at its cap) in the air above the fill; at the full weight of their η
+// the corners they share with air make rigid-rotation-like motions of the
+// sliver nearly free for the operator but expensive for the block
+// preconditioner: at Δx = 1 mm, η_max = 1e5 Pa s, 70 % fill, linking at 0.5
+// cut the CG from ≈ 170 to ≈ 30 iterations per step. The viscosity of cells
+// with more than that fraction inside is untouched.
+//
 // Solved by conjugate gradients on the coupled (u, w) system, preconditioned
 // by one multigrid V-cycle per component on the u–u and w–w blocks (the
 // generic Multigrid of the pressure projection).
@@ -31,9 +41,13 @@ class ViscousSolver {
  public:
   // smoothing: red–black Gauss–Seidel sweeps before and after each coarse
   // correction of the V-cycles that precondition the CG.
-  ViscousSolver(const Grid& grid, const CutCells& cut, const DrumShape& drum, int smoothing = 2);
+  // link_fraction: cells with a smaller fluid fraction take the viscosity of
+  // their fullest neighbour (0: no linking).
+  ViscousSolver(const Grid& grid, const CutCells& cut, const DrumShape& drum, int smoothing = 2,
+                double link_fraction = 0);
 
-  // Coefficients for cell viscosities η (Pa s), densities ρ (kg/m^3) and Δt;
+  // Coefficients for cell viscosities η (Pa s, linked as above), densities ρ
+  // (kg/m^3) and Δt;
   // rebuilds the two multigrid hierarchies.
   void set_coefficients(const RealArray2D& eta, const RealArray2D& rho, double dt);
 
@@ -57,6 +71,9 @@ class ViscousSolver {
   // (Lu, Lw) = (D + ∂²E)(u, w), field layout.
   void apply(const RealArray2D& u, const RealArray2D& w, const RealArray2D& lu,
              const RealArray2D& lw) const;
+
+  // The cell viscosities the operator uses (after linking), Pa s.
+  const RealArray2D& linked_viscosity() const { return eta_linked_; }
 
   // The inertia coefficients D of the u- and w-faces (field layout).
   const RealArray2D& inertia_u() const { return du_; }
@@ -82,8 +99,10 @@ class ViscousSolver {
   // of w).
   RealArray2D open_u_, open_w_;
   RealArray3D nx_w_, nz_w_, uz_w_, wx_w_;  // (0: a_lo, 1: a_hi, 2: θ, j, i)
+  Real link_fraction_ = 0;
   // Per step: term weights and inertia.
-  RealArray2D wc_, wk_;  // 2 η_c per cell, η_k per corner
+  RealArray2D eta_linked_;  // cell viscosities after linking
+  RealArray2D wc_, wk_;     // 2 η_c per cell, η_k per corner
   RealArray2D du_, dw_;
   // Work arrays (field layout) and the multigrids of the two diagonal blocks.
   RealArray2D txx_, tzz_, txz_;

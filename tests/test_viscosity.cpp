@@ -185,3 +185,64 @@ TEST(Viscosity, BlockMultigridCgConvergesWithTheViscosityContrast) {
     EXPECT_LE(res.iterations, 60) << n;
   }
 }
+
+// Grains caught at rest in the sliver cut cells along the wall above the fill
+// (η at the cap in the air): without linking they make the CG slow; with the
+// default linking (fluid fraction below 0.5 takes the fullest neighbour's η)
+// the solve is fast again, and only those small cells changed viscosity.
+TEST(Viscosity, LinkingSliverCellsRestoresTheCgConvergence) {
+  const Problem p = problem({"numerics.cells_across=128"});
+  const IndexRange r = p.grid.range;
+  RealArray2D eta, rho;
+  properties(p, 1e5, 1e-3, eta, rho);
+  // Every cut cell above the free surface holds grains at the cap.
+  const auto kappa = p.cut.volume_fraction;
+  const double surface = p.surface_height;
+  const Grid g = p.grid;
+  par_for_2d(
+      "sliver_grains", r.js, r.je, r.is, r.ie, KOKKOS_LAMBDA(int j, int i) {
+        if (kappa(j, i) > 0 && kappa(j, i) < 0.5 && g.z_centre(j) > surface) eta(j, i) = 1e5;
+      });
+  int slivers = 0;
+  par_sum_2d(
+      "count", r.js, r.je, r.is, r.ie,
+      KOKKOS_LAMBDA(int j, int i, int& acc) {
+        acc += kappa(j, i) > 0 && kappa(j, i) < 0.5 && g.z_centre(j) > surface;
+      },
+      slivers);
+  ASSERT_GT(slivers, 20);
+  int iterations[2] = {0, 0};
+  for (int linked = 0; linked < 2; ++linked) {
+    ViscousSolver vs(p.grid, p.cut, p.drum, 2, linked ? 0.5 : 0.0);
+    vs.set_coefficients(eta, rho, 1e-3);
+    Fields f = make_fields(p.grid, 2);
+    fill_random_velocity(f, p.cut, 0.1, 5);
+    const PcgResult res = vs.solve(f.velocity_x, f.velocity_z, 1e-10, 300);
+    if (linked) EXPECT_TRUE(res.converged);
+    iterations[linked] = res.iterations;
+    // The viscosities the operator used: unchanged in cells at least half
+    // inside; a smaller cell has that of an edge neighbour with more fluid.
+    auto used = Kokkos::create_mirror_view_and_copy(HostSpace(), vs.linked_viscosity());
+    auto given = Kokkos::create_mirror_view_and_copy(HostSpace(), eta);
+    auto k = Kokkos::create_mirror_view_and_copy(HostSpace(), kappa);
+    int changed = 0;
+    for (int j = r.js; j <= r.je; ++j)
+      for (int i = r.is; i <= r.ie; ++i) {
+        if (!linked || !(k(j, i) > 0) || k(j, i) >= 0.5) {
+          ASSERT_EQ(used(j, i), given(j, i)) << j << " " << i;
+          continue;
+        }
+        bool from_neighbour = used(j, i) == given(j, i);
+        for (auto [a, b] : {std::pair{-1, 0}, {1, 0}, {0, -1}, {0, 1}})
+          if (k(j + a, i + b) > k(j, i) && used(j, i) == given(j + a, i + b)) from_neighbour = true;
+        ASSERT_TRUE(from_neighbour) << j << " " << i;
+        changed += used(j, i) != given(j, i);
+      }
+    if (linked) EXPECT_GE(changed, slivers);
+  }
+  std::printf("viscous solve with %d sliver cells at eta 1e5 above the fill: %d iterations "
+              "(300: not converged), %d with linking\n",
+              slivers, iterations[0], iterations[1]);
+  EXPECT_LE(iterations[1], 60);
+  EXPECT_GT(iterations[0], 2 * iterations[1]);
+}
