@@ -186,6 +186,30 @@ TEST(Viscosity, BlockMultigridCgConvergesWithTheViscosityContrast) {
   }
 }
 
+namespace {
+
+// Every cut cell less than half inside above the free surface gets η = 1e5
+// (grains at the cap); returns how many.
+int grains_in_slivers_above_fill(const Problem& p, const RealArray2D& eta) {
+  const IndexRange r = p.grid.range;
+  const auto kappa = p.cut.volume_fraction;
+  const double surface = p.surface_height;
+  const Grid g = p.grid;
+  int slivers = 0;
+  par_sum_2d(
+      "sliver_grains", r.js, r.je, r.is, r.ie,
+      KOKKOS_LAMBDA(int j, int i, int& acc) {
+        if (kappa(j, i) > 0 && kappa(j, i) < 0.5 && g.z_centre(j) > surface) {
+          eta(j, i) = 1e5;
+          acc += 1;
+        }
+      },
+      slivers);
+  return slivers;
+}
+
+}  // namespace
+
 // Grains caught at rest in the sliver cut cells along the wall above the fill
 // (η at the cap in the air): without linking they make the CG slow; with the
 // default linking (fluid fraction below 0.5 takes the fullest neighbour's η)
@@ -195,21 +219,8 @@ TEST(Viscosity, LinkingSliverCellsRestoresTheCgConvergence) {
   const IndexRange r = p.grid.range;
   RealArray2D eta, rho;
   properties(p, 1e5, 1e-3, eta, rho);
-  // Every cut cell above the free surface holds grains at the cap.
   const auto kappa = p.cut.volume_fraction;
-  const double surface = p.surface_height;
-  const Grid g = p.grid;
-  par_for_2d(
-      "sliver_grains", r.js, r.je, r.is, r.ie, KOKKOS_LAMBDA(int j, int i) {
-        if (kappa(j, i) > 0 && kappa(j, i) < 0.5 && g.z_centre(j) > surface) eta(j, i) = 1e5;
-      });
-  int slivers = 0;
-  par_sum_2d(
-      "count", r.js, r.je, r.is, r.ie,
-      KOKKOS_LAMBDA(int j, int i, int& acc) {
-        acc += kappa(j, i) > 0 && kappa(j, i) < 0.5 && g.z_centre(j) > surface;
-      },
-      slivers);
+  const int slivers = grains_in_slivers_above_fill(p, eta);
   ASSERT_GT(slivers, 20);
   int iterations[2] = {0, 0};
   for (int linked = 0; linked < 2; ++linked) {
@@ -218,7 +229,9 @@ TEST(Viscosity, LinkingSliverCellsRestoresTheCgConvergence) {
     Fields f = make_fields(p.grid, 2);
     fill_random_velocity(f, p.cut, 0.1, 5);
     const PcgResult res = vs.solve(f.velocity_x, f.velocity_z, 1e-10, 300);
-    if (linked) EXPECT_TRUE(res.converged);
+    if (linked) {
+      EXPECT_TRUE(res.converged);
+    }
     iterations[linked] = res.iterations;
     // The viscosities the operator used: unchanged in cells at least half
     // inside; a smaller cell has that of an edge neighbour with more fluid.
@@ -238,7 +251,9 @@ TEST(Viscosity, LinkingSliverCellsRestoresTheCgConvergence) {
         ASSERT_TRUE(from_neighbour) << j << " " << i;
         changed += used(j, i) != given(j, i);
       }
-    if (linked) EXPECT_GE(changed, slivers);
+    if (linked) {
+      EXPECT_GE(changed, slivers);
+    }
   }
   std::printf("viscous solve with %d sliver cells at eta 1e5 above the fill: %d iterations "
               "(300: not converged), %d with linking\n",
