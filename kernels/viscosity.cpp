@@ -78,9 +78,9 @@ ViscousSolver::ViscousSolver(const Grid& grid, const CutCells& cut, const DrumSh
   txx_ = RealArray2D("visc_txx", cz, cx);
   tzz_ = RealArray2D("visc_tzz", cz, cx);
   txz_ = RealArray2D("visc_txz", cz + 1, cx + 1);
-  for (RealArray2D* a : {&ru_, &zu_, &pu_, &qu_, &bu_, &tu_, &zero_u_})
+  for (RealArray2D* a : {&ru_, &zu_, &pu_, &qu_, &bu_, &tu_})
     *a = RealArray2D("visc_u_work", cz, cx + 1);
-  for (RealArray2D* a : {&rw_, &zw_, &pw_, &qw_, &bw_, &tw_, &zero_w_})
+  for (RealArray2D* a : {&rw_, &zw_, &pw_, &qw_, &bw_, &tw_})
     *a = RealArray2D("visc_w_work", cz + 1, cx);
   mg_bu_ = mg_array(mg_u_.fine(), "visc_mg_bu");
   mg_xu_ = mg_array(mg_u_.fine(), "visc_mg_xu");
@@ -295,21 +295,34 @@ void ViscousSolver::precondition(const RealArray2D& ru, const RealArray2D& rw,
   // solve: u, then w against the u just found, then u again against that w.
   // The operator is L diag(M_u⁻¹, M_w⁻¹) Lᵀ: symmetric positive definite.
   vcycle_u(ru, zu);
-  apply(zu, zero_w_, tu_, tw_);  // tw = A_wu zu
-  subtract_from(rw, tw_, tw_, false);
+  subtract_coupling(zu, rw, tw_, true);  // tw = rw − A_wu zu
   vcycle_w(tw_, zw);
-  apply(zero_u_, zw, tu_, tw_);  // tu = A_uw zw
-  subtract_from(ru, tu_, tu_, true);
+  subtract_coupling(zw, ru, tu_, false);  // tu = ru − A_uw zw
   vcycle_u(tu_, zu);
 }
 
-void ViscousSolver::subtract_from(const RealArray2D& a, const RealArray2D& b,
-                                  const RealArray2D& out, bool u_faces) const {
+void ViscousSolver::subtract_coupling(const RealArray2D& x, const RealArray2D& r_other,
+                                      const RealArray2D& out, bool from_u) const {
+  // u and w meet only in the corner shear terms: the shear stress of x alone,
+  // then its divergence on the other component's faces (what apply() gives
+  // for (x, 0) or (0, x), without the terms that vanish).
   const IndexRange r = grid_.range;
-  const int je = u_faces ? r.je : r.je + 1, ie = u_faces ? r.ie + 1 : r.ie;
+  const auto uzw = uz_w_, wxw = wx_w_;
+  const auto wk = wk_, txz = txz_;
   par_for_2d(
-      "viscous_subtract", r.js, je, r.is, ie,
-      KOKKOS_LAMBDA(const int j, const int i) { out(j, i) = a(j, i) - b(j, i); });
+      "viscous_shear_of_one", r.js, r.je + 1, r.is, r.ie + 1,
+      KOKKOS_LAMBDA(const int j, const int i) {
+        txz(j, i) = wk(j, i) * uzw(2, j, i) *
+                    (from_u ? uzw(1, j, i) * x(j, i) - uzw(0, j, i) * x(j - 1, i)
+                            : wxw(1, j, i) * x(j, i) - wxw(0, j, i) * x(j, i - 1));
+      });
+  const int je = from_u ? r.je + 1 : r.je, ie = from_u ? r.ie : r.ie + 1;
+  par_for_2d(
+      "viscous_coupling", r.js, je, r.is, ie, KOKKOS_LAMBDA(const int j, const int i) {
+        const Real a = from_u ? wxw(1, j, i) * txz(j, i) - wxw(0, j, i + 1) * txz(j, i + 1)
+                              : uzw(1, j, i) * txz(j, i) - uzw(0, j + 1, i) * txz(j + 1, i);
+        out(j, i) = r_other(j, i) - a;
+      });
 }
 
 PcgResult ViscousSolver::solve(const RealArray2D& u, const RealArray2D& w, double rel_tol,

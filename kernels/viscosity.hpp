@@ -82,9 +82,10 @@ class ViscousSolver {
   // Public only because CUDA forbids extended (KOKKOS_LAMBDA) lambdas in
   // private member functions; not part of the interface.
   void setup_geometry(const DrumShape& drum);  // the constructor's kernels
-  // out = a − b on the u-faces (u_faces) or the w-faces.
-  void subtract_from(const RealArray2D& a, const RealArray2D& b, const RealArray2D& out,
-                     bool u_faces) const;
+  // out = r_other − A_wu x on the w-faces (from_u: x on the u-faces), or
+  // r_other − A_uw x on the u-faces.
+  void subtract_coupling(const RealArray2D& x, const RealArray2D& r_other, const RealArray2D& out,
+                         bool from_u) const;
   void precondition(const RealArray2D& ru, const RealArray2D& rw, const RealArray2D& zu,
                     const RealArray2D& zw);
   double dot(const RealArray2D& au, const RealArray2D& aw, const RealArray2D& bu,
@@ -106,7 +107,7 @@ class ViscousSolver {
   RealArray2D du_, dw_;
   // Work arrays (field layout) and the multigrids of the two diagonal blocks.
   RealArray2D txx_, tzz_, txz_;
-  RealArray2D ru_, rw_, zu_, zw_, pu_, pw_, qu_, qw_, bu_, bw_, tu_, tw_, zero_u_, zero_w_;
+  RealArray2D ru_, rw_, zu_, zw_, pu_, pw_, qu_, qw_, bu_, bw_, tu_, tw_;
   bool symmetric_gauss_seidel_ = false;
   Multigrid mg_u_, mg_w_;
   RealArray2D mg_bu_, mg_xu_, mg_bw_, mg_xw_;
