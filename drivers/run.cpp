@@ -519,7 +519,18 @@ Config restart_config(const RunOptions& opt, const std::string& checkpoint) {
                        "output.movie may change (" + key +
                            " would change the run being continued or its output schedule)");
   }
-  return warned(parse_config_string(read_checkpoint_config(checkpoint), checkpoint, opt.overrides));
+  const std::string text = read_checkpoint_config(checkpoint);
+  Config cfg = warned(parse_config_string(text, checkpoint, opt.overrides));
+  // A checkpoint's configuration lists every key its version knew: one
+  // written before a key existed ran as that key's "off", which for these
+  // is not the new default.
+  if (text.find("viscous_link_fraction") == std::string::npos) {
+    cfg.numerics.viscous_link_fraction = 0;
+    std::printf("restart: %s predates numerics.viscous_link_fraction; continuing without "
+                "cell linking, as it was run\n",
+                checkpoint.c_str());
+  }
+  return cfg;
 }
 
 int run_command(const RunOptions& opt) {

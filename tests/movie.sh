@@ -13,7 +13,7 @@ args=(--set numerics.cells_across=24 --set run.end_time=1 --set output.frame_int
 # Without ffmpeg (an empty PATH for the shell drumseg starts it from).
 mkdir -p "$work/empty_path"
 PATH="$work/empty_path" OMP_NUM_THREADS=1 "$drumseg" run "$cfg" --out "$work/none" "${args[@]}" \
-  > "$work/none.log" 2>&1
+  > "$work/none.log" 2>&1 || { cat "$work/none.log"; exit 1; }
 grep -q "movie: ffmpeg is not installed" "$work/none.log" || { cat "$work/none.log"; exit 1; }
 [ ! -e "$work/none/movie.mp4" ]
 [ "$(ls "$work/none/frames" | wc -l)" -eq 11 ]
@@ -22,7 +22,12 @@ if ! command -v ffmpeg > /dev/null 2>&1 || ! command -v ffprobe > /dev/null 2>&1
   echo "ffmpeg is not installed: the encoding part is skipped"
   exit 77
 fi
-OMP_NUM_THREADS=1 "$drumseg" run "$cfg" --out "$work/mp4" "${args[@]}" > "$work/mp4.log" 2>&1
+if ! /usr/bin/python3 -c "import numpy, PIL" > /dev/null 2>&1; then
+  echo "python3-numpy / python3-pil missing: the encoding part is skipped"
+  exit 77
+fi
+OMP_NUM_THREADS=1 "$drumseg" run "$cfg" --out "$work/mp4" "${args[@]}" > "$work/mp4.log" 2>&1 ||
+  { cat "$work/mp4.log"; exit 1; }
 grep -q "wrote $work/mp4/movie.mp4 (11 frames at 12 per second)" "$work/mp4.log" ||
   { cat "$work/mp4.log"; exit 1; }
 probe=$(ffprobe -v error -select_streams v:0 -count_frames \

@@ -81,4 +81,31 @@ for other in split killed term; do
   grep -q '"status": "finished"' "$work/$other/summary.json"
 done
 [ -f "$work/once/S.png" ] && [ "$(ls "$work/once/frames" | wc -l)" -eq 5 ]
+
+# A checkpoint from before numerics.viscous_link_fraction existed continues as
+# it ran, without linking: equal to an unlinked run in one go (which differs
+# from the linked one, so the comparison can tell).
+"$drumseg" run "$cfg" --out "$work/unlinked" "${common[@]}" --set run.end_time=$T2 \
+  --set numerics.viscous_link_fraction=0 > "$work/unlinked.log"
+"$drumseg" run "$cfg" --out "$work/old" "${common[@]}" --set run.end_time=$T \
+  --set numerics.viscous_link_fraction=0 > "$work/old1.log"
+/usr/bin/python3 - "$work/old/checkpoint.h5" <<'PY'
+import sys, h5py, numpy as np
+with h5py.File(sys.argv[1], "r+") as f:
+    text = f.attrs["config"]
+    text = text.decode() if isinstance(text, bytes) else str(text)
+    lines = [l for l in text.splitlines() if not l.startswith("viscous_link_fraction")]
+    assert len(lines) == len(text.splitlines()) - 1, "no viscous_link_fraction line to remove"
+    del f.attrs["config"]
+    f.attrs.create("config", np.bytes_("\n".join(lines).encode() + b"\n"))
+PY
+"$drumseg" run --restart "$work/old" --set run.end_time=$T2 > "$work/old2.log"
+grep -q "predates numerics.viscous_link_fraction" "$work/old2.log" || { cat "$work/old2.log"; exit 1; }
+for d in phase_fraction velocity_x velocity_z; do
+  h5diff "$work/unlinked/checkpoint.h5" "$work/old/checkpoint.h5" "/$d" "/$d" \
+    || { echo "old checkpoint: /$d differs from the unlinked run"; exit 1; }
+done
+if h5diff -q "$work/once/checkpoint.h5" "$work/unlinked/checkpoint.h5" /velocity_x /velocity_x; then
+  echo "linked and unlinked runs are identical: the old-checkpoint check proves nothing"; exit 1
+fi
 echo "restart: OK (T = $T s + restart to $T2 s, SIGKILL and SIGTERM restarts: identical to one run)"

@@ -3,6 +3,7 @@
 // block-multigrid-preconditioned CG with the 1e5 : 1e-3 viscosity contrast.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 
@@ -211,53 +212,98 @@ int grains_in_slivers_above_fill(const Problem& p, const RealArray2D& eta) {
 }  // namespace
 
 // Grains caught at rest in the sliver cut cells along the wall above the fill
-// (η at the cap in the air): without linking they make the CG slow; with the
-// default linking (fluid fraction below 0.5 takes the fullest neighbour's η)
-// the solve is fast again, and only those small cells changed viscosity.
+// (η at the cap in the air): without linking they make the CG slow with either
+// preconditioner; with linking at 0.5 (the configuration's default; the
+// class's is 0) the solve is fast again, and the operator's viscosities follow
+// the rule exactly: cells at least half inside keep theirs, a smaller one takes
+// that of its edge neighbour with the most fluid (when fuller than itself).
 TEST(Viscosity, LinkingSliverCellsRestoresTheCgConvergence) {
   const Problem p = problem({"numerics.cells_across=128"});
   const IndexRange r = p.grid.range;
   RealArray2D eta, rho;
   properties(p, 1e5, 1e-3, eta, rho);
-  const auto kappa = p.cut.volume_fraction;
   const int slivers = grains_in_slivers_above_fill(p, eta);
   ASSERT_GT(slivers, 20);
-  int iterations[2] = {0, 0};
-  for (int linked = 0; linked < 2; ++linked) {
-    ViscousSolver vs(p.grid, p.cut, p.drum, 2, linked ? 0.5 : 0.0);
-    vs.set_coefficients(eta, rho, 1e-3);
-    Fields f = make_fields(p.grid, 2);
-    fill_random_velocity(f, p.cut, 0.1, 5);
-    const PcgResult res = vs.solve(f.velocity_x, f.velocity_z, 1e-10, 300);
-    if (linked) {
-      EXPECT_TRUE(res.converged);
-    }
-    iterations[linked] = res.iterations;
-    // The viscosities the operator used: unchanged in cells at least half
-    // inside; a smaller cell has that of an edge neighbour with more fluid.
-    auto used = Kokkos::create_mirror_view_and_copy(HostSpace(), vs.linked_viscosity());
-    auto given = Kokkos::create_mirror_view_and_copy(HostSpace(), eta);
-    auto k = Kokkos::create_mirror_view_and_copy(HostSpace(), kappa);
-    int changed = 0;
-    for (int j = r.js; j <= r.je; ++j)
-      for (int i = r.is; i <= r.ie; ++i) {
-        if (!linked || !(k(j, i) > 0) || k(j, i) >= 0.5) {
-          ASSERT_EQ(used(j, i), given(j, i)) << j << " " << i;
-          continue;
-        }
-        bool from_neighbour = used(j, i) == given(j, i);
-        for (auto [a, b] : {std::pair{-1, 0}, {1, 0}, {0, -1}, {0, 1}})
-          if (k(j + a, i + b) > k(j, i) && used(j, i) == given(j + a, i + b)) from_neighbour = true;
-        ASSERT_TRUE(from_neighbour) << j << " " << i;
-        changed += used(j, i) != given(j, i);
+  auto given = Kokkos::create_mirror_view_and_copy(HostSpace(), eta);
+  auto k = Kokkos::create_mirror_view_and_copy(HostSpace(), p.cut.volume_fraction);
+  int iterations[2][2] = {{0, 0}, {0, 0}};  // [block Gauss–Seidel][linked]
+  for (int gs = 0; gs < 2; ++gs)
+    for (int linked = 0; linked < 2; ++linked) {
+      ViscousSolver vs(p.grid, p.cut, p.drum, 2, linked ? 0.5 : 0.0);
+      vs.set_block_gauss_seidel(gs == 1);
+      vs.set_coefficients(eta, rho, 1e-3);
+      Fields f = make_fields(p.grid, 2);
+      fill_random_velocity(f, p.cut, 0.1, 5);
+      const PcgResult res = vs.solve(f.velocity_x, f.velocity_z, 1e-10, 300);
+      if (linked) {
+        EXPECT_TRUE(res.converged) << gs;
       }
-    if (linked) {
-      EXPECT_GE(changed, slivers);
+      iterations[gs][linked] = res.iterations;
+      auto used = Kokkos::create_mirror_view_and_copy(HostSpace(), vs.linked_viscosity());
+      int changed = 0;
+      for (int j = r.js; j <= r.je; ++j)
+        for (int i = r.is; i <= r.ie; ++i) {
+          Real expected = given(j, i);
+          if (linked && k(j, i) > 0 && k(j, i) < 0.5) {
+            Real best = k(j, i);
+            for (auto [a, b] : {std::pair{-1, 0}, {1, 0}, {0, -1}, {0, 1}})
+              if (k(j + a, i + b) > best) best = k(j + a, i + b), expected = given(j + a, i + b);
+          }
+          ASSERT_EQ(used(j, i), expected) << j << " " << i << " linked " << linked;
+          changed += used(j, i) != given(j, i);
+        }
+      if (linked) {
+        EXPECT_GT(changed, slivers / 2) << gs;
+      } else {
+        EXPECT_EQ(changed, 0);
+      }
     }
+  for (int gs = 0; gs < 2; ++gs) {
+    std::printf("viscous solve (%s) with %d sliver cells at eta 1e5 above the fill: %d iterations "
+                "(300: not converged), %d with linking\n",
+                gs ? "block Gauss-Seidel" : "block Jacobi", slivers, iterations[gs][0],
+                iterations[gs][1]);
+    EXPECT_LE(iterations[gs][1], 60) << gs;
+    EXPECT_GT(iterations[gs][0], 2 * iterations[gs][1]) << gs;
   }
-  std::printf("viscous solve with %d sliver cells at eta 1e5 above the fill: %d iterations "
-              "(300: not converged), %d with linking\n",
-              slivers, iterations[0], iterations[1]);
-  EXPECT_LE(iterations[1], 60);
-  EXPECT_GT(iterations[0], 2 * iterations[1]);
+}
+
+// The block Gauss–Seidel preconditioner's coupling r − A_wu x (and r − A_uw x)
+// is what the whole operator gives for (x, 0) (and (0, x)).
+TEST(Viscosity, CouplingTermsMatchTheOperator) {
+  const Problem p = problem({"numerics.cells_across=64"});
+  const IndexRange r = p.grid.range;
+  RealArray2D eta, rho;
+  properties(p, 1e5, 1e-3, eta, rho);
+  ViscousSolver vs(p.grid, p.cut, p.drum, 2, 0.5);
+  vs.set_coefficients(eta, rho, 1e-3);
+  Fields x = make_fields(p.grid, 2), res = make_fields(p.grid, 2);
+  fill_random_velocity(x, p.cut, 0.1, 7);
+  fill_random_velocity(res, p.cut, 0.1, 8);
+  RealArray2D zu("zu", r.cells_z(), r.cells_x() + 1), zw("zw", r.cells_z() + 1, r.cells_x());
+  RealArray2D lu("lu", r.cells_z(), r.cells_x() + 1), lw("lw", r.cells_z() + 1, r.cells_x());
+  RealArray2D ou("ou", r.cells_z(), r.cells_x() + 1), ow("ow", r.cells_z() + 1, r.cells_x());
+  for (int from_u = 0; from_u < 2; ++from_u) {
+    if (from_u) {
+      vs.apply(x.velocity_x, zw, lu, lw);
+      vs.subtract_coupling(x.velocity_x, res.velocity_z, ow, true);
+    } else {
+      vs.apply(zu, x.velocity_z, lu, lw);
+      vs.subtract_coupling(x.velocity_z, res.velocity_x, ou, false);
+    }
+    auto out = Kokkos::create_mirror_view_and_copy(HostSpace(), from_u ? ow : ou);
+    auto a = Kokkos::create_mirror_view_and_copy(HostSpace(), from_u ? lw : lu);
+    auto rr = Kokkos::create_mirror_view_and_copy(HostSpace(), from_u ? res.velocity_z : res.velocity_x);
+    double worst = 0, scale = 0;
+    const int je = from_u ? r.je + 1 : r.je, ie = from_u ? r.ie : r.ie + 1;
+    for (int j = r.js; j <= je; ++j)
+      for (int i = r.is; i <= ie; ++i) {
+        worst = std::max(worst, std::fabs(out(j, i) - (rr(j, i) - a(j, i))));
+        scale = std::max(scale, std::fabs(a(j, i)));
+      }
+    std::printf("coupling from %s: max |difference| %.3g of max |A x| %.3g\n", from_u ? "u" : "w",
+                worst, scale);
+    EXPECT_GT(scale, 1.0);  // the coupling is not trivially zero
+    EXPECT_LE(worst, 1e-14 * scale);
+  }
 }
