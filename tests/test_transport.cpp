@@ -378,3 +378,61 @@ TEST(Diagnostics, SegregationIntensitySurfaceAngleAndDepthOfKnownFields) {
   EXPECT_LT(row.avalanche_depth, depth + 1.5 * p.grid.dx);
   EXPECT_NEAR(row.max_speed, 0.2, 1e-12);
 }
+
+// A packed channel (no air) whose species vary, with the air holding only
+// round-off noise (|differences| below the slope limiter's flatness
+// threshold, so the air does not limit the common slope factor), carried one
+// domain width: advection keeps the grain total in its initial range — the
+// excess air does not dip below its initial minimum. (Guards the advection
+// part against the ~1e-12 negative air seen in packed small-cell groups of
+// the 1 mm drum run; advection alone does not produce it.)
+TEST(Transport, PackedGrainTotalStaysBoundedUnderAirRoundOff) {
+  const double dx = 1e-3, L = 64 * dx, U = 1;
+  char verts[256];
+  std::snprintf(verts, sizeof verts, "drum.vertices=[[%.17g,%.17g],[%.17g,%.17g],[%.17g,%.17g],[%.17g,%.17g]]",
+                -1.5 * L, -L / 4, 1.5 * L, -L / 4, 1.5 * L, L / 4, -1.5 * L, L / 4);
+  Problem p = make_problem(parse_config_string(
+      "", "packed",
+      {"drum.shape=\"vertices\"", verts, "drum.rotation_rpm=0", "numerics.cells_across=192",
+       "segregation.enabled=false", "segregation.air_velocity=0", "drum.fill=0.5"}));
+  const auto& r = p.grid.range;
+  auto phi = Kokkos::create_mirror_view_and_copy(HostSpace(), p.fields.phase_fraction);
+  auto kappa = Kokkos::create_mirror_view_and_copy(HostSpace(), p.cut.volume_fraction);
+  auto ax = Kokkos::create_mirror_view_and_copy(HostSpace(), p.cut.flow_aperture_x);
+  double air_lo = 1, air_hi = -1;
+  unsigned seed = 12345;
+  for (int j = 0; j < r.cells_z(); ++j)
+    for (int i = 0; i < r.cells_x(); ++i) {
+      const bool in = kappa(j, i) > 0;
+      seed = seed * 1103515245u + 12345u;
+      const double noise = in ? 3e-13 * (double((seed >> 8) % 2001) / 1000.0 - 1.0) : 0;
+      const double x = p.grid.x_centre(i);
+      const double c = 0.5 + 0.4 * std::sin(2 * M_PI * x / (8 * dx));  // species 0 varies
+      phi(2, j, i) = in ? noise : 1;
+      phi(0, j, i) = in ? c * (1 - noise) : 0;
+      phi(1, j, i) = in ? 1 - noise - phi(0, j, i) : 0;
+      if (in) air_lo = std::min(air_lo, noise), air_hi = std::max(air_hi, noise);
+    }
+  Kokkos::deep_copy(p.fields.phase_fraction, phi);
+  PhaseTransport tr(p);
+  auto ux = Kokkos::create_mirror_view(tr.flux_x());
+  for (int j = 0; j < r.cells_z(); ++j)
+    for (int i = 0; i <= r.cells_x(); ++i) ux(j, i) = ax(j, i) * U * dx;
+  Kokkos::deep_copy(tr.flux_x(), ux);
+  RealArray2D strain("strain", r.cells_z(), r.cells_x());
+  tr.advance_with_fluxes(p.fields, strain, 0, L / U);
+  Kokkos::deep_copy(phi, p.fields.phase_fraction);
+  // Away from the closed ends (the left one empties, its air carried L
+  // downstream; the right one piles up).
+  double lo = 1, hi = -1;
+  for (int j = r.js; j <= r.je; ++j)
+    for (int i = r.is; i <= r.ie; ++i) {
+      const double x = p.grid.x_centre(i);
+      if (kappa(j, i) > 0 && x > -0.25 * L && x < L)
+        lo = std::min(lo, double(phi(2, j, i))), hi = std::max(hi, double(phi(2, j, i)));
+    }
+  std::printf("packed channel: air in [%.3g, %.3g] at the start, [%.3g, %.3g] after one width\n",
+              air_lo, air_hi, lo, hi);
+  EXPECT_GE(lo, air_lo - 1e-15);
+  EXPECT_LE(hi, air_hi + 1e-15);
+}
