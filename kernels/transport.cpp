@@ -262,13 +262,26 @@ void PhaseTransport::compute_slopes(const Fields& f) {
         }
         thx = thx > 0 ? thx : Real(0);
         thz = thz > 0 ? thz : Real(0);
+        // A flat phase (round-off) keeps slope 0: its face value is its cell
+        // value. The others' slopes then no longer sum to 0 (by up to ~kFlat):
+        // the cell's largest phase takes the remainder, so that the face values
+        // still sum to 1 and the air the closure 1 − G moves through a face is
+        // the air face value the positivity bound saw.
+        int big = 0;
+        for (int k = 1; k < nphase; ++k)
+          if (phi(k, j, i) > phi(big, j, i)) big = k;
+        Real rest_x = 0, rest_z = 0;
         for (int k = 0; k < nphase; ++k) {
-          // A flat phase (round-off) keeps slope 0: its face value is its cell value.
           const bool flat_x = !(std::fabs(aw[k]) + std::fabs(be[k]) > kFlat);
           const bool flat_z = !(std::fabs(as[k]) + std::fabs(bn[k]) > kFlat);
-          sx(k, j, i) = flat_x ? Real(0) : thx * Real(0.5) * (aw[k] + be[k]);
-          sz(k, j, i) = flat_z ? Real(0) : thz * Real(0.5) * (as[k] + bn[k]);
+          const Real s_x = flat_x ? Real(0) : thx * Real(0.5) * (aw[k] + be[k]);
+          const Real s_z = flat_z ? Real(0) : thz * Real(0.5) * (as[k] + bn[k]);
+          sx(k, j, i) = s_x;
+          sz(k, j, i) = s_z;
+          if (k != big) rest_x += s_x, rest_z += s_z;
         }
+        sx(big, j, i) = -rest_x;
+        sz(big, j, i) = -rest_z;
         const Real m = marker(j, i);
         sx(nphase, j, i) =
             van_leer(w_open ? m - marker(j, i - 1) : Real(0), e_open ? marker(j, i + 1) - m : Real(0));
