@@ -71,7 +71,7 @@ struct SidewallConfig {
 struct NumericsConfig {
   int cells_across = 128;  // cells across the drum's width (x extent in the drum frame)
   double cfl = 0.5;
-  double eta_max = 1e5;  // viscosity cap, Pa s (doubling it moves S(48 s) by 1.8 % at 72 cells)
+  double eta_max = 1e5;  // viscosity cap, Pa s (README: what doubling it does)
   double max_dt = 1e-2;  // s
   double viscous_tolerance = 1e-10;  // relative residual of the implicit viscous solve
   ViscousPreconditioner viscous_preconditioner = ViscousPreconditioner::BlockGaussSeidel;
