@@ -36,6 +36,30 @@ void random_phases(int n, unsigned& seed, Real* phi) {
   for (int k = 0; k <= n; ++k) phi[k] /= sum;
 }
 
+// A closed 192 × 32 channel of 1 mm cells (3 L × L/2, L = 64 mm), no rotation,
+// no segregation or air expulsion: the test bed of the advection checks.
+constexpr double kChannelDx = 1e-3, kChannelL = 64 * kChannelDx;
+Problem channel_problem(const char* name) {
+  const double L = kChannelL;
+  char verts[256];
+  std::snprintf(verts, sizeof verts, "drum.vertices=[[%.17g,%.17g],[%.17g,%.17g],[%.17g,%.17g],[%.17g,%.17g]]",
+                -1.5 * L, -L / 4, 1.5 * L, -L / 4, 1.5 * L, L / 4, -1.5 * L, L / 4);
+  return make_problem(parse_config_string(
+      "", name,
+      {"drum.shape=\"vertices\"", verts, "drum.rotation_rpm=0", "numerics.cells_across=192",
+       "segregation.enabled=false", "segregation.air_velocity=0", "drum.fill=0.5"}));
+}
+
+// A uniform volume flux U Δx on every open x-face of the channel.
+void uniform_channel_flux(const Problem& p, PhaseTransport& tr, double U) {
+  const auto& r = p.grid.range;
+  auto ax = Kokkos::create_mirror_view_and_copy(HostSpace(), p.cut.flow_aperture_x);
+  auto ux = Kokkos::create_mirror_view(tr.flux_x());
+  for (int j = 0; j < r.cells_z(); ++j)
+    for (int i = 0; i <= r.cells_x(); ++i) ux(j, i) = ax(j, i) * U * kChannelDx;
+  Kokkos::deep_copy(tr.flux_x(), ux);
+}
+
 }  // namespace
 
 TEST(Segregation, PackingFactorOf5050PeaksAtR1667) {
@@ -196,18 +220,11 @@ TEST(Transport, ClosedColumnRelaxesToTheLogisticProfile) {
 TEST(Transport, SharpSquareStaysSharpAfterOneDomainWidth) {
   // A 16-cell square of species 0 in a 192 × 32 channel, carried 64 cells
   // (one width of a 64-cell domain) by a uniform flow along x.
-  const double dx = 1e-3, L = 64 * dx, U = 1;
-  char verts[256];
-  std::snprintf(verts, sizeof verts, "drum.vertices=[[%.17g,%.17g],[%.17g,%.17g],[%.17g,%.17g],[%.17g,%.17g]]",
-                -1.5 * L, -L / 4, 1.5 * L, -L / 4, 1.5 * L, L / 4, -1.5 * L, L / 4);
-  Problem p = make_problem(parse_config_string(
-      "", "square",
-      {"drum.shape=\"vertices\"", verts, "drum.rotation_rpm=0", "numerics.cells_across=192",
-       "segregation.enabled=false", "segregation.air_velocity=0", "drum.fill=0.5"}));
+  const double dx = kChannelDx, L = kChannelL, U = 1;
+  Problem p = channel_problem("square");
   const auto& r = p.grid.range;
   auto phi = Kokkos::create_mirror_view_and_copy(HostSpace(), p.fields.phase_fraction);
   auto kappa = Kokkos::create_mirror_view_and_copy(HostSpace(), p.cut.volume_fraction);
-  auto ax = Kokkos::create_mirror_view_and_copy(HostSpace(), p.cut.flow_aperture_x);
   int inside = 0;
   double mass0 = 0;
   for (int j = 0; j < r.cells_z(); ++j)
@@ -224,11 +241,7 @@ TEST(Transport, SharpSquareStaysSharpAfterOneDomainWidth) {
   ASSERT_EQ(inside, 192 * 32);
   Kokkos::deep_copy(p.fields.phase_fraction, phi);
   PhaseTransport tr(p);
-  // Uniform flux on every open x-face (the closed channel ends are far away).
-  auto ux = Kokkos::create_mirror_view(tr.flux_x());
-  for (int j = 0; j < r.cells_z(); ++j)
-    for (int i = 0; i <= r.cells_x(); ++i) ux(j, i) = ax(j, i) * U * dx;
-  Kokkos::deep_copy(tr.flux_x(), ux);
+  uniform_channel_flux(p, tr, U);  // the closed channel ends are far away
   RealArray2D strain("strain", r.cells_z(), r.cells_x());
   const TransportReport rep = tr.advance_with_fluxes(p.fields, strain, 0, L / U);
   Kokkos::deep_copy(phi, p.fields.phase_fraction);
@@ -387,18 +400,11 @@ TEST(Diagnostics, SegregationIntensitySurfaceAngleAndDepthOfKnownFields) {
 // part against the ~1e-12 negative air seen in packed small-cell groups of
 // the 1 mm drum run; advection alone does not produce it.)
 TEST(Transport, PackedGrainTotalStaysBoundedUnderAirRoundOff) {
-  const double dx = 1e-3, L = 64 * dx, U = 1;
-  char verts[256];
-  std::snprintf(verts, sizeof verts, "drum.vertices=[[%.17g,%.17g],[%.17g,%.17g],[%.17g,%.17g],[%.17g,%.17g]]",
-                -1.5 * L, -L / 4, 1.5 * L, -L / 4, 1.5 * L, L / 4, -1.5 * L, L / 4);
-  Problem p = make_problem(parse_config_string(
-      "", "packed",
-      {"drum.shape=\"vertices\"", verts, "drum.rotation_rpm=0", "numerics.cells_across=192",
-       "segregation.enabled=false", "segregation.air_velocity=0", "drum.fill=0.5"}));
+  const double dx = kChannelDx, L = kChannelL, U = 1;
+  Problem p = channel_problem("packed");
   const auto& r = p.grid.range;
   auto phi = Kokkos::create_mirror_view_and_copy(HostSpace(), p.fields.phase_fraction);
   auto kappa = Kokkos::create_mirror_view_and_copy(HostSpace(), p.cut.volume_fraction);
-  auto ax = Kokkos::create_mirror_view_and_copy(HostSpace(), p.cut.flow_aperture_x);
   double air_lo = 1, air_hi = -1;
   unsigned seed = 12345;
   for (int j = 0; j < r.cells_z(); ++j)
@@ -415,10 +421,7 @@ TEST(Transport, PackedGrainTotalStaysBoundedUnderAirRoundOff) {
     }
   Kokkos::deep_copy(p.fields.phase_fraction, phi);
   PhaseTransport tr(p);
-  auto ux = Kokkos::create_mirror_view(tr.flux_x());
-  for (int j = 0; j < r.cells_z(); ++j)
-    for (int i = 0; i <= r.cells_x(); ++i) ux(j, i) = ax(j, i) * U * dx;
-  Kokkos::deep_copy(tr.flux_x(), ux);
+  uniform_channel_flux(p, tr, U);
   RealArray2D strain("strain", r.cells_z(), r.cells_x());
   tr.advance_with_fluxes(p.fields, strain, 0, L / U);
   Kokkos::deep_copy(phi, p.fields.phase_fraction);
