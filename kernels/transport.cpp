@@ -38,9 +38,9 @@ PhaseTransport::PhaseTransport(const Problem& p)
   inertial_ = RealArray2D("inertial_number", cz, cx);
   slope_x_ = RealArray3D("slope_x", phases_ + 1, cz, cx);
   slope_z_ = RealArray3D("slope_z", phases_ + 1, cz, cx);
-  fx_ = RealArray3D("phase_flux_x", phases_ + 1, cz, cx + 1);
-  fz_ = RealArray3D("phase_flux_z", phases_ + 1, cz + 1, cx);
-  content_ = RealArray3D("phase_content", phases_ + 1, cz, cx);
+  fx_ = RealArray3D("phase_flux_x", phases_ + 2, cz, cx + 1);
+  fz_ = RealArray3D("phase_flux_z", phases_ + 2, cz + 1, cx);
+  content_ = RealArray3D("phase_content", phases_ + 2, cz, cx);
   kappa_eff_ = RealArray2D("group_kappa", cz, cx);
   grouped_ = DevArray2D<int>("grouped", cz, cx);
   loss_ = RealArray3D("phase_loss", phases_, cz, cx);
@@ -422,7 +422,7 @@ void PhaseTransport::substep(Fields& f, double dt, double gx, double gz) {
         auto face = [&](int ja, int ia, int jb, int ib, Real a, Real U, Real gn,
                         const RealArray3D& slope, const RealArray3D& out, int jo, int io) {
           if (!(a > 0)) {
-            for (int k = 0; k <= nphase; ++k) out(k, jo, io) = 0;
+            for (int k = 0; k <= nphase + 1; ++k) out(k, jo, io) = 0;
             return;
           }
           Real pa[kMaxPhases], pb[kMaxPhases], fl[kMaxPhases], fq[28];
@@ -433,15 +433,16 @@ void PhaseTransport::substep(Fields& f, double dt, double gx, double gz) {
           }
           for (int q = 0; q < npair; ++q) fq[q] = Real(0.5) * (pf(q, ja, ia) + pf(q, jb, ib));
           swap_fluxes(s, pa, pb, fq, Real(0.5) * (diff(ja, ia) + diff(jb, ib)), gn, fl);
-          // Grain species; the air slot carries the total grain flux (see the update).
+          // Every phase's own flux; slot nphase + 1 carries the total grain
+          // flux (see the update).
           Real total = 0;
-          for (int k = 0; k < nphase - 1; ++k) {
+          for (int k = 0; k < nphase; ++k) {
             const Real up = U > 0 ? pa[k] + Real(0.5) * slope(k, ja, ia)
                                   : pb[k] - Real(0.5) * slope(k, jb, ib);
             out(k, jo, io) = U * up + a * h * fl[k];
-            total += out(k, jo, io);
+            if (k < nphase - 1) total += out(k, jo, io);
           }
-          out(nphase - 1, jo, io) = total;
+          out(nphase + 1, jo, io) = total;
           const Real mu = U > 0 ? marker(ja, ia) + Real(0.5) * slope(nphase, ja, ia)
                                 : marker(jb, ib) - Real(0.5) * slope(nphase, jb, ib);
           out(nphase, jo, io) = U * mu;
@@ -449,18 +450,23 @@ void PhaseTransport::substep(Fields& f, double dt, double gx, double gz) {
         if (j <= r.je) face(j, i - 1, j, i, ax(j, i), ux(j, i), ggx, sx, fx, j, i);
         if (i <= r.ie) face(j - 1, i, j, i, az(j, i), uz(j, i), ggz, sz, fz, j, i);
       });
-  // 3. Update, conservative for every grain species and the marker. The
-  //    grain total G is updated from the total grain flux (in the air slot),
-  //    the species holding most of the cell's grains is G minus the others,
-  //    and air = 1 − G: every phase stays conservative (the closures differ
-  //    from their own flux updates by round-off only), Σφ = 1 holds exactly,
-  //    and swaps between grain species leave G untouched, so their round-off
-  //    does not seed air traces (which the air expulsion would rectify).
-  //    Grouped cells keep their contents for share_group_content.
+  // 3. Update, conservative for every phase and the marker. Of the excess air
+  //    and the grain total G, the smaller is updated from its own flux and
+  //    the larger is 1 minus it; the species holding most of the cell's
+  //    grains is G minus the others. So Σφ = 1 holds exactly and every phase
+  //    is conservative (a closure differs from its own flux update by
+  //    round-off only, ~1e-16 of the phase it closes, which holds most of the
+  //    cell). The round-off of the O(1) terms never lands on a phase near 0:
+  //    in packed cells the air is the air's own update (exactly 0 where there
+  //    is none, not 1 − G with G summed from fluxes of order 1, whose ±1e-16
+  //    noise the air expulsion rectified: it carries positive air away and
+  //    leaves negative air, which crept to −1.6e-12 over 10⁶ substeps), and
+  //    likewise the grain traces in air cells. Grouped cells keep their
+  //    contents for share_group_content.
   const auto content = content_;
   const auto grouped = grouped_;
   const Real c = dt / (h * h);
-  const int air = nphase - 1;
+  const int air = nphase - 1, gsum = nphase + 1;
   par_for_2d(
       "transport_update", r.js, r.je, r.is, r.ie, KOKKOS_LAMBDA(int j, int i) {
         const Real k = kappa(j, i);
@@ -469,17 +475,20 @@ void PhaseTransport::substep(Fields& f, double dt, double gx, double gz) {
           return c * (fx(q, j, i + 1) - fx(q, j, i) + fz(q, j + 1, i) - fz(q, j, i));
         };
         const Real m_net = net(nphase);
-        const Real g_old = 1 - phi(air, j, i);
+        const Real a_old = phi(air, j, i);
+        Real g_old = 0;
+        for (int q = 0; q < air; ++q) g_old += phi(q, j, i);
         if (grouped(j, i)) {
-          for (int q = 0; q < air; ++q) content(q, j, i) = k * phi(q, j, i) - net(q);
-          content(air, j, i) = k * g_old - net(air);
+          for (int q = 0; q <= air; ++q) content(q, j, i) = k * phi(q, j, i) - net(q);
+          content(gsum, j, i) = k * g_old - net(gsum);
           content(nphase, j, i) = k * marker(j, i) - m_net;
           return;
         }
         int big = 0;
         for (int q = 1; q < air; ++q)
           if (phi(q, j, i) > phi(big, j, i)) big = q;
-        const Real g = g_old - net(air) / k;
+        const Real a_new = a_old - net(air) / k, g_new = g_old - net(gsum) / k;
+        const Real g = a_new <= g_new ? 1 - a_new : g_new;
         Real others = 0;
         for (int q = 0; q < air; ++q) {
           if (q == big) continue;
@@ -487,7 +496,7 @@ void PhaseTransport::substep(Fields& f, double dt, double gx, double gz) {
           others += phi(q, j, i);
         }
         phi(big, j, i) = g - others;
-        phi(air, j, i) = 1 - g;
+        phi(air, j, i) = a_new <= g_new ? a_new : 1 - g_new;
         marker(j, i) -= m_net / k;
       });
   share_group_content(f);
@@ -510,7 +519,10 @@ void PhaseTransport::share_group_content(Fields& f) {
           for (int m = gs(g); m < gs(g + 1); ++m) sum += content(q, gc(m) / cx, gc(m) % cx);
           return sum / vol;
         };
-        const Real grains = mean(air), core = mean(nphase);
+        // The smaller of air and grain total from its own content, the
+        // larger as 1 minus it (as in transport_update).
+        const Real a = mean(air), gm = mean(nphase + 1), core = mean(nphase);
+        const Real grains = a <= gm ? 1 - a : gm;
         Real v[kMaxPhases];
         int big = 0;
         for (int q = 0; q < air; ++q) {
@@ -521,7 +533,7 @@ void PhaseTransport::share_group_content(Fields& f) {
         for (int q = 0; q < air; ++q)
           if (q != big) others += v[q];
         v[big] = grains - others;
-        v[air] = 1 - grains;
+        v[air] = a <= gm ? a : 1 - gm;
         for (int m = gs(g); m < gs(g + 1); ++m) {
           const int jj = gc(m) / cx, ii = gc(m) % cx;
           for (int q = 0; q <= air; ++q) phi(q, jj, ii) = v[q];

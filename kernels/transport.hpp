@@ -20,10 +20,12 @@
 // * Substeps: explicit Euler steps, each as long as every phase of every cell
 //   (group) loses at most 0.9 of what it holds (its actual outflow, advective
 //   and swaps, from the substep's start state; traces below 1e-14 may dip to
-//   −1e-14). So every φ stays in [0, 1]. The grain total is updated from the
-//   total grain flux, the main species of a cell is the total minus the
-//   others and air = 1 − grains: Σφ = 1 exactly, every phase conservative to
-//   round-off (see the update in transport.cpp).
+//   −1e-14). So every φ stays in [0, 1]. Of the excess air and the grain
+//   total, the smaller is updated from its own flux and the larger is 1 minus
+//   it; the main species of a cell is the grain total minus the others:
+//   Σφ = 1 exactly, every phase conservative to round-off, and the round-off
+//   of order-1 fluxes never lands on a phase near 0 (see the update in
+//   transport.cpp).
 #pragma once
 
 #include <vector>
@@ -86,8 +88,8 @@ class PhaseTransport {
   RealArray2D diff_;                // 𝒟/Δx per cell, m/s
   RealArray2D inertial_;            // I per cell
   RealArray3D slope_x_, slope_z_;   // limited slopes, phases + marker
-  RealArray3D fx_, fz_;             // face fluxes, m²/s, phases + marker
-  RealArray3D content_;             // κ φ after an update, phases + marker
+  RealArray3D fx_, fz_;             // face fluxes, m²/s: phases, marker, grain total
+  RealArray3D content_;             // κ φ after an update: phases, marker, grain total
   RealArray2D kappa_eff_;           // κ of a cell's group (its own κ when not merged)
   DevArray2D<int> grouped_;         // 1 for the cells of a group
   RealArray3D loss_;                // per phase and cell: outflow per unit time, m²/s

@@ -439,3 +439,50 @@ TEST(Transport, PackedGrainTotalStaysBoundedUnderAirRoundOff) {
   EXPECT_GE(lo, air_lo - 1e-15);
   EXPECT_LE(hi, air_hi + 1e-15);
 }
+
+// A drum packed full of grains (no excess air anywhere, the species varying),
+// stirred by a divergence-free random flow with segregation and the air
+// expulsion on: the air must stay exactly 0. Before the air was updated from
+// its own flux it was the closure 1 − G of the grain-total flux, so every
+// substep seeded ±1e-16 noise into packed cells; the expulsion carries the
+// positive part away and leaves the negative part, and over 10⁶ substeps the
+// 1 mm drum run reached air = −1.6e-12 in packed cells.
+TEST(Transport, PackedDrumKeepsExactlyNoAir) {
+  Problem p = make_problem(parse_config_string("", "packed_drum", {"numerics.cells_across=64"}));
+  const auto& r = p.grid.range;
+  fill_random_velocity(p.fields, p.cut, 0.3, 11);
+  Projection proj(p.grid, p.cut);
+  RealArray2D rho("rho", r.cells_z(), r.cells_x());
+  Kokkos::deep_copy(rho, 1500);
+  proj.set_density(rho);
+  RealArray2D pr("p", r.cells_z(), r.cells_x());
+  proj.project(p.fields.velocity_x, p.fields.velocity_z, pr, 1.0, 1e-10, 200);
+  Kokkos::deep_copy(p.fields.pressure, 100);
+  auto phi = Kokkos::create_mirror_view_and_copy(HostSpace(), p.fields.phase_fraction);
+  for (int j = 0; j < r.cells_z(); ++j)
+    for (int i = 0; i < r.cells_x(); ++i) {
+      const double c = 0.5 + 0.3 * std::sin(60 * p.grid.x_centre(i)) * std::cos(45 * p.grid.z_centre(j));
+      phi(0, j, i) = c, phi(1, j, i) = 1 - c, phi(2, j, i) = 0;
+    }
+  Kokkos::deep_copy(p.fields.phase_fraction, phi);
+  PhaseTransport tr(p);
+  auto kappa = Kokkos::create_mirror_view_and_copy(HostSpace(), p.cut.volume_fraction);
+  double lo = 0, hi = 0;
+  int substeps = 0, nonzero = 0;
+  const double dt = 2e-3;
+  for (int step = 0; step < 200; ++step) {
+    substeps += tr.advance(p.fields, step * dt, dt).substeps;
+    Kokkos::deep_copy(phi, p.fields.phase_fraction);
+    for (int j = r.js; j <= r.je; ++j)
+      for (int i = r.is; i <= r.ie; ++i) {
+        if (!(kappa(j, i) > 0)) continue;
+        const double a = phi(2, j, i);
+        lo = std::min(lo, a), hi = std::max(hi, a);
+        if (step == 199 && a != 0) ++nonzero;
+      }
+  }
+  std::printf("packed drum: 200 steps (%d substeps): air in [%.3g, %.3g], %d cells with air != 0 at the end\n",
+              substeps, lo, hi, nonzero);
+  EXPECT_EQ(lo, 0.0);
+  EXPECT_EQ(hi, 0.0);
+}
