@@ -24,7 +24,7 @@ PhaseCheck check_phases(const Problem& p) {
     c.mass.push_back(m * p.grid.cell_area());
   }
   const auto policy =
-      Kokkos::MDRangePolicy<ExecSpace, Kokkos::Rank<2>>({r.js, r.is}, {r.je + 1, r.ie + 1});
+      policy_2d(r.js, r.je, r.is, r.ie);
   Kokkos::parallel_reduce(
       "phase_min", policy,
       KOKKOS_LAMBDA(int j, int i, double& acc) {

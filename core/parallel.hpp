@@ -16,6 +16,16 @@ inline constexpr bool kFlatLoops = true;
 inline constexpr bool kFlatLoops = false;
 #endif
 
+// The 2-D policy over j in [jb, je], i in [ib, ie] (inclusive) for kernels
+// and reductions. Host threads take its tiles (two rows each) dynamically:
+// the rows hold very different numbers of cells inside the drum, and kernels
+// skip the others (a triangle standing on a side has 3/4 of its cells in the
+// lower half of the rows, which a static split gives to one of two threads).
+// The schedule changes no result: every cell's work is independent of it, and
+// min/max reductions do not depend on the order.
+using Policy2D = Kokkos::MDRangePolicy<ExecSpace, Kokkos::Schedule<Kokkos::Dynamic>, Kokkos::Rank<2>>;
+inline Policy2D policy_2d(int jb, int je, int ib, int ie) { return Policy2D({jb, ib}, {je + 1, ie + 1}); }
+
 // Loop over j in [jb, je], i in [ib, ie] (inclusive); f(j, i).
 template <class F>
 void par_for_2d(const std::string& name, int jb, int je, int ib, int ie, const F& f) {
@@ -24,11 +34,10 @@ void par_for_2d(const std::string& name, int jb, int je, int ib, int ie, const F
     const int ni = ie - ib + 1;
     const int n = ni * (je - jb + 1);
     Kokkos::parallel_for(
-        name, Kokkos::RangePolicy<ExecSpace>(0, n),
+        name, Kokkos::RangePolicy<ExecSpace, Kokkos::Schedule<Kokkos::Dynamic>>(0, n),
         KOKKOS_LAMBDA(const int idx) { f(jb + idx / ni, ib + idx % ni); });
   } else {
-    Kokkos::parallel_for(
-        name, Kokkos::MDRangePolicy<ExecSpace, Kokkos::Rank<2>>({jb, ib}, {je + 1, ie + 1}), f);
+    Kokkos::parallel_for(name, policy_2d(jb, je, ib, ie), f);
   }
 }
 
@@ -44,7 +53,8 @@ void par_sum_2d(const std::string& name, int jb, int je, int ib, int ie, const F
   Kokkos::View<T*, MemSpace> rows(Kokkos::view_alloc(Kokkos::WithoutInitializing, name + "_rows"),
                                   je - jb + 1);
   Kokkos::parallel_for(
-      name, Kokkos::RangePolicy<ExecSpace>(0, je - jb + 1), KOKKOS_LAMBDA(const int k) {
+      name, Kokkos::RangePolicy<ExecSpace, Kokkos::Schedule<Kokkos::Dynamic>>(0, je - jb + 1),
+      KOKKOS_LAMBDA(const int k) {
         T acc = T(0);
         for (int i = ib; i <= ie; ++i) f(jb + k, i, acc);
         rows(k) = acc;

@@ -71,7 +71,7 @@ double FlowSolver::max_speed() const {
   double m = 0;
   Kokkos::parallel_reduce(
       "max_speed",
-      Kokkos::MDRangePolicy<ExecSpace, Kokkos::Rank<2>>({r.js, r.is}, {r.je + 2, r.ie + 2}),
+      policy_2d(r.js, r.je + 1, r.is, r.ie + 1),
       KOKKOS_LAMBDA(int j, int i, double& acc) {
         const double a = j <= r.je ? std::fabs(u(j, i)) : 0.0;
         const double b = i <= r.ie ? std::fabs(w(j, i)) : 0.0;

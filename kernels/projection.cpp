@@ -111,7 +111,7 @@ double Projection::max_divergence(const RealArray2D& u, const RealArray2D& w) co
   double m = 0;
   Kokkos::parallel_reduce(
       "max_divergence",
-      Kokkos::MDRangePolicy<ExecSpace, Kokkos::Rank<2>>({r.js, r.is}, {r.je + 1, r.ie + 1}),
+      policy_2d(r.js, r.je, r.is, r.ie),
       KOKKOS_LAMBDA(const int j, const int i, double& acc) {
         const double div = (ax(j, i + 1) * u(j, i + 1) - ax(j, i) * u(j, i) +
                             az(j + 1, i) * w(j + 1, i) - az(j, i) * w(j, i)) /

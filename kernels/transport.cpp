@@ -173,7 +173,7 @@ double PhaseTransport::relative_divergence() const {
   double umax = 0, dmax = 0;
   Kokkos::parallel_reduce(
       "max_volume_flux",
-      Kokkos::MDRangePolicy<ExecSpace, Kokkos::Rank<2>>({r.js, r.is}, {r.je + 1, r.ie + 1}),
+      policy_2d(r.js, r.je, r.is, r.ie),
       KOKKOS_LAMBDA(int j, int i, double& m) {
         const double a = std::fabs(ux(j, i)), b = std::fabs(uz(j, i));
         m = a > m ? a : m;
@@ -182,7 +182,7 @@ double PhaseTransport::relative_divergence() const {
       Kokkos::Max<double>(umax));
   Kokkos::parallel_reduce(
       "max_divergence",
-      Kokkos::MDRangePolicy<ExecSpace, Kokkos::Rank<2>>({r.js, r.is}, {r.je + 1, r.ie + 1}),
+      policy_2d(r.js, r.je, r.is, r.ie),
       KOKKOS_LAMBDA(int j, int i, double& m) {
         const double d = std::fabs(ux(j, i + 1) - ux(j, i) + uz(j + 1, i) - uz(j, i));
         m = d > m ? d : m;
@@ -384,7 +384,7 @@ double PhaseTransport::max_substep(const Fields& f, double gx, double gz) {
   double m = 1e300;
   Kokkos::parallel_reduce(
       "transport_max_substep",
-      Kokkos::MDRangePolicy<ExecSpace, Kokkos::Rank<2>>({r.js, r.is}, {r.je + 1, r.ie + 1}),
+      policy_2d(r.js, r.je, r.is, r.ie),
       KOKKOS_LAMBDA(int j, int i, double& acc) {
         if (!(kappa(j, i) > 0)) return;
         for (int k = 0; k < nphase; ++k) {
