@@ -41,18 +41,10 @@ KOKKOS_INLINE_FUNCTION Real at(const RealArray2D& a, int j, int i) {
   return (j < static_cast<int>(a.extent(0)) && i < static_cast<int>(a.extent(1))) ? a(j, i) : 0;
 }
 
-// Weight of coarse cell (J, I) in the interpolation to fine cell (j, i).
-KOKKOS_INLINE_FUNCTION Real interpolation_weight(const RealArray2D& wx, const RealArray2D& wz,
-                                                 const RealArray2D& wxz, int j, int i, int J,
-                                                 int I) {
-  const int PJ = (j + 1) / 2, PI = (i + 1) / 2;
-  const int sj = (j % 2) ? -1 : 1, si = (i % 2) ? -1 : 1;
-  if (J == PJ && I == PI) return 1 - wx(j, i) - wz(j, i) - wxz(j, i);
-  if (J == PJ && I == PI + si) return wx(j, i);
-  if (J == PJ + sj && I == PI) return wz(j, i);
-  if (J == PJ + sj && I == PI + si) return wxz(j, i);
-  return 0;
-}
+// Interpolation to fine cell (j, i) from its parent (PJ, PI) = ((j+1)/2,
+// (i+1)/2) and the coarse cells beside the parent on the child's side
+// (sj = −1 for odd j, +1 for even j; si likewise): weight w_x from
+// (PJ, PI + si), w_z from (PJ + sj, PI), w_xz diagonally, the parent the rest.
 
 // Fraction of the way from the parent's centre to the neighbouring coarse
 // centre at which a child sits, measured in resistance along the fine faces:
@@ -299,10 +291,21 @@ void Multigrid::cycle(int l) {
             cb(J, I) = 0;
             return;
           }
-          for (int j = 2 * J - 2; j <= 2 * J + 1; ++j)
-            for (int i = 2 * I - 2; i <= 2 * I + 1; ++i)
-              if (j >= 1 && j <= fnz && i >= 1 && i <= fnx)
-                s += interpolation_weight(wx, wz, wxz, j, i, J, I) * r(j, i);
+          // Fine rows 2J−1, 2J (columns 2I−1, 2I) have J (I) as parent; rows
+          // 2J−2 and 2J+1 have it as the neighbour they interpolate from.
+          for (int a = 0; a < 4; ++a) {
+            const int j = 2 * J - 2 + a;
+            if (j < 1 || j > fnz) continue;
+            const bool parent_row = a == 1 || a == 2;
+            for (int b = 0; b < 4; ++b) {
+              const int i = 2 * I - 2 + b;
+              if (i < 1 || i > fnx) continue;
+              const bool parent_col = b == 1 || b == 2;
+              const Real w = parent_row ? (parent_col ? 1 - wx(j, i) - wz(j, i) - wxz(j, i) : wx(j, i))
+                                        : (parent_col ? wz(j, i) : wxz(j, i));
+              s += w * r(j, i);
+            }
+          }
           cb(J, I) = s;
         });
   }
@@ -313,12 +316,14 @@ void Multigrid::cycle(int l) {
         "mg_prolong", 1, fnz, 1, fnx, KOKKOS_LAMBDA(const int j, const int i) {
           const int PJ = (j + 1) / 2, PI = (i + 1) / 2;
           const int sj = (j % 2) ? -1 : 1, si = (i % 2) ? -1 : 1;
+          // Parent, x-, z- and diagonal neighbour (see above).
+          const Real w[2][2] = {{1 - wx(j, i) - wz(j, i) - wxz(j, i), wx(j, i)},
+                                {wz(j, i), wxz(j, i)}};
           Real s = 0;
           for (int a = 0; a < 2; ++a)
             for (int b = 0; b < 2; ++b) {
               const int J = PJ + a * sj, I = PI + b * si;
-              if (J >= 1 && J <= cnz && I >= 1 && I <= cnx)
-                s += interpolation_weight(wx, wz, wxz, j, i, J, I) * cxv(J, I);
+              if (J >= 1 && J <= cnz && I >= 1 && I <= cnx) s += w[a][b] * cxv(J, I);
             }
           x(j, i) += s;
         });

@@ -4,7 +4,12 @@ from green (all large) to red (all small), air white, the drum outline with a
 dot on its first corner, and the time.  Tridisperse runs are drawn as a
 three-colour mix (small red, medium blue, large green).
 
-    /usr/bin/python3 tools/plot_snapshot.py RUN/snapshot_000048.h5 [out.png]
+    /usr/bin/python3 tools/plot_snapshot.py RUN/snapshot_000048.h5 [out.png] [--stretch]
+
+--stretch (bidisperse): the colour key spans only mean ± 3 standard
+deviations of the small-particle concentration in the grains (at least ±0.02),
+with a colour bar, so that the weak patterns of coarse grids (S of a few
+percent) show; the default key is the fixed 0 (green) to 1 (red).
 
 Needs Debian's python3-h5py and python3-matplotlib (run with /usr/bin/python3).
 """
@@ -15,6 +20,8 @@ import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
+import matplotlib.cm  # noqa: E402,F401
+import matplotlib.colors  # noqa: E402,F401
 import matplotlib.transforms  # noqa: E402,F401
 import numpy as np  # noqa: E402
 
@@ -23,8 +30,15 @@ def main():
     if len(sys.argv) < 2 or sys.argv[1] in ("-h", "--help"):
         print(__doc__)
         return 0 if len(sys.argv) >= 2 else 2
-    path = sys.argv[1]
-    out = sys.argv[2] if len(sys.argv) > 2 else path.rsplit(".", 1)[0] + ".png"
+    args = [a for a in sys.argv[1:] if a != "--stretch"]
+    stretch = len(args) < len(sys.argv) - 1
+    unknown = [a for a in args if a.startswith("-")]
+    if unknown or not args or len(args) > 2:
+        print(f"plot_snapshot.py: bad arguments {' '.join(sys.argv[1:])}\n{__doc__}", file=sys.stderr)
+        return 2
+    path = args[0]
+    out = args[1] if len(args) > 1 else path.rsplit(".", 1)[0] + (
+        "_stretched.png" if stretch else ".png")
     with h5py.File(path, "r") as f:
         a = f.attrs
         nx, nz, dx = int(a["nx"]), int(a["nz"]), float(a["dx"])
@@ -40,8 +54,17 @@ def main():
         radius = f["drum"].attrs.get("radius", None)
     # Species order in the file is alphabetical; the mixture order is in the
     # phase datasets' creation order, but colours only need small/medium/large.
+    key = None
     if "small" in c and "large" in c and "medium" in c:
         rgb = np.stack([c["small"], c["large"], c["medium"]], axis=-1)
+    elif stretch:
+        small = c.get("small", c[names[0]])
+        inside = (kappa > 0) & (grains > 0.5)
+        mean = float(np.mean(small[inside])) if inside.any() else 0.5
+        half = max(3 * float(np.std(small[inside])) if inside.any() else 0.5, 0.02)
+        key = matplotlib.colors.Normalize(mean - half, mean + half)
+        cmap = plt.get_cmap("RdYlGn_r")  # green (large-rich) to red (small-rich)
+        rgb = cmap(key(small))[..., :3]
     else:
         small = c.get("small", c[names[0]])
         rgb = np.stack([small, 1 - small, np.zeros_like(small)], axis=-1)
@@ -68,6 +91,10 @@ def main():
         ax.plot(radius * np.cos(s), radius * np.sin(s), "k-", lw=1.5)
         ax.plot(radius * np.cos(theta), radius * np.sin(theta), "ko", ms=6)
     ax.set_aspect("equal")
+    if key is not None:
+        bar = fig.colorbar(matplotlib.cm.ScalarMappable(norm=key, cmap="RdYlGn_r"), ax=ax,
+                           shrink=0.7)
+        bar.set_label("small-particle concentration in the grains (stretched key)")
     ax.set_title(f"t = {t:.2f} s (lab frame)")
     ax.set_xlabel("x / m")
     ax.set_ylabel("z / m")
