@@ -60,6 +60,23 @@ void uniform_channel_flux(const Problem& p, PhaseTransport& tr, double U) {
   Kokkos::deep_copy(tr.flux_x(), ux);
 }
 
+// The default 70 % drum at 64 cells across with a divergence-free random
+// velocity (0.3 m/s noise, projected; `salt` picks the noise) and p = 100 Pa
+// everywhere (a p₊ for the segregation velocity).
+Problem stirred_drum(const char* name, int salt) {
+  Problem p = make_problem(parse_config_string("", name, {"numerics.cells_across=64"}));
+  const auto& r = p.grid.range;
+  fill_random_velocity(p.fields, p.cut, 0.3, salt);
+  Projection proj(p.grid, p.cut);
+  RealArray2D rho("rho", r.cells_z(), r.cells_x());
+  Kokkos::deep_copy(rho, 1500);
+  proj.set_density(rho);
+  RealArray2D pr("p", r.cells_z(), r.cells_x());
+  proj.project(p.fields.velocity_x, p.fields.velocity_z, pr, 1.0, 1e-10, 200);
+  Kokkos::deep_copy(p.fields.pressure, 100);
+  return p;
+}
+
 }  // namespace
 
 TEST(Segregation, PackingFactorOf5050PeaksAtR1667) {
@@ -278,17 +295,8 @@ TEST(Transport, SharpSquareStaysSharpAfterOneDomainWidth) {
 }
 
 TEST(Transport, DrumConservesEveryPhaseAndStaysBounded) {
-  Problem p = make_problem(parse_config_string("", "drum", {"numerics.cells_across=64"}));
+  Problem p = stirred_drum("drum", 7);
   const auto& r = p.grid.range;
-  // A divergence-free random velocity (0.3 m/s noise, projected).
-  fill_random_velocity(p.fields, p.cut, 0.3, 7);
-  Projection proj(p.grid, p.cut);
-  RealArray2D rho("rho", r.cells_z(), r.cells_x());
-  Kokkos::deep_copy(rho, 1500);
-  proj.set_density(rho);
-  RealArray2D pr("p", r.cells_z(), r.cells_x());
-  proj.project(p.fields.velocity_x, p.fields.velocity_z, pr, 1.0, 1e-10, 200);
-  Kokkos::deep_copy(p.fields.pressure, 100);  // a p₊ for the segregation velocity
   PhaseTransport tr(p);
   tr.set_fluxes(p.fields.velocity_x, p.fields.velocity_z);
   const double div = tr.relative_divergence();
@@ -448,16 +456,8 @@ TEST(Transport, PackedGrainTotalStaysBoundedUnderAirRoundOff) {
 // positive part away and leaves the negative part, and over 10⁶ substeps the
 // 1 mm drum run reached air = −1.6e-12 in packed cells.
 TEST(Transport, PackedDrumKeepsExactlyNoAir) {
-  Problem p = make_problem(parse_config_string("", "packed_drum", {"numerics.cells_across=64"}));
+  Problem p = stirred_drum("packed_drum", 11);
   const auto& r = p.grid.range;
-  fill_random_velocity(p.fields, p.cut, 0.3, 11);
-  Projection proj(p.grid, p.cut);
-  RealArray2D rho("rho", r.cells_z(), r.cells_x());
-  Kokkos::deep_copy(rho, 1500);
-  proj.set_density(rho);
-  RealArray2D pr("p", r.cells_z(), r.cells_x());
-  proj.project(p.fields.velocity_x, p.fields.velocity_z, pr, 1.0, 1e-10, 200);
-  Kokkos::deep_copy(p.fields.pressure, 100);
   auto phi = Kokkos::create_mirror_view_and_copy(HostSpace(), p.fields.phase_fraction);
   for (int j = 0; j < r.cells_z(); ++j)
     for (int i = 0; i < r.cells_x(); ++i) {
