@@ -1,10 +1,12 @@
 // `drumseg run` and `drumseg check`.
 #include <algorithm>
+#include <array>
 #include <chrono>
 #include <cmath>
 #include <csignal>
 #include <cstdio>
 #include <cstdlib>
+#include <deque>
 #include <filesystem>
 #include <fstream>
 #include <iostream>
@@ -295,9 +297,15 @@ class TimeLoop {
     auto wall = [&] {
       return std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
     };
-    const double t_start = c_.t, wall_before = c_.wall_s;
+    const double wall_before = c_.wall_s;
     const long step_start = c_.step;
     double last_print = -1e30, last_checkpoint = 0;
+    // Rate and ETA over the last ~2 minutes of wall time (samples at each
+    // progress line), not since the start: the resting start is fast per
+    // simulated second, the flowing drum slow, and a paused run (SIGSTOP)
+    // must not spoil the estimate for the rest of the session.
+    constexpr double kRateWindow = 120;
+    std::deque<std::array<double, 3>> samples{{0.0, c_.t, double(c_.step)}};  // wall, t, step
     g_signal = 0;
     std::signal(SIGINT, on_signal);
     std::signal(SIGTERM, on_signal);
@@ -330,8 +338,12 @@ class TimeLoop {
       if (w - last_checkpoint >= cfg.output.checkpoint_interval) finish_checkpoint();
       if (w - last_print > (tty_ ? 0.5 : 10.0) || c_.t >= end * (1 - 1e-12)) {
         last_print = w;
-        const double rate = cells * (c_.step - step_start) / w;
-        const double eta = w / (c_.t - t_start) * (end - c_.t);
+        while (samples.size() > 1 && samples[1][0] <= w - kRateWindow) samples.pop_front();
+        const auto& base = samples.front();
+        const double span = std::max(w - base[0], 1e-9);
+        const double rate = cells * (c_.step - base[2]) / span;
+        const double eta = c_.t > base[1] ? span / (c_.t - base[1]) * (end - c_.t) : 0.0;
+        samples.push_back({w, c_.t, double(c_.step)});
         std::printf(
             "%st = %8.4f s  step %7ld  dt = %.3g s (%s)  S = %.4f  max|u| = %.3g m/s  it %d/%d/%d"
             "  %.3g cell-updates/s  ETA %s%s",
