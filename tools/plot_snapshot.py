@@ -78,7 +78,14 @@ def main():
     im = ax.imshow(rgba, origin="lower", extent=(x0, x0 + nx * dx, z0, z0 + nz * dx),
                    interpolation="nearest")
     im.set_transform(matplotlib.transforms.Affine2D().rotate(theta) + ax.transData)
-    half = 0.55 * max(nx, nz) * dx
+    # The view holds the drum at any rotation: its farthest point from the axis.
+    if verts is not None:
+        reach = float(np.max(np.hypot(verts[:, 0], verts[:, 1])))
+    elif radius is not None:
+        reach = float(radius)
+    else:
+        reach = 0.5 * np.hypot(nx, nz) * dx
+    half = 1.05 * reach
     ax.set_xlim(-half, half)
     ax.set_ylim(-half, half)
     if verts is not None:
