@@ -17,7 +17,7 @@ inline constexpr bool kFlatLoops = false;
 #endif
 
 // The 2-D policy over j in [jb, je], i in [ib, ie] (inclusive) for kernels
-// and reductions. Host threads take its tiles (two rows each) dynamically:
+// and reductions. Host threads take its tiles dynamically:
 // the rows hold very different numbers of cells inside the drum, and kernels
 // skip the others (a triangle standing on a side has 3/4 of its cells in the
 // lower half of the rows, which a static split gives to one of two threads).
