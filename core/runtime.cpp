@@ -1,6 +1,9 @@
 #include "runtime.hpp"
 
 #include <sstream>
+#if defined(__x86_64__) || defined(__SSE2__)
+#include <xmmintrin.h>
+#endif
 
 #include "drumseg.hpp"
 #include "version.hpp"
@@ -8,6 +11,16 @@
 namespace drumseg {
 
 Runtime::Runtime() {
+#if defined(__x86_64__) || defined(__SSE2__)
+  // Flush subnormal results to zero and read subnormal inputs as zero (FTZ,
+  // DAZ), here and in the host threads that Kokkos creates below (they
+  // inherit it). Velocities, residuals and traces that decay towards zero in
+  // still parts of the drum pass through the subnormal range (< 2.2e-308),
+  // where x86 arithmetic is about a hundred times slower: with them the 1 mm
+  // run spent half its time in the multigrid smoother. No value of the run
+  // is affected above 2.2e-308.
+  _mm_setcsr(_mm_getcsr() | 0x8040);
+#endif
 #if KOKKOS_VERSION >= 30700
   Kokkos::initialize(Kokkos::InitializationSettings().set_disable_warnings(true));
 #else
