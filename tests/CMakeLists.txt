@@ -10,6 +10,7 @@ add_executable(drumseg_tests
   test_rheology.cpp
   test_viscosity.cpp
   test_flow.cpp
+  test_runtime.cpp
   test_transport.cpp
 )
 target_link_libraries(drumseg_tests PRIVATE drumseg_core GTest::gtest)
