@@ -21,6 +21,13 @@ KOKKOS_INLINE_FUNCTION Real van_leer(Real a, Real b) {
   return a * b > 0 ? 2 * a * b / (a + b) : Real(0);
 }
 
+// Excess air and grain total from their own updates a and g: the smaller is
+// kept, the larger is 1 minus it (see the update in substep()).
+KOKKOS_INLINE_FUNCTION void close_air_and_grains(Real a, Real g, Real& air, Real& grains) {
+  air = a <= g ? a : 1 - g;
+  grains = a <= g ? 1 - a : g;
+}
+
 }  // namespace
 
 PhaseTransport::PhaseTransport(const Problem& p)
@@ -265,8 +272,8 @@ void PhaseTransport::compute_slopes(const Fields& f) {
         // A flat phase (round-off) keeps slope 0: its face value is its cell
         // value. The others' slopes then no longer sum to 0 (by up to ~kFlat):
         // the cell's largest phase takes the remainder, so that the face values
-        // still sum to 1 and the air the closure 1 − G moves through a face is
-        // the air face value the positivity bound saw.
+        // still sum to 1 (the air's flux and the total grain flux then add up
+        // to the volume flux, and each is what the positivity bound saw).
         int big = 0;
         for (int k = 1; k < nphase; ++k)
           if (phi(k, j, i) > phi(big, j, i)) big = k;
@@ -487,8 +494,8 @@ void PhaseTransport::substep(Fields& f, double dt, double gx, double gz) {
         int big = 0;
         for (int q = 1; q < air; ++q)
           if (phi(q, j, i) > phi(big, j, i)) big = q;
-        const Real a_new = a_old - net(air) / k, g_new = g_old - net(gsum) / k;
-        const Real g = a_new <= g_new ? 1 - a_new : g_new;
+        Real a_new, g;
+        close_air_and_grains(a_old - net(air) / k, g_old - net(gsum) / k, a_new, g);
         Real others = 0;
         for (int q = 0; q < air; ++q) {
           if (q == big) continue;
@@ -496,7 +503,7 @@ void PhaseTransport::substep(Fields& f, double dt, double gx, double gz) {
           others += phi(q, j, i);
         }
         phi(big, j, i) = g - others;
-        phi(air, j, i) = a_new <= g_new ? a_new : 1 - g_new;
+        phi(air, j, i) = a_new;
         marker(j, i) -= m_net / k;
       });
   share_group_content(f);
@@ -519,11 +526,9 @@ void PhaseTransport::share_group_content(Fields& f) {
           for (int m = gs(g); m < gs(g + 1); ++m) sum += content(q, gc(m) / cx, gc(m) % cx);
           return sum / vol;
         };
-        // The smaller of air and grain total from its own content, the
-        // larger as 1 minus it (as in transport_update).
-        const Real a = mean(air), gm = mean(nphase + 1), core = mean(nphase);
-        const Real grains = a <= gm ? 1 - a : gm;
-        Real v[kMaxPhases];
+        const Real core = mean(nphase);
+        Real v[kMaxPhases], grains;
+        close_air_and_grains(mean(air), mean(nphase + 1), v[air], grains);
         int big = 0;
         for (int q = 0; q < air; ++q) {
           v[q] = mean(q);
@@ -533,7 +538,6 @@ void PhaseTransport::share_group_content(Fields& f) {
         for (int q = 0; q < air; ++q)
           if (q != big) others += v[q];
         v[big] = grains - others;
-        v[air] = a <= gm ? a : 1 - gm;
         for (int m = gs(g); m < gs(g + 1); ++m) {
           const int jj = gc(m) / cx, ii = gc(m) % cx;
           for (int q = 0; q <= air; ++q) phi(q, jj, ii) = v[q];
