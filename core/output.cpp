@@ -47,6 +47,31 @@ void write_file_atomic(const std::string& path, const std::string& text) {
   fs::rename(tmp, path);
 }
 
+std::string read_text(const std::string& path) {
+  std::ifstream in(path);
+  std::stringstream s;
+  s << in.rdbuf();
+  return s.str();
+}
+
+std::string json_field(const std::string& text, const std::string& key) {
+  const std::string pat = "\"" + key + "\": ";
+  const auto p = text.find(pat);
+  if (p == std::string::npos) return "";
+  size_t b = p + pat.size();
+  if (b < text.size() && text[b] == '"') {
+    std::string v;
+    for (size_t k = b + 1; k < text.size() && text[k] != '"'; ++k) {
+      if (text[k] == '\\' && k + 1 < text.size()) ++k;
+      v += text[k];
+    }
+    return v;
+  }
+  size_t e = b;
+  while (e < text.size() && text[e] != ',' && text[e] != '\n' && text[e] != '}') ++e;
+  return text.substr(b, e - b);
+}
+
 namespace {
 
 using namespace h5;

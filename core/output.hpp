@@ -45,4 +45,11 @@ std::string json_escape(const std::string& s);
 // Write `text` to `path` atomically (temporary file in the same folder, then rename).
 void write_file_atomic(const std::string& path, const std::string& text);
 
+// The whole file as text ("" when it cannot be read).
+std::string read_text(const std::string& path);
+
+// Our own summary.json (flat, one key per line; see drivers/run.cpp): the value
+// of "key", unquoted ("" when absent).
+std::string json_field(const std::string& text, const std::string& key);
+
 }  // namespace drumseg

@@ -52,32 +52,6 @@ namespace {
 volatile std::sig_atomic_t g_batch_signal = 0;
 extern "C" void on_batch_signal(int sig) { g_batch_signal = sig; }
 
-std::string read_text(const std::string& path) {
-  std::ifstream in(path);
-  std::stringstream s;
-  s << in.rdbuf();
-  return s.str();
-}
-
-// Our own summary.json (flat, one key per line; see run.cpp): the value of "key".
-std::string json_field(const std::string& text, const std::string& key) {
-  const std::string pat = "\"" + key + "\": ";
-  const auto p = text.find(pat);
-  if (p == std::string::npos) return "";
-  size_t b = p + pat.size();
-  if (text[b] == '"') {
-    std::string v;
-    for (size_t k = b + 1; k < text.size() && text[k] != '"'; ++k) {
-      if (text[k] == '\\' && k + 1 < text.size()) ++k;
-      v += text[k];
-    }
-    return v;
-  }
-  size_t e = b;
-  while (e < text.size() && text[e] != ',' && text[e] != '\n' && text[e] != '}') ++e;
-  return text.substr(b, e - b);
-}
-
 std::string last_line(const std::string& path) {
   std::ifstream in(path);
   std::string line, last;

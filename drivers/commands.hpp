@@ -11,6 +11,7 @@ struct RunOptions {
   std::string out_dir;  // empty: runs/<config file stem>
   std::string restart_dir;  // run --restart DIR: continue from DIR/checkpoint.h5
   std::vector<std::string> overrides;
+  bool overwrite = false;  // run --overwrite: start afresh over an unfinished run in --out
 };
 
 struct BenchOptions {

@@ -25,7 +25,11 @@ int main(int argc, char** argv) {
       "--restart", opt.restart_dir,
       "continue the run in this folder from its checkpoint.h5 (with --set only run.end_time, "
       "output.checkpoint_interval and output.movie may change)");
-  run_restart->excludes(run_config)->excludes(run_out);
+  auto* run_overwrite = run->add_flag(
+      "--overwrite", opt.overwrite,
+      "start afresh even when the output folder holds an unfinished run (deletes its checkpoint "
+      "and outputs; a finished run's outputs are replaced without it)");
+  run_restart->excludes(run_config)->excludes(run_out)->excludes(run_overwrite);
   run->callback([&] {
     if (opt.config_path.empty() && opt.restart_dir.empty())
       throw CLI::RequiredError("a configuration file (or --restart DIR)");

@@ -12,6 +12,7 @@
 #include <iostream>
 #include <map>
 #include <memory>
+#include <regex>
 #include <sstream>
 #include <unistd.h>
 
@@ -545,6 +546,56 @@ Config restart_config(const RunOptions& opt, const std::string& checkpoint) {
   return cfg;
 }
 
+// A fresh run into a folder that holds an earlier run. An unfinished one (a
+// checkpoint it can be continued from: stopped, killed, or still running) is
+// refused unless --overwrite. Otherwise the earlier run's own files are
+// deleted first, so that none of its snapshots, frames or its checkpoint mix
+// with the new run's; nothing else in the folder is touched.
+void clear_previous_run(const std::string& dir, bool overwrite) {
+  const std::string summary = read_text(dir + "/summary.json");
+  const std::string status = json_field(summary, "status");
+  const std::string ck = dir + "/checkpoint.h5";
+  if (fs::exists(ck) && status != "finished" && status != "failed" && !overwrite) {
+    std::string at;
+    try {
+      at = " at t = " + fmt_sci(read_checkpoint_time(ck)) + " s";
+    } catch (const std::exception&) {
+    }
+    const std::string end = json_field(summary, "end_time_s");
+    if (!at.empty() && !end.empty()) at += " of " + end + " s";
+    throw InputError("--out", dir,
+                     "holds an unfinished run (" + (status.empty() ? "no summary" : status) +
+                         ", checkpoint" + at + "): continue it with `drumseg run --restart " + dir +
+                         "`, or add --overwrite to delete it and start afresh");
+  }
+  static const std::regex own(
+      R"((snapshot_[0-9]{6}\.(h5|xmf)|snapshots\.xmf|checkpoint\.h5(\.tmp)?|summary\.json|)"
+      R"(timeseries\.csv|steps\.csv|S\.png|movie\.mp4|profile\.csv|config\.toml)(\.tmp)?)");
+  static const std::regex frame(R"(frame_[0-9]{5}\.png(\.tmp)?)");
+  long removed = 0;
+  std::error_code ec;
+  auto remove_matching = [&](const fs::path& folder, const std::regex& re) {
+    std::vector<fs::path> files;  // listed first: no deleting while the folder is read
+    for (fs::directory_iterator it(folder, ec), end; !ec && it != end; it.increment(ec))
+      if (it->is_regular_file() && std::regex_match(it->path().filename().string(), re))
+        files.push_back(it->path());
+    for (const auto& f : files) {
+      std::error_code rm;
+      if (!fs::remove(f, rm) || rm)
+        throw RunError("cannot delete " + f.string() + " of the earlier run: " + rm.message());
+      ++removed;
+    }
+  };
+  remove_matching(dir, own);
+  if (fs::is_directory(dir + "/frames")) {
+    remove_matching(dir + "/frames", frame);
+    fs::remove(dir + "/frames", ec);  // only when empty
+  }
+  if (removed > 0)
+    std::printf("%s: deleted %ld files of the earlier run%s\n", dir.c_str(), removed,
+                status.empty() ? "" : (" (" + status + ")").c_str());
+}
+
 int run_command(const RunOptions& opt) {
   const bool restart = !opt.restart_dir.empty();
   std::string dir;
@@ -566,6 +617,7 @@ int run_command(const RunOptions& opt) {
     cfg = load(opt);
     dir = opt.out_dir.empty() ? "runs/" + fs::path(opt.config_path).stem().string() : opt.out_dir;
     std::error_code ec;
+    if (fs::is_directory(dir)) clear_previous_run(dir, opt.overwrite);
     fs::create_directories(dir, ec);
     if (ec) throw InputError("--out", dir, "cannot create the output folder: " + ec.message());
   }

@@ -108,4 +108,30 @@ done
 if h5diff -q "$work/once/checkpoint.h5" "$work/unlinked/checkpoint.h5" /velocity_x /velocity_x; then
   echo "linked and unlinked runs are identical: the old-checkpoint check proves nothing"; exit 1
 fi
-echo "restart: OK (T = $T s + restart to $T2 s, SIGKILL and SIGTERM restarts: identical to one run)"
+
+# A fresh run into a folder holding a finished run replaces that run's files
+# (none of its later snapshots or frames stay behind) and nothing else.
+cp -r "$work/once" "$work/reuse" && echo keep > "$work/reuse/notes.txt"
+"$drumseg" run "$cfg" --out "$work/reuse" "${common[@]}" --set run.end_time=0.3 > "$work/reuse.log"
+grep -q "deleted .* files of the earlier run (finished)" "$work/reuse.log"
+[ -f "$work/reuse/snapshot_000001.h5" ] && [ ! -e "$work/reuse/snapshot_000002.h5" ] &&
+  [ ! -e "$work/reuse/snapshot_000004.xmf" ] && [ -f "$work/reuse/frames/frame_00001.png" ] &&
+  [ ! -e "$work/reuse/frames/frame_00002.png" ] && [ -f "$work/reuse/notes.txt" ] ||
+  { echo "reuse: stale or missing files"; ls -R "$work/reuse"; exit 1; }
+grep -q '"t_s": 0.3,' "$work/reuse/summary.json"
+# One holding an unfinished run (a checkpoint to continue) is refused and left
+# as it was; --overwrite starts afresh.
+cp -r "$work/once" "$work/unfinished"
+sed -i 's/"status": "finished"/"status": "interrupted"/' "$work/unfinished/summary.json"
+set +e
+"$drumseg" run "$cfg" --out "$work/unfinished" "${common[@]}" > "$work/unfinished.log" 2>&1
+st=$?
+set -e
+[ $st -eq 2 ] && grep -q "holds an unfinished run (interrupted, checkpoint at t = 1.2 s" "$work/unfinished.log" ||
+  { echo "unfinished: status $st"; cat "$work/unfinished.log"; exit 1; }
+cmp "$work/once/checkpoint.h5" "$work/unfinished/checkpoint.h5"
+[ -f "$work/unfinished/snapshot_000004.h5" ]
+"$drumseg" run "$cfg" --out "$work/unfinished" "${common[@]}" --set run.end_time=0.3 --overwrite \
+  > "$work/overwrite.log"
+grep -q '"status": "finished"' "$work/unfinished/summary.json" && [ ! -e "$work/unfinished/snapshot_000004.h5" ]
+echo "restart: OK (T = $T s + restart to $T2 s, SIGKILL and SIGTERM restarts: identical to one run; reused folders)"
