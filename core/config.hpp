@@ -90,6 +90,9 @@ struct ShearCellConfig {
 
 struct RunConfig {
   double end_time = 48;  // s
+  // A step stops the run when a phase fraction leaves [-tol, 1 + tol], |sum - 1|
+  // exceeds tol or a phase's mass inside the drum drifts by more than tol (relative).
+  double check_tolerance = 1e-12;
 };
 
 struct OutputConfig {

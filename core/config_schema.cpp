@@ -429,6 +429,12 @@ std::vector<KeySpec> build() {
   k.push_back(real(
       "run.end_time", [](auto& c) -> auto& { return c.run.end_time; }, kNonNegative,
       "s, simulated time at which the run stops"));
+  k.push_back(real(
+      "run.check_tolerance", [](auto& c) -> auto& { return c.run.check_tolerance; },
+      Range{0, 1e-3, true, false},
+      "the per-step checks stop the run when a phase fraction leaves [-tol, 1 + tol], "
+      "|sum of the fractions - 1| > tol, or a phase's mass in the drum drifts by more than tol "
+      "(relative to t = 0); round-off keeps them near 1e-15"));
   // [output]
   k.push_back(real(
       "output.snapshot_interval", [](auto& c) -> auto& { return c.output.snapshot_interval; },

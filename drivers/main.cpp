@@ -24,7 +24,7 @@ int main(int argc, char** argv) {
   auto* run_restart = run->add_option(
       "--restart", opt.restart_dir,
       "continue the run in this folder from its checkpoint.h5 (with --set only run.end_time, "
-      "output.checkpoint_interval and output.movie may change)");
+      "run.check_tolerance, output.checkpoint_interval and output.movie may change)");
   auto* run_overwrite = run->add_flag(
       "--overwrite", opt.overwrite,
       "start afresh even when the output folder holds an unfinished run (deletes its checkpoint "

@@ -83,28 +83,28 @@ std::string fmt_sci(double v) {
   return b;
 }
 
-// The per-step checks of SPEC §6.7; throws RunError naming what failed.
-constexpr double kBoundTolerance = 1e-10, kMassTolerance = 1e-10;
-void check_state(const PhaseCheck& c, double drift, long step, double t) {
+// The per-step checks of SPEC §6.7 (run.check_tolerance); throws RunError
+// naming what failed.
+void check_state(const PhaseCheck& c, double drift, double tol, long step, double t) {
   auto fail = [&](const std::string& what) {
     char at[96];
     std::snprintf(at, sizeof at, " at step %ld (t = %.6g s)", step, t);
     throw RunError(what + at);
   };
   if (c.nonfinite > 0) fail(std::to_string(c.nonfinite) + " phase fractions became NaN/infinite");
-  char buf[160];
-  if (c.min_phi < -kBoundTolerance || c.max_phi > 1 + kBoundTolerance) {
-    std::snprintf(buf, sizeof buf, "a phase fraction left [0, 1] (min %.3g, max 1 + %.3g)",
-                  c.min_phi, c.max_phi - 1);
+  char buf[200];
+  if (c.min_phi < -tol || c.max_phi > 1 + tol) {
+    std::snprintf(buf, sizeof buf, "a phase fraction left [0, 1] by more than run.check_tolerance = %.3g (min %.3g, max 1 + %.3g)",
+                  tol, c.min_phi, c.max_phi - 1);
     fail(buf);
   }
-  if (c.max_sum_error > kBoundTolerance) {
-    std::snprintf(buf, sizeof buf, "the phase fractions no longer sum to 1 (max |sum - 1| = %.3g)",
-                  c.max_sum_error);
+  if (c.max_sum_error > tol) {
+    std::snprintf(buf, sizeof buf, "the phase fractions no longer sum to 1 (max |sum - 1| = %.3g > run.check_tolerance = %.3g)",
+                  c.max_sum_error, tol);
     fail(buf);
   }
-  if (drift > kMassTolerance) {
-    std::snprintf(buf, sizeof buf, "a phase's mass drifted by %.3g (relative)", drift);
+  if (drift > tol) {
+    std::snprintf(buf, sizeof buf, "a phase's mass drifted by %.3g (relative) > run.check_tolerance = %.3g", drift, tol);
     fail(buf);
   }
 }
@@ -457,7 +457,7 @@ class TimeLoop {
     c_.worst_sum = std::max(c_.worst_sum, check.max_sum_error);
     c_.worst_drift = std::max(c_.worst_drift, drift_);
     try {
-      check_state(check, drift_, c_.step, c_.t);
+      check_state(check, drift_, p_.config.run.check_tolerance, c_.step, c_.t);
     } catch (const RunError& e) {
       const std::string kept = writer_.write(p_, c_.t, c_.step, "failure");
       throw RunError(std::string(e.what()) + "; the failing state is in " + kept +
@@ -526,10 +526,11 @@ int check_command(const RunOptions& opt) {
 Config restart_config(const RunOptions& opt, const std::string& checkpoint) {
   for (const auto& o : opt.overrides) {
     const std::string key = o.substr(0, o.find('='));
-    if (key != "run.end_time" && key != "output.checkpoint_interval" && key != "output.movie")
+    if (key != "run.end_time" && key != "run.check_tolerance" &&
+        key != "output.checkpoint_interval" && key != "output.movie")
       throw InputError("--set", key,
-                       "on --restart only run.end_time, output.checkpoint_interval and "
-                       "output.movie may change (" + key +
+                       "on --restart only run.end_time, run.check_tolerance, "
+                       "output.checkpoint_interval and output.movie may change (" + key +
                            " would change the run being continued or its output schedule)");
   }
   const std::string text = read_checkpoint_config(checkpoint);

@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # `drumseg run` writes the initial state and the snapshots as HDF5 + XDMF with
 # the resolved configuration embedded, and the output does not depend on the
-# thread count (bit for bit at t = 0, to round-off after flow steps).
+# thread count (bit for bit at t = 0, to round-off after flow steps); the
+# per-step checks stop a run that breaks them.
 # Usage: run_outputs.sh DRUMSEG SOURCE_DIR WORK_DIR
 set -euo pipefail
 drumseg=$1 src=$2 work=$3
@@ -32,4 +33,22 @@ cmp "$work/t1/config.toml" "$work/t2/config.toml"
 # The resolved configuration reads back to itself.
 "$drumseg" run "$work/t1/config.toml" --out "$work/t3" > /dev/null
 diff <(grep -v '^#' "$work/t1/config.toml") <(grep -v '^#' "$work/t3/config.toml")
+# The per-step checks stop a run: with run.check_tolerance below round-off
+# (|sum - 1| is 1.1e-16 after the first step) the run fails at step 1 with
+# exit status 1, says which check and where the failing state is, and keeps
+# what it wrote before (the state at t = 0, the summary with the reason).
+set +e
+OMP_NUM_THREADS=1 "$drumseg" run "$cfg" --out "$work/strict" --set numerics.cells_across=40 \
+  --set run.end_time=0.5 --set run.check_tolerance=1e-17 > "$work/strict.log" 2>&1
+st=$?
+set -e
+[ $st -eq 1 ] && grep -q "no longer sum to 1 .*> run.check_tolerance = 1e-17) at step 1 " "$work/strict.log" ||
+  { echo "strict check: status $st"; cat "$work/strict.log"; exit 1; }
+[ -s "$work/strict/failure.h5" ] && [ -s "$work/strict/snapshot_000000.h5" ] &&
+  grep -q '"status": "failed"' "$work/strict/summary.json" &&
+  grep -q '"reason": "the phase fractions no longer sum to 1' "$work/strict/summary.json"
+# The default tolerance (1e-12) lets the same run through those steps.
+OMP_NUM_THREADS=1 "$drumseg" run "$cfg" --out "$work/default_tol" --set numerics.cells_across=40 \
+  --set run.end_time=0.05 > "$work/default_tol.log"
+grep -q '"status": "finished"' "$work/default_tol/summary.json"
 echo "run outputs: OK"
