@@ -55,6 +55,7 @@ add_library(drumseg_core STATIC
   core/diagnostics.cpp
   core/drum.cpp
   core/fields.cpp
+  core/files.cpp
   core/frames.cpp
   core/grid.cpp
   core/image.cpp

@@ -2,6 +2,7 @@
 
 #include <filesystem>
 
+#include "files.hpp"
 #include "hdf5_io.hpp"
 #include "runtime.hpp"
 
@@ -115,7 +116,7 @@ void write_checkpoint(const std::string& path, const Problem& p, const RunCounte
                [&](const char* name, const auto& v) { put(file, name, v); });
     check(H5Fflush(file, H5F_SCOPE_GLOBAL), "flush " + tmp);
   }
-  std::filesystem::rename(tmp, path);
+  commit_file(tmp, path);
 }
 
 std::string read_checkpoint_config(const std::string& path) {

@@ -3,7 +3,8 @@
 // included), the velocity the next viscosity is computed from, the time, the
 // step, the output counters, the masses at t = 0 and the worst check values
 // so far — plus the resolved configuration. Written to a temporary name and
-// renamed, so a crash (even SIGKILL) leaves the previous checkpoint intact.
+// renamed (commit_file: synced to disk before and after), so a crash (even
+// SIGKILL, or a power cut) leaves the previous checkpoint intact.
 // A run continued from it gives the same fields, bit for bit, as one that
 // never stopped.
 #pragma once

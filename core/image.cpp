@@ -9,6 +9,7 @@
 #include <memory>
 
 #include "error.hpp"
+#include "files.hpp"
 
 namespace drumseg {
 
@@ -216,7 +217,7 @@ void Image::write_png(const std::string& path) const {
   png_destroy_write_struct(&png, &info);
   if (std::fflush(f.get()) != 0) throw RunError("cannot write " + tmp);
   f.reset();
-  std::filesystem::rename(tmp, path);
+  commit_file(tmp, path);
 }
 
 Image Image::read_png(const std::string& path) {

@@ -9,6 +9,7 @@
 
 #include "diagnostics.hpp"
 #include "error.hpp"
+#include "files.hpp"
 #include "hdf5_io.hpp"
 #include "runtime.hpp"
 
@@ -44,7 +45,7 @@ void write_file_atomic(const std::string& path, const std::string& text) {
     out.flush();
     if (!out) throw RunError("cannot write " + tmp);
   }
-  fs::rename(tmp, path);
+  commit_file(tmp, path);
 }
 
 std::string read_text(const std::string& path) {
@@ -251,7 +252,7 @@ std::string SnapshotWriter::write(const Problem& p, double time, long step,
     dataset(fourier, "radius", {hsize_t(radii.size())}, radii);
     dataset(fourier, "c_" + phase_names_[0], {hsize_t(radii.size()), 6}, amp);
   }
-  fs::rename(tmp, path);
+  commit_file(tmp, path);
 
   std::vector<std::string> scalars{"kappa", "phi_grains", "pressure", "core_marker"};
   for (int s = 0; s < n; ++s) scalars.push_back("c_" + phase_names_[s]);

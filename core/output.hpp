@@ -2,7 +2,8 @@
 // that ParaView opens, plus snapshots.xmf, the time series of all of them.
 // Every file carries the resolved configuration (TOML text), code version,
 // time and step as attributes. Files are written to a temporary name and
-// renamed, so a crash never leaves a half-written snapshot.
+// renamed (commit_file: synced to disk first), so a crash never leaves a
+// half-written snapshot.
 #pragma once
 
 #include <string>
