@@ -305,6 +305,53 @@ std::string to_toml(const Config& cfg) {
   return s.str();
 }
 
+Config run_config_from_text(const std::string& text, const std::string& source,
+                            const std::vector<std::string>& overrides, bool* predates_linking) {
+  Config cfg = parse_config_string(text, source, overrides);
+  const bool old = text.find("viscous_link_fraction") == std::string::npos;
+  if (old) cfg.numerics.viscous_link_fraction = 0;
+  if (predates_linking) *predates_linking = old;
+  return cfg;
+}
+
+const std::vector<std::string>& keys_changeable_on_restart() {
+  static const std::vector<std::string> keys{"run.end_time", "run.check_tolerance",
+                                             "output.checkpoint_interval", "output.movie"};
+  return keys;
+}
+
+bool changeable_on_restart(const std::string& key) {
+  const auto& k = keys_changeable_on_restart();
+  return std::find(k.begin(), k.end(), key) != k.end();
+}
+
+namespace {
+
+std::string value_of(const KeySpec& k, const Config& c) {
+  if (!k.applies(c)) return "(unused)";
+  toml::table t;
+  k.write(c, t);
+  const auto* n = t.get(k.name.substr(k.name.find('.') + 1));
+  return n ? detail::show(*n) : "(none)";
+}
+
+}  // namespace
+
+std::string config_value(const Config& cfg, const std::string& key) {
+  for (const auto& k : key_specs())
+    if (k.name == key) return value_of(k, cfg);
+  throw std::out_of_range("no configuration key " + key);
+}
+
+std::vector<KeyDifference> config_differences(const Config& from, const Config& to) {
+  std::vector<KeyDifference> d;
+  for (const auto& k : key_specs()) {
+    std::string a = value_of(k, from), b = value_of(k, to);
+    if (a != b) d.push_back({k.name, std::move(a), std::move(b)});
+  }
+  return d;
+}
+
 std::string describe_keys() {
   const Config defaults;
   std::ostringstream s;

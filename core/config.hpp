@@ -135,5 +135,33 @@ std::string to_toml(const Config& cfg);
 // One line per key: name, type, default and documentation (for --help-config).
 std::string describe_keys();
 
+// The configuration a run was made with, from the TOML text it wrote (its
+// config.toml, or the copy in its checkpoint): parse_config_string, except
+// that a text from before numerics.viscous_link_fraction existed ran without
+// cell linking, which is not that key's default (*predates_linking, when
+// given, says whether this applied).
+Config run_config_from_text(const std::string& text, const std::string& source,
+                            const std::vector<std::string>& overrides = {},
+                            bool* predates_linking = nullptr);
+
+// Whether `--restart` may change this key ("section.key"): it neither changes
+// the run being continued nor its output schedule (run.end_time,
+// run.check_tolerance, output.checkpoint_interval, output.movie).
+bool changeable_on_restart(const std::string& key);
+const std::vector<std::string>& keys_changeable_on_restart();
+
+// The resolved value of one key ("section.key") as TOML writes it, e.g. 0.3,
+// "triangle", true; "(unused)" where the key does not apply to cfg. Throws
+// std::out_of_range for a key that does not exist.
+std::string config_value(const Config& cfg, const std::string& key);
+
+// A key whose resolved value differs between two configurations ("(unused)"
+// where it does not apply to one of them), as TOML writes the values.
+struct KeyDifference {
+  std::string key, from, to;
+};
+// Every such key, in the order of the key table.
+std::vector<KeyDifference> config_differences(const Config& from, const Config& to);
+
 
 }  // namespace drumseg

@@ -118,8 +118,12 @@ class Batch {
     l.index = k;
     const Status st = case_status(dir);
     std::vector<std::string> args{exe_, "run"};
-    if (st == Status::Interrupted) {
+    if (st == Status::Interrupted || extends(k)) {
       args.insert(args.end(), {"--restart", dir});
+      // The sweep's values of the keys a restart may change (a longer
+      // run.end_time continues a finished case).
+      if (k < restart_sets_.size())
+        for (const auto& o : restart_sets_[k]) args.insert(args.end(), {"--set", o});
       l.restarted = true;
     } else {
       if (st == Status::Failed) {  // rerun from scratch
@@ -207,12 +211,56 @@ class Batch {
     return st + ": " + last_line(dir + "/run.log");
   }
 
+  // The cases in the output folder from an earlier batch (finished or
+  // interrupted) whose configuration is not the sweep's now: "case: key a ->
+  // b, ..." for each. Keys a restart may change do not count, except an end
+  // before where the case got; the sweep's values of those keys are kept for
+  // the restart. Reads only.
+  std::vector<std::pair<size_t, std::string>> changed_cases() {
+    std::vector<std::pair<size_t, std::string>> changed;
+    restart_sets_.assign(sweep_.cases.size(), {});
+    extend_.assign(sweep_.cases.size(), false);
+    for (size_t k = 0; k < sweep_.cases.size(); ++k) {
+      if (opt_.only_case >= 0 && static_cast<long>(k) != opt_.only_case) continue;
+      const std::string dir = out_ + "/" + sweep_.cases[k].name;
+      const Status st = case_status(dir);
+      if (st != Status::Finished && st != Status::Interrupted) continue;
+      const std::string text = read_text(dir + "/config.toml");
+      std::string what;
+      try {
+        if (text.empty()) throw RunError("no config.toml");
+        const Config before = run_config_from_text(text, dir + "/config.toml");
+        const Config& now = configs_[k];
+        for (const auto& d : config_differences(before, now)) {
+          if (changeable_on_restart(d.key)) continue;
+          what += (what.empty() ? "" : ", ") + d.key + " " + d.from + " -> " + d.to;
+        }
+        const std::string t = json_field(read_text(dir + "/summary.json"), "t_s");
+        const double reached = t.empty() ? 0 : std::atof(t.c_str());
+        if (now.run.end_time < reached * (1 - 1e-12))
+          what += (what.empty() ? "" : ", ") + std::string("run.end_time ") +
+                  config_value(before, "run.end_time") + " -> " + config_value(now, "run.end_time") +
+                  " (before its t = " + t + " s)";
+        if (what.empty()) {
+          for (const auto& key : keys_changeable_on_restart())
+            restart_sets_[k].push_back(key + "=" + config_value(now, key));
+          extend_[k] = st == Status::Finished && fs::exists(dir + "/checkpoint.h5") &&
+                       now.run.end_time > reached * (1 + 1e-12);
+        }
+      } catch (const std::exception& e) {
+        what = std::string("its config.toml cannot be compared: ") + e.what();
+      }
+      if (!what.empty()) changed.emplace_back(k, sweep_.cases[k].name + ": " + what);
+    }
+    return changed;
+  }
+
   // The cases not yet finished (skipping the others, saying so).
   std::vector<size_t> pending() const {
     std::vector<size_t> p;
     for (size_t k = 0; k < sweep_.cases.size(); ++k) {
       if (opt_.only_case >= 0 && static_cast<long>(k) != opt_.only_case) continue;
-      if (case_status(out_ + "/" + sweep_.cases[k].name) == Status::Finished) {
+      if (case_status(out_ + "/" + sweep_.cases[k].name) == Status::Finished && !extends(k)) {
         std::printf("%s: finished before, skipped\n", sweep_.cases[k].name.c_str());
         continue;
       }
@@ -446,6 +494,11 @@ class Batch {
   }
 
  private:
+  // A finished case the sweep now runs longer: continued from its checkpoint.
+  bool extends(size_t k) const { return k < extend_.size() && extend_[k]; }
+
+  std::vector<std::vector<std::string>> restart_sets_;  // per case: "key=value" for a restart
+  std::vector<bool> extend_;
   const BatchOptions& opt_;
   const Sweep& sweep_;
   const std::vector<Config>& configs_;  // of every case, validated
@@ -503,6 +556,19 @@ int batch_command(const BatchOptions& opt) {
     }
     return 0;
   }
+  // Cases run before with another configuration (a changed sweep or base
+  // file) would mix results of two configurations in one summary.
+  auto changed = batch.changed_cases();
+  if (!changed.empty() && !opt.rerun_changed) {
+    std::string list;
+    for (const auto& c : changed) list += "  case " + c.second + "\n";
+    throw InputError(sweep.path, "",
+                     std::to_string(changed.size()) + " of " + std::to_string(sweep.cases.size()) +
+                         " cases in " + batch.out() +
+                         " were run with a configuration other than the sweep's now:\n" + list +
+                         "nothing was run: add --rerun-changed to delete those cases and run them "
+                         "afresh, or give another --out");
+  }
   fs::create_directories(batch.out());
   g_batch_signal = 0;
   // No SA_RESTART: a signal interrupts waitpid, so the batch stops its cases.
@@ -532,6 +598,19 @@ int batch_command(const BatchOptions& opt) {
                      "was built without MPI"
 #endif
                      "; every task would run every case. Run it once, or rebuild with MPI");
+  }
+  if (!changed.empty()) {  // --rerun-changed: rank 0 deletes them, then every rank looks again
+    if (rank == 0)
+      for (const auto& [k, what] : changed) {
+        std::error_code ec;
+        fs::remove_all(batch.out() + "/" + sweep.cases[k].name, ec);
+        std::printf("%s: run with another configuration (%s), deleted: runs afresh\n",
+                    sweep.cases[k].name.c_str(), what.substr(what.find(": ") + 2).c_str());
+      }
+#ifdef DRUMSEG_HAVE_MPI
+    if (size > 1) MPI_Barrier(MPI_COMM_WORLD);
+#endif
+    changed = batch.changed_cases();
   }
   int failed = 0;
   if (size > 1) {

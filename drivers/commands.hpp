@@ -26,6 +26,7 @@ struct BatchOptions {
   int jobs = 0;         // 0: default for the cores and the case size
   bool list = false;
   long only_case = -1;  // --case K
+  bool rerun_changed = false;  // --rerun-changed: cases run with another configuration start afresh
 };
 
 // Exit status: 0 success, 2 bad input, 1 the run failed.

@@ -58,6 +58,9 @@ int main(int argc, char** argv) {
   batch->add_option("--jobs", batch_opt.jobs, "cases at once on this machine (default: one per core)")
       ->check(CLI::Range(1, 4096));
   batch->add_flag("--list", batch_opt.list, "print the cases with their indices and folders, run nothing");
+  batch->add_flag("--rerun-changed", batch_opt.rerun_changed,
+                  "delete and run afresh the cases in the output folder that were run with a "
+                  "configuration other than the sweep's now (without it such cases stop the batch)");
   batch->add_option("--case", batch_opt.only_case, "run case K alone (for scheduler job arrays)")
       ->check(CLI::Range(0L, 1000000L));
 

@@ -526,24 +526,20 @@ int check_command(const RunOptions& opt) {
 Config restart_config(const RunOptions& opt, const std::string& checkpoint) {
   for (const auto& o : opt.overrides) {
     const std::string key = o.substr(0, o.find('='));
-    if (key != "run.end_time" && key != "run.check_tolerance" &&
-        key != "output.checkpoint_interval" && key != "output.movie")
+    if (!changeable_on_restart(key))
       throw InputError("--set", key,
                        "on --restart only run.end_time, run.check_tolerance, "
                        "output.checkpoint_interval and output.movie may change (" + key +
                            " would change the run being continued or its output schedule)");
   }
   const std::string text = read_checkpoint_config(checkpoint);
-  Config cfg = warned(parse_config_string(text, checkpoint, opt.overrides));
-  // A checkpoint's configuration lists every key its version knew: one
-  // written before a key existed ran as that key's "off", which for these
-  // is not the new default.
-  if (text.find("viscous_link_fraction") == std::string::npos) {
-    cfg.numerics.viscous_link_fraction = 0;
+  bool predates_linking = false;
+  Config cfg =
+      warned(run_config_from_text(text, checkpoint, opt.overrides, &predates_linking));
+  if (predates_linking)
     std::printf("restart: %s predates numerics.viscous_link_fraction; continuing without "
                 "cell linking, as it was run\n",
                 checkpoint.c_str());
-  }
   return cfg;
 }
 

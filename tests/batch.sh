@@ -4,6 +4,8 @@
 # stops with an error) ends with 3 finished and 1 failed (reason in
 # summary.csv) and a non-zero exit; a rerun
 # skips the finished cases; --list and --case agree with the folders;
+# a longer run.end_time continues finished cases, any other change of the
+# sweep stops it until --rerun-changed;
 # mpirun -n 2 (when this build has MPI) gives the same summary as --jobs 2;
 # an invalid case stops the sweep before anything runs.
 # Usage: batch.sh DRUMSEG SOURCE_DIR WORK_DIR
@@ -56,6 +58,39 @@ timed_batch a2.log "rerun (3 cases skipped)"
   || { echo "rerun: status $st"; cat "$work/a2.log"; exit 1; }
 grep -q "start broken" "$work/a2.log" && ! grep -q "start fill" "$work/a2.log"
 [ "$(grep -c ',finished,' "$csv")" -eq 4 ]
+
+# A sweep changed after its cases ran (on a copy of the folder). A longer
+# run.end_time continues the finished cases from their checkpoints.
+cp -r "$work/a" "$work/e"
+sed 's/run.end_time = 0.3/run.end_time = 0.4/' "$work/sweep.toml" > "$work/longer.toml"
+OMP_NUM_THREADS=2 "$drumseg" batch "$work/longer.toml" --out "$work/e" --jobs 2 > "$work/e1.log" 2>&1 \
+  || { echo "longer sweep failed"; cat "$work/e1.log"; exit 1; }
+[ "$(grep -c '\] continue ' "$work/e1.log")" -eq 4 ] && [ "$(grep -l '"t_s": 0.4,' "$work"/e/*/summary.json | wc -l)" -eq 4 ] \
+  || { echo "longer sweep: not 4 cases continued to 0.4 s"; cat "$work/e1.log"; exit 1; }
+# Any other change stops the batch before anything runs, naming every case
+# and key; --rerun-changed deletes those cases and runs them afresh.
+sed 's/cells_across = 16/cells_across = 18/' "$work/longer.toml" > "$work/finer.toml"
+set +e
+OMP_NUM_THREADS=2 "$drumseg" batch "$work/finer.toml" --out "$work/e" --jobs 2 > "$work/e2.log" 2>&1
+st=$?
+set -e
+[ $st -eq 2 ] && [ "$(grep -c 'numerics.cells_across 16 -> 18' "$work/e2.log")" -eq 4 ] &&
+  grep -q "nothing was run: add --rerun-changed" "$work/e2.log" &&
+  [ "$(grep -l '"cells_across": 16,' "$work"/e/*/summary.json | wc -l)" -eq 4 ] \
+  || { echo "changed sweep: status $st"; cat "$work/e2.log"; exit 1; }
+OMP_NUM_THREADS=2 "$drumseg" batch "$work/finer.toml" --out "$work/e" --jobs 2 --rerun-changed \
+  > "$work/e3.log" 2>&1 || { echo "--rerun-changed failed"; cat "$work/e3.log"; exit 1; }
+[ "$(grep -c 'deleted: runs afresh' "$work/e3.log")" -eq 4 ] && [ "$(grep -c '\] start ' "$work/e3.log")" -eq 4 ] &&
+  [ "$(grep -l '"cells_across": 18,' "$work"/e/*/summary.json | wc -l)" -eq 4 ] \
+  || { echo "--rerun-changed: not 4 cases rerun at 18 cells"; cat "$work/e3.log"; exit 1; }
+# An end before where the cases got counts as a change.
+sed 's/run.end_time = 0.4/run.end_time = 0.2/' "$work/finer.toml" > "$work/shorter.toml"
+set +e
+"$drumseg" batch "$work/shorter.toml" --out "$work/e" > "$work/e4.log" 2>&1
+st=$?
+set -e
+[ $st -eq 2 ] && grep -q "run.end_time 0.4 -> 0.2 (before its t = 0.4 s)" "$work/e4.log" \
+  || { echo "shorter sweep: status $st"; cat "$work/e4.log"; exit 1; }
 
 # --list names the folders; --case K runs exactly the K-th.
 "$drumseg" batch "$work/sweep.toml" --out "$work/a" --list > "$work/list.txt"

@@ -113,3 +113,36 @@ TEST(Config, SyntaxErrorNamesFileAndLine) {
     EXPECT_NE(std::string(e.what()).find("syntax.toml:3"), std::string::npos) << e.what();
   }
 }
+
+// What `drumseg batch` compares a case's earlier run with: exactly the keys
+// whose resolved values differ, as TOML writes them, "(unused)" where a key
+// does not apply; a text without viscous_link_fraction ran unlinked.
+TEST(Config, DifferencesNameExactlyTheChangedKeys) {
+  const Config a = parse_config_string("", "a");
+  EXPECT_TRUE(config_differences(a, a).empty());
+  const Config b = parse_config_string("[numerics]\ncells_across = 96\n[drum]\nfill = 0.5\n", "b");
+  const auto d = config_differences(a, b);
+  ASSERT_EQ(d.size(), 2u);
+  EXPECT_EQ(d[0].key, "drum.fill");
+  EXPECT_EQ(d[0].from, "0.7");
+  EXPECT_EQ(d[0].to, "0.5");
+  EXPECT_EQ(d[1].key, "numerics.cells_across");
+  EXPECT_EQ(d[1].to, "96");
+  const Config circle = parse_config_string("[drum]\nshape = \"circle\"\nradius = 0.1\n", "c");
+  bool radius = false, side = false;
+  for (const auto& x : config_differences(a, circle)) {
+    if (x.key == "drum.radius") radius = x.from == "(unused)" && x.to == "0.1";
+    if (x.key == "drum.side") side = x.from == "0.257" && x.to == "(unused)";
+  }
+  EXPECT_TRUE(radius && side);
+  EXPECT_EQ(config_value(b, "run.end_time"), "48.0");
+  EXPECT_THROW(config_value(b, "run.no_such_key"), std::out_of_range);
+  bool old = false;
+  const Config unlinked = run_config_from_text("[drum]\nfill = 0.5\n", "old", {}, &old);
+  EXPECT_TRUE(old);
+  EXPECT_EQ(unlinked.numerics.viscous_link_fraction, 0);
+  const Config linked = run_config_from_text(to_toml(b), "new", {}, &old);
+  EXPECT_FALSE(old);
+  EXPECT_TRUE(config_differences(b, linked).empty());
+  EXPECT_TRUE(changeable_on_restart("run.end_time") && !changeable_on_restart("drum.fill"));
+}
