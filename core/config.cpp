@@ -305,12 +305,27 @@ std::string to_toml(const Config& cfg) {
   return s.str();
 }
 
+bool text_sets_key(const std::string& text, const std::string& key) {
+  try {
+    const toml::table root = toml::parse(text);
+    const auto dot = key.find('.');
+    return root[key.substr(0, dot)][key.substr(dot + 1)].node() != nullptr;
+  } catch (const toml::parse_error&) {
+    return false;
+  }
+}
+
 Config run_config_from_text(const std::string& text, const std::string& source,
-                            const std::vector<std::string>& overrides, bool* predates_linking) {
+                            const std::vector<std::string>& overrides, RunConfigNotes* notes) {
   Config cfg = parse_config_string(text, source, overrides);
-  const bool old = text.find("viscous_link_fraction") == std::string::npos;
-  if (old) cfg.numerics.viscous_link_fraction = 0;
-  if (predates_linking) *predates_linking = old;
+  RunConfigNotes n;
+  n.predates_linking = !text_sets_key(text, "numerics.viscous_link_fraction");
+  if (n.predates_linking) cfg.numerics.viscous_link_fraction = 0;
+  bool overridden = false;
+  for (const auto& o : overrides) overridden = overridden || o.rfind("run.check_tolerance=", 0) == 0;
+  n.predates_check_tolerance = !text_sets_key(text, "run.check_tolerance") && !overridden;
+  if (n.predates_check_tolerance) cfg.run.check_tolerance = 1e-10;
+  if (notes) *notes = n;
   return cfg;
 }
 

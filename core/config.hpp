@@ -135,14 +135,21 @@ std::string to_toml(const Config& cfg);
 // One line per key: name, type, default and documentation (for --help-config).
 std::string describe_keys();
 
+// Whether a TOML text sets "section.key" (false also for text that does not parse).
+bool text_sets_key(const std::string& text, const std::string& key);
+
 // The configuration a run was made with, from the TOML text it wrote (its
 // config.toml, or the copy in its checkpoint): parse_config_string, except
-// that a text from before numerics.viscous_link_fraction existed ran without
-// cell linking, which is not that key's default (*predates_linking, when
-// given, says whether this applied).
+// for keys that text predates, whose default is not how it ran: without
+// numerics.viscous_link_fraction it ran without cell linking; without
+// run.check_tolerance it ran under the fixed 1e-10 of those versions (unless
+// an override gives it). `notes`, when given, lists what applied.
+struct RunConfigNotes {
+  bool predates_linking = false, predates_check_tolerance = false;
+};
 Config run_config_from_text(const std::string& text, const std::string& source,
                             const std::vector<std::string>& overrides = {},
-                            bool* predates_linking = nullptr);
+                            RunConfigNotes* notes = nullptr);
 
 // Whether `--restart` may change this key ("section.key"): it neither changes
 // the run being continued nor its output schedule (run.end_time,

@@ -6,6 +6,7 @@
 #include <cmath>
 
 #include "error.hpp"
+#include "files.hpp"
 #include "parallel.hpp"
 
 namespace drumseg {
@@ -181,6 +182,10 @@ void Diagnostics::write(const DiagnosticsRow& row) {
     for (double s : row.S_species) std::fprintf(file_, ",%.9g", s);
   std::fprintf(file_, "\n");
   std::fflush(file_);  // a crash keeps every row written so far
+}
+
+void Diagnostics::sync() {
+  sync_stream(file_, "timeseries.csv");
 }
 
 DiagnosticsRow Diagnostics::compute(const Problem& p, double t, double mass_drift) const {

@@ -70,6 +70,8 @@ class Diagnostics {
 
   DiagnosticsRow compute(const Problem& p, double t, double mass_drift) const;
   void write(const DiagnosticsRow& row);
+  // Every row written so far on disk (fsync), before a checkpoint is committed.
+  void sync();
 
  private:
   std::FILE* file_ = nullptr;

@@ -24,8 +24,8 @@ void sync_path(const std::string& path, bool folder) {
   } while (rc != 0 && errno == EINTR);
   const int err = errno;
   ::close(fd);
-  // Some file systems (and /dev/null-like targets) cannot sync a folder: that
-  // is no error of the data written.
+  // Some file systems cannot sync a folder (EINVAL): that is no error of the
+  // data written.
   if (rc != 0 && !(folder && (err == EINVAL || err == ENOTSUP)))
     throw RunError("cannot sync " + path + " to disk: " + std::strerror(err));
 }
@@ -39,6 +39,16 @@ void commit_file(const std::string& tmp, const std::string& path) {
   if (ec) throw RunError("cannot rename " + tmp + " to " + path + ": " + ec.message());
   std::string folder = std::filesystem::path(path).parent_path().string();
   sync_path(folder.empty() ? "." : folder, true);
+}
+
+void sync_stream(std::FILE* f, const std::string& name) {
+  if (std::fflush(f) != 0) throw RunError("cannot write " + name + ": " + std::strerror(errno));
+  int rc;
+  do {
+    rc = ::fsync(fileno(f));
+  } while (rc != 0 && errno == EINTR);
+  if (rc != 0 && errno != EINVAL)
+    throw RunError("cannot sync " + name + " to disk: " + std::strerror(errno));
 }
 
 }  // namespace drumseg

@@ -6,12 +6,19 @@
 // power cut or node failure can leave a truncated file under the real name.
 #pragma once
 
+#include <cstdio>
 #include <string>
 
 namespace drumseg {
 
 // fsync(tmp), rename(tmp, path), fsync(the folder of path). Throws RunError
-// naming the file when any of them fails (tmp is then left in place).
+// naming the file when one of them fails: tmp is left in place when the sync
+// or the rename fails; when only the folder sync fails the file is already
+// renamed (whole), but the rename itself may not survive a power cut.
 void commit_file(const std::string& tmp, const std::string& path);
+
+// fflush and fsync of an open stream (the rows of a CSV log on disk before a
+// checkpoint that counts them is committed). Throws RunError naming `name`.
+void sync_stream(std::FILE* f, const std::string& name);
 
 }  // namespace drumseg

@@ -192,10 +192,15 @@ class Batch {
     } else {
       const std::string reason = failure_reason(dir, ws);
       what = "FAILED: " + reason;
-      if (st != Status::Failed)  // the run left no failed summary (crash, error before its loop)
-        write_file_atomic(dir + "/summary.json", "{\n  \"status\": \"failed\",\n  \"reason\": \"" +
-                                                     json_escape(reason) + "\",\n  \"config\": \"" +
-                                                     json_escape(c.name) + "\"\n}\n");
+      if (st != Status::Failed) {  // the run left no failed summary (crash, error before its loop)
+        try {
+          write_file_atomic(dir + "/summary.json", "{\n  \"status\": \"failed\",\n  \"reason\": \"" +
+                                                       json_escape(reason) + "\",\n  \"config\": \"" +
+                                                       json_escape(c.name) + "\"\n}\n");
+        } catch (const std::exception& e) {  // the other cases go on
+          std::fprintf(stderr, "batch: could not record the failure of %s: %s\n", c.name.c_str(), e.what());
+        }
+      }
     }
     std::printf("[%s%s] %s %s in %.1f s\n", now().c_str(), tag_.c_str(), c.name.c_str(), what.c_str(), wall);
     std::fflush(stdout);
@@ -242,8 +247,15 @@ class Batch {
                   config_value(before, "run.end_time") + " -> " + config_value(now, "run.end_time") +
                   " (before its t = " + t + " s)";
         if (what.empty()) {
-          for (const auto& key : keys_changeable_on_restart())
-            restart_sets_[k].push_back(key + "=" + config_value(now, key));
+          // The sweep's end, and its value of each other restartable key
+          // that the run or the sweep names (a key the run's version did not
+          // know keeps the value it ran with, unless the sweep sets it).
+          const std::string base = read_text(sweep_.base);
+          for (const auto& key : keys_changeable_on_restart()) {
+            bool named = key == "run.end_time" || text_sets_key(text, key) || text_sets_key(base, key);
+            for (const auto& o : sweep_.cases[k].overrides) named = named || o.rfind(key + "=", 0) == 0;
+            if (named) restart_sets_[k].push_back(key + "=" + config_value(now, key));
+          }
           extend_[k] = st == Status::Finished && fs::exists(dir + "/checkpoint.h5") &&
                        now.run.end_time > reached * (1 + 1e-12);
         }

@@ -2,10 +2,12 @@
 #include <algorithm>
 #include <array>
 #include <chrono>
+#include <cerrno>
 #include <cmath>
 #include <csignal>
 #include <cstdio>
 #include <cstdlib>
+#include <cstring>
 #include <deque>
 #include <filesystem>
 #include <fstream>
@@ -14,6 +16,8 @@
 #include <memory>
 #include <regex>
 #include <sstream>
+#include <fcntl.h>
+#include <sys/file.h>
 #include <unistd.h>
 
 #include "commands.hpp"
@@ -21,6 +25,7 @@
 #include "config.hpp"
 #include "diagnostics.hpp"
 #include "error.hpp"
+#include "files.hpp"
 #include "flow_step.hpp"
 #include "frames.hpp"
 #include "output.hpp"
@@ -77,6 +82,14 @@ Config warned(Config cfg) {
 Config load(const RunOptions& opt) {
   return warned(parse_config_file(opt.config_path, opt.overrides));
 }
+// The folder as a shell argument, for the commands messages suggest.
+std::string shell_quoted(const std::string& s) {
+  if (s.find_first_of(" \t'\"$`\\*?") == std::string::npos) return s;
+  std::string q = "'";
+  for (char c : s) q += c == '\'' ? std::string("'\\''") : std::string(1, c);
+  return q + "'";
+}
+
 std::string fmt_sci(double v) {
   char b[32];
   std::snprintf(b, sizeof b, "%.3g", v);
@@ -314,7 +327,10 @@ class TimeLoop {
     // leaves "running": not finished, continue it from its checkpoint).
     write_summary(dir_, p_, SummaryInput{"running", "", name_, &c_, &row_, 0, 0});
     auto finish_checkpoint = [&] {
-      std::fflush(log_.get());  // steps.csv holds every step up to the checkpoint
+      // steps.csv and timeseries.csv hold every row up to the checkpoint, on
+      // disk before it is (a restart drops only rows after it).
+      sync_stream(log_.get(), dir_ + "/steps.csv");
+      diagnostics_->sync();
       c_.wall_s = wall_before + wall();
       c_.last_S = row_.S_species;
       write_checkpoint(dir_ + "/checkpoint.h5", p_, c_, solver_.viscous_velocity_x(),
@@ -460,8 +476,12 @@ class TimeLoop {
       check_state(check, drift_, p_.config.run.check_tolerance, c_.step, c_.t);
     } catch (const RunError& e) {
       const std::string kept = writer_.write(p_, c_.t, c_.step, "failure");
+      std::string more;
+      if (check.nonfinite == 0 && fs::exists(dir_ + "/checkpoint.h5"))
+        more = "; if this much round-off is acceptable, `drumseg run --restart " +
+               shell_quoted(dir_) + " --set run.check_tolerance=...` continues from the last checkpoint";
       throw RunError(std::string(e.what()) + "; the failing state is in " + kept +
-                     ", the outputs before it are kept");
+                     ", the outputs before it are kept" + more);
     }
     std::fprintf(log_.get(), "%ld,%.9g,%.6g,%s,%.6g,%d,%d,%d\n", c_.step, c_.t, dt, limit.c_str(),
                  rep.max_speed, rep.viscous.iterations, rep.pressure.iterations, tr.substeps);
@@ -533,60 +553,100 @@ Config restart_config(const RunOptions& opt, const std::string& checkpoint) {
                            " would change the run being continued or its output schedule)");
   }
   const std::string text = read_checkpoint_config(checkpoint);
-  bool predates_linking = false;
-  Config cfg =
-      warned(run_config_from_text(text, checkpoint, opt.overrides, &predates_linking));
-  if (predates_linking)
+  RunConfigNotes notes;
+  Config cfg = warned(run_config_from_text(text, checkpoint, opt.overrides, &notes));
+  if (notes.predates_linking)
     std::printf("restart: %s predates numerics.viscous_link_fraction; continuing without "
                 "cell linking, as it was run\n",
+                checkpoint.c_str());
+  if (notes.predates_check_tolerance)
+    std::printf("restart: %s predates run.check_tolerance; continuing with the checks at "
+                "1e-10, as it was run (--set run.check_tolerance=1e-12 for the new default)\n",
                 checkpoint.c_str());
   return cfg;
 }
 
-// A fresh run into a folder that holds an earlier run. An unfinished one (a
-// checkpoint it can be continued from: stopped, killed, or still running) is
-// refused unless --overwrite. Otherwise the earlier run's own files are
-// deleted first, so that none of its snapshots, frames or its checkpoint mix
-// with the new run's; nothing else in the folder is touched.
+// One drumseg run per folder at a time: an exclusive flock on DIR/.drumseg.lock
+// for the life of the process (the kernel drops it when the process ends, also
+// on SIGKILL). Another run into a folder that one is writing into is refused,
+// --overwrite or not.
+void lock_run_folder(const std::string& dir, const char* option) {
+  const std::string path = dir + "/.drumseg.lock";
+  const int fd = ::open(path.c_str(), O_RDWR | O_CREAT | O_CLOEXEC, 0644);
+  if (fd < 0) throw InputError(option, dir, "cannot create " + path + ": " + std::strerror(errno));
+  if (::flock(fd, LOCK_EX | LOCK_NB) != 0) {
+    std::string pid = read_text(path);
+    while (!pid.empty() && (pid.back() == '\n' || pid.back() == ' ')) pid.pop_back();
+    ::close(fd);
+    throw InputError(option, dir,
+                     "a drumseg run" + (pid.empty() ? std::string() : " (pid " + pid + ")") +
+                         " is writing into it now; wait for it to end, stop it (Ctrl-C, or kill "
+                         "-TERM " + (pid.empty() ? std::string("its pid") : pid) +
+                         ": it writes a checkpoint), or give another --out");
+  }
+  const std::string me = std::to_string(::getpid()) + "\n";
+  if (::ftruncate(fd, 0) != 0 || ::write(fd, me.data(), me.size()) < 0) {
+    // the pid is for messages only; the lock holds without it
+  }
+  // fd stays open (and locked) until the process ends.
+}
+
+// A fresh run into a folder that holds an earlier run (a checkpoint, a
+// summary with a status, or a snapshot series). An unfinished one (a
+// checkpoint it can be continued from: stopped or killed) is refused unless
+// --overwrite. Otherwise the earlier run's own files are deleted first, so
+// that none of its snapshots, frames, failure state or checkpoint mix with the
+// new run's; config.toml is rewritten by the new run and kept until then;
+// nothing else in the folder is touched, and nothing at all in a folder that
+// shows no earlier run.
 void clear_previous_run(const std::string& dir, bool overwrite) {
   const std::string summary = read_text(dir + "/summary.json");
   const std::string status = json_field(summary, "status");
   const std::string ck = dir + "/checkpoint.h5";
-  if (fs::exists(ck) && status != "finished" && status != "failed" && !overwrite) {
+  const bool checkpoint = fs::exists(ck);
+  if (!checkpoint && status.empty() && !fs::exists(dir + "/snapshots.xmf")) return;
+  if (checkpoint && status != "finished" && status != "failed" && !overwrite) {
     std::string at;
     try {
-      at = " at t = " + fmt_sci(read_checkpoint_time(ck)) + " s";
+      char b[64];
+      std::snprintf(b, sizeof b, " at t = %.6g s", read_checkpoint_time(ck));
+      at = b;
     } catch (const std::exception&) {
     }
     const std::string end = json_field(summary, "end_time_s");
     if (!at.empty() && !end.empty()) at += " of " + end + " s";
     throw InputError("--out", dir,
                      "holds an unfinished run (" + (status.empty() ? "no summary" : status) +
-                         ", checkpoint" + at + "): continue it with `drumseg run --restart " + dir +
-                         "`, or add --overwrite to delete it and start afresh");
+                         ", checkpoint" + at + "): continue it with `drumseg run --restart " +
+                         shell_quoted(dir) + "`, or add --overwrite to delete it and start afresh");
   }
   static const std::regex own(
-      R"((snapshot_[0-9]{6}\.(h5|xmf)|snapshots\.xmf|checkpoint\.h5(\.tmp)?|summary\.json|)"
-      R"(timeseries\.csv|steps\.csv|S\.png|movie\.mp4|profile\.csv|config\.toml)(\.tmp)?)");
-  static const std::regex frame(R"(frame_[0-9]{5}\.png(\.tmp)?)");
+      R"((snapshot_[0-9]{6,}\.(h5|xmf)|snapshots\.xmf|checkpoint\.h5|failure\.h5|summary\.json|)"
+      R"(timeseries\.csv|steps\.csv|S\.png|movie\.mp4|movie\.mp4\.tmp\.mp4|profile\.csv)(\.tmp)?)");
+  static const std::regex frame(R"(frame_[0-9]{5,}\.png(\.tmp)?)");
   long removed = 0;
-  std::error_code ec;
   auto remove_matching = [&](const fs::path& folder, const std::regex& re) {
     std::vector<fs::path> files;  // listed first: no deleting while the folder is read
+    std::error_code ec;
     for (fs::directory_iterator it(folder, ec), end; !ec && it != end; it.increment(ec))
       if (it->is_regular_file() && std::regex_match(it->path().filename().string(), re))
         files.push_back(it->path());
+    if (ec)
+      throw RunError("cannot list " + folder.string() + " to delete the earlier run's files: " +
+                     ec.message());
     for (const auto& f : files) {
       std::error_code rm;
-      if (!fs::remove(f, rm) || rm)
-        throw RunError("cannot delete " + f.string() + " of the earlier run: " + rm.message());
-      ++removed;
+      const bool gone = fs::remove(f, rm);
+      if (rm) throw RunError("cannot delete " + f.string() + " of the earlier run: " + rm.message());
+      removed += gone ? 1 : 0;  // (one that vanished meanwhile is no error)
     }
   };
   remove_matching(dir, own);
-  if (fs::is_directory(dir + "/frames")) {
-    remove_matching(dir + "/frames", frame);
-    fs::remove(dir + "/frames", ec);  // only when empty
+  const fs::path frames = fs::path(dir) / "frames";
+  if (fs::is_directory(fs::symlink_status(frames))) {
+    remove_matching(frames, frame);
+    std::error_code ec;
+    if (fs::is_empty(frames, ec)) fs::remove(frames, ec);
   }
   if (removed > 0)
     std::printf("%s: deleted %ld files of the earlier run%s\n", dir.c_str(), removed,
@@ -604,6 +664,7 @@ int run_command(const RunOptions& opt) {
       throw InputError("--restart", dir,
                        "no checkpoint.h5 in it (a run writes one every output.checkpoint_interval "
                        "of wall time, at its end and when stopped by SIGINT/SIGTERM)");
+    lock_run_folder(dir, "--restart");
     cfg = restart_config(opt, ck);
     const double t = read_checkpoint_time(ck);
     if (cfg.run.end_time < t * (1 - 1e-12))
@@ -614,9 +675,10 @@ int run_command(const RunOptions& opt) {
     cfg = load(opt);
     dir = opt.out_dir.empty() ? "runs/" + fs::path(opt.config_path).stem().string() : opt.out_dir;
     std::error_code ec;
-    if (fs::is_directory(dir)) clear_previous_run(dir, opt.overwrite);
     fs::create_directories(dir, ec);
     if (ec) throw InputError("--out", dir, "cannot create the output folder: " + ec.message());
+    lock_run_folder(dir, "--out");
+    clear_previous_run(dir, opt.overwrite);
   }
 
   if (cfg.problem == ProblemKind::ShearCell) {
@@ -659,10 +721,14 @@ int run_command(const RunOptions& opt) {
   } catch (const InputError&) {
     throw;
   } catch (const std::exception& e) {
-    if (loop)
-      loop->write_failure_summary(e.what());
-    else
-      write_summary(dir, p, SummaryInput{"failed", e.what(), name, nullptr, nullptr, 0, 0});
+    try {  // the error itself is what the user must see, not one in writing it down
+      if (loop)
+        loop->write_failure_summary(e.what());
+      else
+        write_summary(dir, p, SummaryInput{"failed", e.what(), name, nullptr, nullptr, 0, 0});
+    } catch (const std::exception& e2) {
+      std::fprintf(stderr, "drumseg: could not write %s/summary.json: %s\n", dir.c_str(), e2.what());
+    }
     throw;
   }
 }

@@ -1,7 +1,9 @@
 #!/usr/bin/env bash
 # Checkpoint/restart: a run to 2T in one go, one to T restarted to 2T, one
 # killed with SIGKILL and one stopped with SIGTERM, both restarted: all four
-# end with the same fields, bit for bit, and the same time series.
+# end with the same fields, bit for bit, and the same time series. Reused
+# output folders: a fresh run over a finished or failed run deletes its
+# files, over an unfinished one it is refused, into a live one always.
 # Usage: restart.sh DRUMSEG SOURCE_DIR WORK_DIR
 set -euo pipefail
 drumseg=$1 src=$2 work=$3
@@ -82,8 +84,8 @@ for other in split killed term; do
 done
 [ -f "$work/once/S.png" ] && [ "$(ls "$work/once/frames" | wc -l)" -eq 5 ]
 
-# A checkpoint from before numerics.viscous_link_fraction existed continues as
-# it ran, without linking: equal to an unlinked run in one go (which differs
+# A checkpoint from before numerics.viscous_link_fraction (and
+# run.check_tolerance) existed continues as it ran, without linking: equal to an unlinked run in one go (which differs
 # from the linked one, so the comparison can tell).
 "$drumseg" run "$cfg" --out "$work/unlinked" "${common[@]}" --set run.end_time=$T2 \
   --set numerics.viscous_link_fraction=0 > "$work/unlinked.log"
@@ -94,13 +96,17 @@ import sys, h5py, numpy as np
 with h5py.File(sys.argv[1], "r+") as f:
     text = f.attrs["config"]
     text = text.decode() if isinstance(text, bytes) else str(text)
-    lines = [l for l in text.splitlines() if not l.startswith("viscous_link_fraction")]
-    assert len(lines) == len(text.splitlines()) - 1, "no viscous_link_fraction line to remove"
+    lines = [l for l in text.splitlines()
+             if not l.startswith("viscous_link_fraction") and not l.startswith("check_tolerance")]
+    assert len(lines) == len(text.splitlines()) - 2, "no viscous_link_fraction/check_tolerance line to remove"
     del f.attrs["config"]
     f.attrs.create("config", np.bytes_("\n".join(lines).encode() + b"\n"))
 PY
 "$drumseg" run --restart "$work/old" --set run.end_time=$T2 > "$work/old2.log"
 grep -q "predates numerics.viscous_link_fraction" "$work/old2.log" || { cat "$work/old2.log"; exit 1; }
+# ... and, from before run.check_tolerance, keeps the checks at the 1e-10 it ran with.
+grep -q "predates run.check_tolerance; continuing with the checks at 1e-10" "$work/old2.log" &&
+  grep -q "^check_tolerance = 1e-10 " "$work/old/config.toml" || { cat "$work/old2.log"; exit 1; }
 for d in phase_fraction velocity_x velocity_z; do
   h5diff "$work/unlinked/checkpoint.h5" "$work/old/checkpoint.h5" "/$d" "/$d" \
     || { echo "old checkpoint: /$d differs from the unlinked run"; exit 1; }
@@ -124,7 +130,7 @@ grep -q '"t_s": 0.3,' "$work/reuse/summary.json"
 cp -r "$work/once" "$work/unfinished"
 sed -i 's/"status": "finished"/"status": "interrupted"/' "$work/unfinished/summary.json"
 set +e
-"$drumseg" run "$cfg" --out "$work/unfinished" "${common[@]}" > "$work/unfinished.log" 2>&1
+"$drumseg" run "$cfg" --out "$work/unfinished" "${common[@]}" --set run.end_time=0.3 > "$work/unfinished.log" 2>&1
 st=$?
 set -e
 [ $st -eq 2 ] && grep -q "holds an unfinished run (interrupted, checkpoint at t = 1.2 s" "$work/unfinished.log" ||
@@ -134,4 +140,55 @@ cmp "$work/once/checkpoint.h5" "$work/unfinished/checkpoint.h5"
 "$drumseg" run "$cfg" --out "$work/unfinished" "${common[@]}" --set run.end_time=0.3 --overwrite \
   > "$work/overwrite.log"
 grep -q '"status": "finished"' "$work/unfinished/summary.json" && [ ! -e "$work/unfinished/snapshot_000004.h5" ]
+# Over a failed run: its failure state goes too.
+set +e
+"$drumseg" run "$cfg" --out "$work/failed" "${common[@]}" --set run.check_tolerance=1e-17 > "$work/failed.log" 2>&1
+st=$?
+set -e
+[ $st -eq 1 ] && [ -f "$work/failed/failure.h5" ] || { echo "failed run: status $st"; cat "$work/failed.log"; exit 1; }
+"$drumseg" run "$cfg" --out "$work/failed" "${common[@]}" --set run.end_time=0.3 > "$work/failed2.log"
+grep -q "deleted .* files of the earlier run (failed)" "$work/failed2.log" && [ ! -e "$work/failed/failure.h5" ] ||
+  { echo "over a failed run: failure.h5 kept"; cat "$work/failed2.log"; exit 1; }
+# A folder with no earlier run in it: nothing of the user's is deleted (a
+# drum run writes no profile.csv, so the user's stays).
+mkdir -p "$work/plain" && echo mine > "$work/plain/profile.csv"
+"$drumseg" run "$cfg" --out "$work/plain" "${common[@]}" --set run.end_time=0.1 > "$work/plain.log"
+[ "$(cat "$work/plain/profile.csv")" = mine ] && ! grep -q "deleted" "$work/plain.log"
+# A run writing into a folder locks it: a second run there is refused
+# (--overwrite and --restart too) while it goes, and can go once it has ended.
+"$drumseg" run "$cfg" --out "$work/live" "${common[@]}" --set run.end_time=30 \
+  --set output.checkpoint_interval=1e-6 > "$work/live.log" 2>&1 &
+live=$!
+for _ in $(seq 1 600); do
+  [ -f "$work/live/checkpoint.h5" ] && break
+  sleep 0.05
+done
+for extra in "" "--overwrite"; do
+  set +e
+  "$drumseg" run "$cfg" --out "$work/live" "${common[@]}" --set run.end_time=0.3 $extra > "$work/live2.log" 2>&1
+  st=$?
+  set -e
+  [ $st -eq 2 ] && grep -q "a drumseg run (pid $live) is writing into it now" "$work/live2.log" ||
+    { echo "run into a live folder ($extra): status $st"; cat "$work/live2.log"; kill $live; exit 1; }
+done
+set +e
+"$drumseg" run --restart "$work/live" > "$work/live3.log" 2>&1
+st=$?
+set -e
+[ $st -eq 2 ] && grep -q "is writing into it now" "$work/live3.log" ||
+  { echo "restart of a live folder: status $st"; cat "$work/live3.log"; kill $live; exit 1; }
+kill -TERM $live
+set +e
+wait $live
+st=$?
+set -e
+[ $st -eq 143 ] || { echo "live run ended with $st"; cat "$work/live.log"; exit 1; }
+# (run.end_time 0 is refused for being before the checkpoint: a check made
+# after the lock was taken)
+set +e
+"$drumseg" run --restart "$work/live" --set run.end_time=0 > "$work/live4.log" 2>&1
+st=$?
+set -e
+[ $st -eq 2 ] && grep -q "before the checkpoint" "$work/live4.log" ||
+  { echo "restart after the live run ended: status $st"; cat "$work/live4.log"; exit 1; }
 echo "restart: OK (T = $T s + restart to $T2 s, SIGKILL and SIGTERM restarts: identical to one run; reused folders)"

@@ -137,12 +137,20 @@ TEST(Config, DifferencesNameExactlyTheChangedKeys) {
   EXPECT_TRUE(radius && side);
   EXPECT_EQ(config_value(b, "run.end_time"), "48.0");
   EXPECT_THROW(config_value(b, "run.no_such_key"), std::out_of_range);
-  bool old = false;
-  const Config unlinked = run_config_from_text("[drum]\nfill = 0.5\n", "old", {}, &old);
-  EXPECT_TRUE(old);
-  EXPECT_EQ(unlinked.numerics.viscous_link_fraction, 0);
-  const Config linked = run_config_from_text(to_toml(b), "new", {}, &old);
-  EXPECT_FALSE(old);
-  EXPECT_TRUE(config_differences(b, linked).empty());
+  RunConfigNotes notes;
+  const Config old = run_config_from_text("[drum]\nfill = 0.5\n", "old", {}, &notes);
+  EXPECT_TRUE(notes.predates_linking && notes.predates_check_tolerance);
+  EXPECT_EQ(old.numerics.viscous_link_fraction, 0);
+  EXPECT_EQ(old.run.check_tolerance, 1e-10);
+  const Config given =
+      run_config_from_text("[drum]\nfill = 0.5\n", "old", {"run.check_tolerance=1e-11"}, &notes);
+  EXPECT_FALSE(notes.predates_check_tolerance);
+  EXPECT_EQ(given.run.check_tolerance, 1e-11);
+  const Config current = run_config_from_text(to_toml(b), "new", {}, &notes);
+  EXPECT_FALSE(notes.predates_linking || notes.predates_check_tolerance);
+  EXPECT_TRUE(config_differences(b, current).empty());
+  // A comment naming a key is not the key.
+  EXPECT_FALSE(text_sets_key("# viscous_link_fraction = 0\n[numerics]\n", "numerics.viscous_link_fraction"));
+  EXPECT_TRUE(text_sets_key("[numerics]\nviscous_link_fraction = 0\n", "numerics.viscous_link_fraction"));
   EXPECT_TRUE(changeable_on_restart("run.end_time") && !changeable_on_restart("drum.fill"));
 }
