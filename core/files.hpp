@@ -17,6 +17,13 @@ namespace drumseg {
 // renamed (whole), but the rename itself may not survive a power cut.
 void commit_file(const std::string& tmp, const std::string& path);
 
+// An exclusive flock on DIR/NAME, held until the process ends (the kernel
+// drops it then, also on SIGKILL), with the pid written into the file. When
+// another process holds it: InputError(option, dir, "<who> (pid N) is
+// working in it now; <advice>"), PID in `advice` replaced by the pid.
+void lock_folder(const std::string& dir, const std::string& name, const std::string& option,
+                 const std::string& who, const std::string& advice);
+
 // fflush and fsync of an open stream (the rows of a CSV log on disk before a
 // checkpoint that counts them is committed). Throws RunError naming `name`.
 void sync_stream(std::FILE* f, const std::string& name);

@@ -36,6 +36,7 @@
 #include "commands.hpp"
 #include "config.hpp"
 #include "error.hpp"
+#include "files.hpp"
 #include "image.hpp"
 #include "output.hpp"
 #include "runtime.hpp"
@@ -611,6 +612,11 @@ int batch_command(const BatchOptions& opt) {
 #endif
                      "; every task would run every case. Run it once, or rebuild with MPI");
   }
+  // One local batch per output folder (under MPI every case run still locks
+  // its own folder).
+  if (size == 1)
+    lock_folder(batch.out(), ".drumseg-batch.lock", "--out", "a drumseg batch",
+                "wait for it to end, or stop it (Ctrl-C, or kill -TERM PID: its cases checkpoint)");
   if (!changed.empty()) {  // --rerun-changed: rank 0 deletes them, then every rank looks again
     if (rank == 0)
       for (const auto& [k, what] : changed) {

@@ -566,29 +566,11 @@ Config restart_config(const RunOptions& opt, const std::string& checkpoint) {
   return cfg;
 }
 
-// One drumseg run per folder at a time: an exclusive flock on DIR/.drumseg.lock
-// for the life of the process (the kernel drops it when the process ends, also
-// on SIGKILL). Another run into a folder that one is writing into is refused,
-// --overwrite or not.
+// One drumseg run per folder at a time (see lock_folder).
 void lock_run_folder(const std::string& dir, const char* option) {
-  const std::string path = dir + "/.drumseg.lock";
-  const int fd = ::open(path.c_str(), O_RDWR | O_CREAT | O_CLOEXEC, 0644);
-  if (fd < 0) throw InputError(option, dir, "cannot create " + path + ": " + std::strerror(errno));
-  if (::flock(fd, LOCK_EX | LOCK_NB) != 0) {
-    std::string pid = read_text(path);
-    while (!pid.empty() && (pid.back() == '\n' || pid.back() == ' ')) pid.pop_back();
-    ::close(fd);
-    throw InputError(option, dir,
-                     "a drumseg run" + (pid.empty() ? std::string() : " (pid " + pid + ")") +
-                         " is writing into it now; wait for it to end, stop it (Ctrl-C, or kill "
-                         "-TERM " + (pid.empty() ? std::string("its pid") : pid) +
-                         ": it writes a checkpoint), or give another --out");
-  }
-  const std::string me = std::to_string(::getpid()) + "\n";
-  if (::ftruncate(fd, 0) != 0 || ::write(fd, me.data(), me.size()) < 0) {
-    // the pid is for messages only; the lock holds without it
-  }
-  // fd stays open (and locked) until the process ends.
+  lock_folder(dir, ".drumseg.lock", option, "a drumseg run",
+              "wait for it to end, stop it (Ctrl-C, or kill -TERM PID: it writes a checkpoint), "
+              "or give another --out");
 }
 
 // A fresh run into a folder that holds an earlier run (a checkpoint, a

@@ -7,7 +7,8 @@
 # a longer run.end_time continues finished cases, any other change of the
 # sweep stops it until --rerun-changed;
 # mpirun -n 2 (when this build has MPI) gives the same summary as --jobs 2;
-# an invalid case stops the sweep before anything runs.
+# an invalid case stops the sweep before anything runs; a second batch into
+# the folder of a running one is refused.
 # Usage: batch.sh DRUMSEG SOURCE_DIR WORK_DIR
 set -euo pipefail
 drumseg=$1 src=$(cd "$2" && pwd) work=$3
@@ -134,4 +135,24 @@ for f in "$src"/configs/sweeps/*.toml; do
   [ "$(wc -l < "$work/sweep_list.txt")" -ge 2 ] || { echo "$f: fewer than 2 cases"; exit 1; }
 done
 [ ! -e "$work/list_only" ]
+
+# One batch per output folder at a time: a second one into the folder of a
+# running batch is refused naming its pid; SIGTERM stops the first (143).
+sed 's/run.end_time = 0.3/run.end_time = 30/' "$work/sweep.toml" > "$work/long.toml"
+OMP_NUM_THREADS=2 "$drumseg" batch "$work/long.toml" --out "$work/l" --jobs 2 > "$work/l1.log" 2>&1 &
+first=$!
+for _ in $(seq 1 600); do
+  grep -q "\] start " "$work/l1.log" 2>/dev/null && break
+  sleep 0.05
+done
+set +e
+"$drumseg" batch "$work/long.toml" --out "$work/l" > "$work/l2.log" 2>&1
+st=$?
+kill -TERM $first
+wait $first
+st1=$?
+set -e
+[ $st -eq 2 ] && grep -q "a drumseg batch (pid $first) is working in it now" "$work/l2.log" \
+  || { echo "second batch: status $st"; cat "$work/l2.log"; exit 1; }
+[ $st1 -eq 143 ] || { echo "first batch ended with $st1"; cat "$work/l1.log"; exit 1; }
 echo "batch: OK"

@@ -168,14 +168,14 @@ for extra in "" "--overwrite"; do
   "$drumseg" run "$cfg" --out "$work/live" "${common[@]}" --set run.end_time=0.3 $extra > "$work/live2.log" 2>&1
   st=$?
   set -e
-  [ $st -eq 2 ] && grep -q "a drumseg run (pid $live) is writing into it now" "$work/live2.log" ||
+  [ $st -eq 2 ] && grep -q "a drumseg run (pid $live) is working in it now" "$work/live2.log" ||
     { echo "run into a live folder ($extra): status $st"; cat "$work/live2.log"; kill $live; exit 1; }
 done
 set +e
 "$drumseg" run --restart "$work/live" > "$work/live3.log" 2>&1
 st=$?
 set -e
-[ $st -eq 2 ] && grep -q "is writing into it now" "$work/live3.log" ||
+[ $st -eq 2 ] && grep -q "is working in it now" "$work/live3.log" ||
   { echo "restart of a live folder: status $st"; cat "$work/live3.log"; kill $live; exit 1; }
 kill -TERM $live
 set +e
