@@ -190,6 +190,13 @@ class Batch {
       what = "finished";
     } else if (by_signal && fs::exists(dir + "/checkpoint.h5")) {
       what = "interrupted (checkpoint kept; rerun the batch to continue)";
+    } else if (const std::string line = last_line(dir + "/run.log");
+               WIFEXITED(ws) && WEXITSTATUS(ws) == 2 &&
+               line.find("is working in it now") != std::string::npos) {
+      // Another process (a `drumseg run` started by hand) holds the case's
+      // run lock: the folder is that run's, and this is no failure of the case.
+      const auto at = line.find("a drumseg run");
+      what = "not run: " + (at == std::string::npos ? line : line.substr(at));
     } else {
       const std::string reason = failure_reason(dir, ws);
       what = "FAILED: " + reason;

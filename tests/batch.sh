@@ -136,6 +136,34 @@ for f in "$src"/configs/sweeps/*.toml; do
 done
 [ ! -e "$work/list_only" ]
 
+# A case folder that a run started by hand is writing into (its lock): the
+# batch leaves it alone, says so, and records no failure over that run.
+cat > "$work/busy.toml" <<TOML
+base = "$src/configs/triangle_fill70_small50.toml"
+[set]
+numerics.cells_across = 16
+run.end_time = 30
+[sweep]
+drum.fill = [0.5]
+TOML
+mkdir -p "$work/h"
+"$drumseg" run "$src/configs/triangle_fill70_small50.toml" --out "$work/h/fill_0.5" \
+  --set numerics.cells_across=16 --set run.end_time=30 --set drum.fill=0.5 > "$work/h.log" 2>&1 &
+hand=$!
+for _ in $(seq 1 600); do
+  grep -q '"status": "running"' "$work/h/fill_0.5/summary.json" 2>/dev/null && break
+  sleep 0.05
+done
+set +e
+OMP_NUM_THREADS=1 "$drumseg" batch "$work/busy.toml" --out "$work/h" > "$work/h2.log" 2>&1
+st=$?
+kill -TERM $hand
+wait $hand
+set -e
+[ $st -eq 1 ] && grep -q "fill_0.5 not run: a drumseg run (pid $hand) is working in it now" "$work/h2.log" &&
+  ! grep -q '"status": "failed"' "$work/h/fill_0.5/summary.json" \
+  || { echo "batch over a busy case: status $st"; cat "$work/h2.log"; exit 1; }
+
 # One batch per output folder at a time: a second one into the folder of a
 # running batch is refused naming its pid; SIGTERM stops the first (143).
 sed 's/run.end_time = 0.3/run.end_time = 30/' "$work/sweep.toml" > "$work/long.toml"
