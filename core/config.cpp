@@ -335,6 +335,14 @@ const std::vector<std::string>& keys_changeable_on_restart() {
   return keys;
 }
 
+std::string keys_changeable_on_restart_text() {
+  const auto& k = keys_changeable_on_restart();
+  std::string s;
+  for (size_t i = 0; i < k.size(); ++i)
+    s += (i == 0 ? "" : i + 1 == k.size() ? " and " : ", ") + k[i];
+  return s;
+}
+
 bool changeable_on_restart(const std::string& key) {
   const auto& k = keys_changeable_on_restart();
   return std::find(k.begin(), k.end(), key) != k.end();

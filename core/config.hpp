@@ -156,6 +156,8 @@ Config run_config_from_text(const std::string& text, const std::string& source,
 // run.check_tolerance, output.checkpoint_interval, output.movie).
 bool changeable_on_restart(const std::string& key);
 const std::vector<std::string>& keys_changeable_on_restart();
+// Those keys as a phrase for messages: "a, b, c and d".
+std::string keys_changeable_on_restart_text();
 
 // The resolved value of one key ("section.key") as TOML writes it, e.g. 0.3,
 // "triangle", true; "(unused)" where the key does not apply to cfg. Throws

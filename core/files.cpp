@@ -15,19 +15,22 @@ namespace drumseg {
 
 namespace {
 
+// fsync, retried when a signal interrupts it; 0 or the errno of the failure.
+int fsync_fd(int fd) {
+  while (::fsync(fd) != 0)
+    if (errno != EINTR) return errno;
+  return 0;
+}
+
 // fsync of a file or folder opened read-only (POSIX allows it for both).
 void sync_path(const std::string& path, bool folder) {
   const int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC | (folder ? O_DIRECTORY : 0));
   if (fd < 0) throw RunError("cannot open " + path + " to sync it: " + std::strerror(errno));
-  int rc;
-  do {
-    rc = ::fsync(fd);
-  } while (rc != 0 && errno == EINTR);
-  const int err = errno;
+  const int err = fsync_fd(fd);
   ::close(fd);
   // Some file systems cannot sync a folder (EINVAL): that is no error of the
   // data written.
-  if (rc != 0 && !(folder && (err == EINVAL || err == ENOTSUP)))
+  if (err != 0 && !(folder && (err == EINVAL || err == ENOTSUP)))
     throw RunError("cannot sync " + path + " to disk: " + std::strerror(err));
 }
 
@@ -58,7 +61,7 @@ void lock_folder(const std::string& dir, const std::string& name, const std::str
     if (at != std::string::npos) a.replace(at, 3, pid.empty() ? "its pid" : pid);
     throw InputError(option, dir,
                      who + (pid.empty() ? std::string() : " (pid " + pid + ")") +
-                         " is working in it now; " + a);
+                         kFolderBusy + a);
   }
   const std::string me = std::to_string(::getpid()) + "\n";
   if (::ftruncate(fd, 0) != 0 || ::pwrite(fd, me.data(), me.size(), 0) < 0) {
@@ -69,12 +72,9 @@ void lock_folder(const std::string& dir, const std::string& name, const std::str
 
 void sync_stream(std::FILE* f, const std::string& name) {
   if (std::fflush(f) != 0) throw RunError("cannot write " + name + ": " + std::strerror(errno));
-  int rc;
-  do {
-    rc = ::fsync(fileno(f));
-  } while (rc != 0 && errno == EINTR);
-  if (rc != 0 && errno != EINVAL)
-    throw RunError("cannot sync " + name + " to disk: " + std::strerror(errno));
+  const int err = fsync_fd(fileno(f));
+  if (err != 0 && err != EINVAL)
+    throw RunError("cannot sync " + name + " to disk: " + std::strerror(err));
 }
 
 }  // namespace drumseg

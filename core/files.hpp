@@ -23,6 +23,9 @@ void commit_file(const std::string& tmp, const std::string& path);
 // working in it now; <advice>"), PID in `advice` replaced by the pid.
 void lock_folder(const std::string& dir, const std::string& name, const std::string& option,
                  const std::string& who, const std::string& advice);
+// The words of that message after "<who> (pid N)", by which a batch tells a
+// case refused for a lock from a failed one.
+inline constexpr const char* kFolderBusy = " is working in it now; ";
 
 // fflush and fsync of an open stream (the rows of a CSV log on disk before a
 // checkpoint that counts them is committed). Throws RunError naming `name`.

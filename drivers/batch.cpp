@@ -192,7 +192,7 @@ class Batch {
       what = "interrupted (checkpoint kept; rerun the batch to continue)";
     } else if (const std::string line = last_line(dir + "/run.log");
                WIFEXITED(ws) && WEXITSTATUS(ws) == 2 &&
-               line.find("is working in it now") != std::string::npos) {
+               line.find(kFolderBusy) != std::string::npos) {
       // Another process (a `drumseg run` started by hand) holds the case's
       // run lock: the folder is that run's, and this is no failure of the case.
       const auto at = line.find("a drumseg run");
@@ -231,6 +231,7 @@ class Batch {
   // the restart. Reads only.
   std::vector<std::pair<size_t, std::string>> changed_cases() {
     std::vector<std::pair<size_t, std::string>> changed;
+    const std::string base = read_text(sweep_.base);
     restart_sets_.assign(sweep_.cases.size(), {});
     extend_.assign(sweep_.cases.size(), false);
     for (size_t k = 0; k < sweep_.cases.size(); ++k) {
@@ -258,7 +259,6 @@ class Batch {
           // The sweep's end, and its value of each other restartable key
           // that the run or the sweep names (a key the run's version did not
           // know keeps the value it ran with, unless the sweep sets it).
-          const std::string base = read_text(sweep_.base);
           for (const auto& key : keys_changeable_on_restart()) {
             bool named = key == "run.end_time" || text_sets_key(text, key) || text_sets_key(base, key);
             for (const auto& o : sweep_.cases[k].overrides) named = named || o.rfind(key + "=", 0) == 0;

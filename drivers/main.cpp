@@ -23,8 +23,8 @@ int main(int argc, char** argv) {
   auto* run_out = run->add_option("--out", opt.out_dir, "output folder (default runs/<config name>)");
   auto* run_restart = run->add_option(
       "--restart", opt.restart_dir,
-      "continue the run in this folder from its checkpoint.h5 (with --set only run.end_time, "
-      "run.check_tolerance, output.checkpoint_interval and output.movie may change)");
+      "continue the run in this folder from its checkpoint.h5 (with --set only " +
+          drumseg::keys_changeable_on_restart_text() + " may change)");
   auto* run_overwrite = run->add_flag(
       "--overwrite", opt.overwrite,
       "start afresh even when the output folder holds an unfinished run (deletes its checkpoint "

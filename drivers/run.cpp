@@ -2,12 +2,10 @@
 #include <algorithm>
 #include <array>
 #include <chrono>
-#include <cerrno>
 #include <cmath>
 #include <csignal>
 #include <cstdio>
 #include <cstdlib>
-#include <cstring>
 #include <deque>
 #include <filesystem>
 #include <fstream>
@@ -16,8 +14,6 @@
 #include <memory>
 #include <regex>
 #include <sstream>
-#include <fcntl.h>
-#include <sys/file.h>
 #include <unistd.h>
 
 #include "commands.hpp"
@@ -548,8 +544,8 @@ Config restart_config(const RunOptions& opt, const std::string& checkpoint) {
     const std::string key = o.substr(0, o.find('='));
     if (!changeable_on_restart(key))
       throw InputError("--set", key,
-                       "on --restart only run.end_time, run.check_tolerance, "
-                       "output.checkpoint_interval and output.movie may change (" + key +
+                       "on --restart only " + keys_changeable_on_restart_text() +
+                           " may change (" + key +
                            " would change the run being continued or its output schedule)");
   }
   const std::string text = read_checkpoint_config(checkpoint);

@@ -28,6 +28,14 @@ drum.fill = 0.65
 TOML
 mkdir -p "$work/a/broken" && touch "$work/a/broken/frames"
 
+# Waits (up to 30 s) until the file $2 has a line matching $1.
+wait_for() {
+  for _ in $(seq 1 600); do
+    grep -q "$1" "$2" 2>/dev/null && return
+    sleep 0.05
+  done
+}
+
 # Runs the sweep into $work/a (log $1), sets st to its exit status, prints its wall time ($2).
 timed_batch() {
   local t0 t1
@@ -150,10 +158,7 @@ mkdir -p "$work/h"
 "$drumseg" run "$src/configs/triangle_fill70_small50.toml" --out "$work/h/fill_0.5" \
   --set numerics.cells_across=16 --set run.end_time=30 --set drum.fill=0.5 > "$work/h.log" 2>&1 &
 hand=$!
-for _ in $(seq 1 600); do
-  grep -q '"status": "running"' "$work/h/fill_0.5/summary.json" 2>/dev/null && break
-  sleep 0.05
-done
+wait_for '"status": "running"' "$work/h/fill_0.5/summary.json"
 set +e
 OMP_NUM_THREADS=1 "$drumseg" batch "$work/busy.toml" --out "$work/h" > "$work/h2.log" 2>&1
 st=$?
@@ -169,10 +174,7 @@ set -e
 sed 's/run.end_time = 0.3/run.end_time = 30/' "$work/sweep.toml" > "$work/long.toml"
 OMP_NUM_THREADS=2 "$drumseg" batch "$work/long.toml" --out "$work/l" --jobs 2 > "$work/l1.log" 2>&1 &
 first=$!
-for _ in $(seq 1 600); do
-  grep -q "\] start " "$work/l1.log" 2>/dev/null && break
-  sleep 0.05
-done
+wait_for "\] start " "$work/l1.log"
 set +e
 "$drumseg" batch "$work/long.toml" --out "$work/l" > "$work/l2.log" 2>&1
 st=$?
