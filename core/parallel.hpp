@@ -4,6 +4,7 @@
 #pragma once
 
 #include <string>
+#include <type_traits>
 
 #include "drumseg.hpp"
 
@@ -15,6 +16,18 @@ inline constexpr bool kFlatLoops = true;
 #else
 inline constexpr bool kFlatLoops = false;
 #endif
+
+// Loops over at most this many points run on the calling thread when the
+// kernels run on host threads (OpenMP): a parallel launch with its fork and
+// join costs more than such a loop (the coarse multigrid levels, the small
+// default grids). No result changes: every point's work is independent of
+// the order, and the sums below keep theirs. GPU builds launch every loop.
+inline constexpr long kSerialLoopPoints = 4096;
+inline constexpr bool kHostKernels =
+    Kokkos::SpaceAccessibility<ExecSpace, Kokkos::HostSpace>::accessible;
+inline bool runs_serially(int jb, int je, int ib, int ie) {
+  return kHostKernels && long(je - jb + 1) * long(ie - ib + 1) <= kSerialLoopPoints;
+}
 
 // The 2-D policy over j in [jb, je], i in [ib, ie] (inclusive) for kernels
 // and reductions. Host threads take its tiles dynamically:
@@ -30,6 +43,13 @@ inline Policy2D policy_2d(int jb, int je, int ib, int ie) { return Policy2D({jb,
 template <class F>
 void par_for_2d(const std::string& name, int jb, int je, int ib, int ie, const F& f) {
   if (je < jb || ie < ib) return;
+  if constexpr (kHostKernels) {
+    if (runs_serially(jb, je, ib, ie)) {
+      for (int j = jb; j <= je; ++j)
+        for (int i = ib; i <= ie; ++i) f(j, i);
+      return;
+    }
+  }
   if constexpr (kFlatLoops) {
     const int ni = ie - ib + 1;
     const int n = ni * (je - jb + 1);
@@ -50,6 +70,16 @@ template <class F, class T>
 void par_sum_2d(const std::string& name, int jb, int je, int ib, int ie, const F& f, T& result) {
   result = T(0);
   if (je < jb || ie < ib) return;
+  if constexpr (kHostKernels) {
+    if (runs_serially(jb, je, ib, ie)) {
+      for (int j = jb; j <= je; ++j) {
+        T acc = T(0);
+        for (int i = ib; i <= ie; ++i) f(j, i, acc);
+        result += acc;
+      }
+      return;
+    }
+  }
   Kokkos::View<T*, MemSpace> rows(Kokkos::view_alloc(Kokkos::WithoutInitializing, name + "_rows"),
                                   je - jb + 1);
   Kokkos::parallel_for(
@@ -61,6 +91,15 @@ void par_sum_2d(const std::string& name, int jb, int je, int ib, int ie, const F
       });
   auto host = Kokkos::create_mirror_view_and_copy(HostSpace(), rows);
   for (size_t k = 0; k < host.extent(0); ++k) result += host(k);
+}
+
+// Set every element of a 2-D view to v (Kokkos::deep_copy, but through
+// par_for_2d, so that small views are filled on the calling thread).
+template <class View>
+void fill_2d(const View& a, typename View::const_value_type v) {
+  par_for_2d(
+      "fill", 0, int(a.extent(0)) - 1, 0, int(a.extent(1)) - 1,
+      KOKKOS_LAMBDA(int j, int i) { a(j, i) = v; });
 }
 
 }  // namespace drumseg

@@ -275,7 +275,7 @@ void Multigrid::cycle(int l) {
     coarse_->solve(lv);
     return;
   }
-  Kokkos::deep_copy(lv.x, 0);
+  fill_2d(lv.x, 0);
   smooth(l, opt_.pre_smooth, true);
   level_residual(lv, lv.b, lv.x, lv.r);
   MGLevel& c = levels_[l + 1];

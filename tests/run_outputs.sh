@@ -30,6 +30,27 @@ tail -n 1 "$work/threads.txt"
 cmp "$work/t1/config.toml" "$work/t2/config.toml"
 # The XDMF sidecars are valid XML and point at datasets of the stated shape.
 /usr/bin/python3 "$src/tests/check_xdmf.py" "$work/t1/snapshot_000000.xmf" "$work/t1/snapshots.xmf"
+# The sidewall-support picture of the bed at rest (hydrostatic p): the walls
+# hold the grains below a depth of W / (2 mu_W) = 5.41 mm, so the share of
+# grain cells with R > 1 lies between those deeper than 5.41 mm ± half a cell.
+/usr/bin/python3 "$src/tools/plot_snapshot.py" "$work/t1/snapshot_000000.h5" "$work/support.png" \
+  --support > "$work/support.txt"
+[ -s "$work/support.png" ]
+/usr/bin/python3 - "$work/t1/snapshot_000000.h5" "$work/support.txt" <<'PY'
+import re, sys
+import h5py, numpy as np
+with h5py.File(sys.argv[1], "r") as f:
+    a, fl = f.attrs, f["fields"]
+    nz, dx, z0 = int(a["nz"]), float(a["dx"]), float(a["z0"])
+    depth = f["drum"].attrs["surface_height_t0"] - (z0 + dx * (np.arange(nz) + 0.5))
+    inside = (fl["kappa"][...] > 0) & (fl["phi_grains"][...] > 0.5)
+d = np.broadcast_to(depth[:, None], inside.shape)[inside]
+limit = 3e-3 / (2 * 0.2773245440598385)
+low, high = 100 * np.mean(d > limit + dx / 2), 100 * np.mean(d > limit - dx / 2)
+got = float(re.search(r"R > 1 in ([0-9.]+) %", open(sys.argv[2]).read()).group(1))
+print(f"support at rest: R > 1 in {got} % of the grain cells, expected {low:.1f}-{high:.1f} %")
+sys.exit(0 if low - 0.05 <= got <= high + 0.05 else 1)
+PY
 # The resolved configuration reads back to itself.
 "$drumseg" run "$work/t1/config.toml" --out "$work/t3" > /dev/null
 diff <(grep -v '^#' "$work/t1/config.toml") <(grep -v '^#' "$work/t3/config.toml")
