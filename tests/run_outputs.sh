@@ -51,6 +51,19 @@ got = float(re.search(r"R > 1 in ([0-9.]+) %", open(sys.argv[2]).read()).group(1
 print(f"support at rest: R > 1 in {got} % of the grain cells, expected {low:.1f}-{high:.1f} %")
 sys.exit(0 if low - 0.05 <= got <= high + 0.05 else 1)
 PY
+# The S table of plot_timeseries.py: the two thread counts agree, the value at
+# the end is the summary's S, and a time past the end shows "-".
+/usr/bin/python3 "$src/tools/plot_timeseries.py" "$work/t1" "$work/t2" -o "$work/ts.png" \
+  --at 0.05,1 > "$work/table.txt"
+[ -s "$work/ts.png" ]
+/usr/bin/python3 - "$work/table.txt" "$work/t1/summary.json" <<'PY'
+import json, sys
+rows = [l.split() for l in open(sys.argv[1]) if l.split()[0].endswith(("/t1", "/t2"))]
+S = json.load(open(sys.argv[2]))["S"]
+assert len(rows) == 2 and rows[0][1:] == [f"{S:.5g}", "-"], rows
+assert rows[1][1:] == [f"{S:.5g}", "(+0.00", "%)", "-"], rows
+print("S table:", " | ".join(" ".join(r) for r in rows))
+PY
 # The resolved configuration reads back to itself.
 "$drumseg" run "$work/t1/config.toml" --out "$work/t3" > /dev/null
 diff <(grep -v '^#' "$work/t1/config.toml") <(grep -v '^#' "$work/t3/config.toml")
