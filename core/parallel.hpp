@@ -18,13 +18,13 @@ inline constexpr bool kFlatLoops = false;
 #endif
 
 // Loops over at most this many points run on the calling thread when the
-// kernels run on host threads (OpenMP): a parallel launch with its fork and
-// join costs more than such a loop (the coarse multigrid levels, the small
+// kernels run on the host's threads (OpenMP): a parallel launch with its fork
+// and join costs more than such a loop (the coarse multigrid levels, the small
 // default grids). No result changes: every point's work is independent of
-// the order, and the sums below keep theirs. GPU builds launch every loop.
+// the order, and the sums below keep theirs. Device builds (CUDA, also with
+// host-accessible memory) launch every loop.
 inline constexpr long kSerialLoopPoints = 4096;
-inline constexpr bool kHostKernels =
-    Kokkos::SpaceAccessibility<ExecSpace, Kokkos::HostSpace>::accessible;
+inline constexpr bool kHostKernels = std::is_same_v<ExecSpace, Kokkos::DefaultHostExecutionSpace>;
 inline bool runs_serially(int jb, int je, int ib, int ie) {
   return kHostKernels && long(je - jb + 1) * long(ie - ib + 1) <= kSerialLoopPoints;
 }
@@ -93,8 +93,9 @@ void par_sum_2d(const std::string& name, int jb, int je, int ib, int ie, const F
   for (size_t k = 0; k < host.extent(0); ++k) result += host(k);
 }
 
-// Set every element of a 2-D view to v (Kokkos::deep_copy, but through
-// par_for_2d, so that small views are filled on the calling thread).
+// Set every element of a 2-D view to v: a kernel through par_for_2d (so small
+// views are filled on the calling thread on the host), where Kokkos::deep_copy
+// would launch its own fill and fence.
 template <class View>
 void fill_2d(const View& a, typename View::const_value_type v) {
   par_for_2d(

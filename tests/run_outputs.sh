@@ -37,31 +37,38 @@ cmp "$work/t1/config.toml" "$work/t2/config.toml"
   --support > "$work/support.txt"
 [ -s "$work/support.png" ]
 /usr/bin/python3 - "$work/t1/snapshot_000000.h5" "$work/support.txt" <<'PY'
-import re, sys
+import re, sys, tomllib
 import h5py, numpy as np
 with h5py.File(sys.argv[1], "r") as f:
     a, fl = f.attrs, f["fields"]
     nz, dx, z0 = int(a["nz"]), float(a["dx"]), float(a["z0"])
     depth = f["drum"].attrs["surface_height_t0"] - (z0 + dx * (np.arange(nz) + 0.5))
     inside = (fl["kappa"][...] > 0) & (fl["phi_grains"][...] > 0.5)
+    wall = tomllib.loads(bytes(a["config"]).decode())["sidewall"]
 d = np.broadcast_to(depth[:, None], inside.shape)[inside]
-limit = 3e-3 / (2 * 0.2773245440598385)
+limit = wall["gap"] / (2 * wall["friction"])
 low, high = 100 * np.mean(d > limit + dx / 2), 100 * np.mean(d > limit - dx / 2)
 got = float(re.search(r"R > 1 in ([0-9.]+) %", open(sys.argv[2]).read()).group(1))
 print(f"support at rest: R > 1 in {got} % of the grain cells, expected {low:.1f}-{high:.1f} %")
 sys.exit(0 if low - 0.05 <= got <= high + 0.05 else 1)
 PY
 # The S table of plot_timeseries.py: the two thread counts agree, the value at
-# the end is the summary's S, and a time past the end shows "-".
+# the end is the summary's S, between rows it is linear, the mean is that of
+# the rows, and a time past the end shows "-".
 /usr/bin/python3 "$src/tools/plot_timeseries.py" "$work/t1" "$work/t2" -o "$work/ts.png" \
-  --at 0.05,1 > "$work/table.txt"
+  --at 0.05,0.03,1 --mean 0,0.05 > "$work/table.txt"
 [ -s "$work/ts.png" ]
-/usr/bin/python3 - "$work/table.txt" "$work/t1/summary.json" <<'PY'
-import json, sys
-rows = [l.split() for l in open(sys.argv[1]) if l.split()[0].endswith(("/t1", "/t2"))]
-S = json.load(open(sys.argv[2]))["S"]
-assert len(rows) == 2 and rows[0][1:] == [f"{S:.5g}", "-"], rows
-assert rows[1][1:] == [f"{S:.5g}", "(+0.00", "%)", "-"], rows
+/usr/bin/python3 - "$work/table.txt" "$work/t1" <<'PY'
+import csv, json, sys
+import numpy as np
+rows = [l.split() for l in open(sys.argv[1]) if l.split() and l.split()[0].endswith(("/t1", "/t2"))]
+ts = list(csv.DictReader(open(sys.argv[2] + "/timeseries.csv")))
+t, S = np.array([float(r["t_s"]) for r in ts]), np.array([float(r["S"]) for r in ts])
+end = json.load(open(sys.argv[2] + "/summary.json"))["S"]
+assert len(ts) >= 2 and abs(t[-1] - 0.05) < 1e-12, t
+want = [f"{end:.5g}", f"{np.interp(0.03, t, S):.5g}", "-", f"{S.mean():.5g}"]
+assert rows[0][1:] == want, (rows[0], want)
+assert rows[1][1:] == [want[0], "(+0.00", "%)", want[1], "(+0.00", "%)", "-", want[3], "(+0.00", "%)"], rows[1]
 print("S table:", " | ".join(" ".join(r) for r in rows))
 PY
 # The resolved configuration reads back to itself.

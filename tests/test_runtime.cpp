@@ -1,6 +1,7 @@
 // The process runtime (core/runtime.cpp): every host thread flushes subnormal
 // results to zero, so decaying values never fall onto the slow subnormal path;
-// and the durable file replacement of core/files.cpp.
+// the fixed order of the sums of core/parallel.hpp; and the durable file
+// replacement of core/files.cpp.
 #include <gtest/gtest.h>
 #include <unistd.h>
 
@@ -12,6 +13,7 @@
 
 #include "error.hpp"
 #include "files.hpp"
+#include "parallel.hpp"
 
 namespace {
 
@@ -33,11 +35,49 @@ int subnormal_products(int n) {
 
 }  // namespace
 
+// A functor, not a lambda: CUDA does not take extended lambdas in tests.
+struct SumOfView {
+  drumseg::RealArray2D a;
+  KOKKOS_INLINE_FUNCTION void operator()(int j, int i, double& acc) const { acc += a(j, i); }
+};
+
 TEST(Runtime, HostThreadsFlushSubnormalsToZero) {
   const int n = 1 << 20, nonzero = subnormal_products(n);
   std::printf("subnormal products: %d of %d nonzero on %d host threads\n", nonzero, n,
               Kokkos::DefaultHostExecutionSpace().concurrency());
   EXPECT_EQ(nonzero, 0);
+}
+
+// par_sum_2d adds each row in i order from 0, then the rows in j order, on the
+// serial path (at most kSerialLoopPoints points, host backends) and the
+// parallel one alike. Terms of ±1e16 among ones make the sum depend on the
+// order: both paths give the host sum in that order, which the reverse order
+// misses.
+TEST(Parallel, SumsAddTheRowsInOrderOnTheSerialAndTheParallelPath) {
+  using namespace drumseg;
+  for (const int n : {40, 120}) {  // 1 600 points (serial on the host), 14 400 (parallel)
+    RealArray2D a("a", n + 2, n + 2);
+    auto h = Kokkos::create_mirror_view(a);
+    for (int j = 0; j < n + 2; ++j)
+      for (int i = 0; i < n + 2; ++i)
+        h(j, i) = (7 * j + 3 * i) % 11 == 0 ? ((j + i) % 2 ? 1e16 : -1e16) : 1 + 0.25 * (i % 3);
+    Kokkos::deep_copy(a, h);
+    double want = 0, reverse = 0;
+    for (int j = 1; j <= n; ++j) {
+      double row = 0;
+      for (int i = 1; i <= n; ++i) row += h(j, i);
+      want += row;
+    }
+    for (int j = n; j >= 1; --j)
+      for (int i = n; i >= 1; --i) reverse += h(j, i);
+    double got = -1;
+    par_sum_2d("sum_order", 1, n, 1, n, SumOfView{a}, got);
+    std::printf("n = %d (%s): sum %.17g, reverse order %.17g\n", n,
+                runs_serially(1, n, 1, n) ? "serial" : "parallel", got, reverse);
+    EXPECT_EQ(runs_serially(1, n, 1, n), kHostKernels && n * n <= kSerialLoopPoints);
+    EXPECT_EQ(got, want);
+    EXPECT_NE(reverse, want);  // the terms do expose the order
+  }
 }
 
 // commit_file (core/files.cpp): the temporary file replaces the real one whole

@@ -15,8 +15,10 @@ percent) show; the default key is the fixed 0 (green) to 1 (red).
 grains against gravity: R = 2 mu_W p+ / (rho W g), the Coulomb sidewall
 friction's largest deceleration (SPEC 2) over g, from blue (R < 1: the walls
 cannot hold the grains, they must be held by the bed below or flow) to red
-(R > 1: the walls alone can hold them still, at any slope), with the drum-frame
-speed's 1 mm/s contour (the edge of the flowing layer). Under a nearly
+(R > 1: the walls could hold them still against their weight alone, at any
+slope; a guide, since the pressure gradient adds to the weight where p is not
+hydrostatic), with the drum-frame speed's 1 mm/s contour (the edge of the
+flowing layer). Under a nearly
 hydrostatic p, R > 1 below a depth of W / (2 mu_W) (5.4 mm for the reference
 W = 3 mm, mu_W = tan 15.5 deg): this is what lets steep or vertical grain fronts
 stand in the picture.
@@ -24,7 +26,6 @@ stand in the picture.
 Needs Debian's python3-h5py and python3-matplotlib (run with /usr/bin/python3).
 """
 import sys
-import tomllib
 
 import h5py
 import matplotlib
@@ -63,6 +64,7 @@ def main():
         c = {n: fl["c_" + n][...] for n in names}
         kappa = fl["kappa"][...]
         if support:
+            import tomllib  # Python 3.11 (Debian 12); only this mode reads the config
             cfg = tomllib.loads(bytes(a["config"]).decode() if not isinstance(a["config"], str)
                                 else a["config"])
             pressure = fl["pressure"][...]
@@ -77,6 +79,10 @@ def main():
         mu_w = wall["friction"] if wall["enabled"] else 0.0
         rho = (mix["packing_fraction"] * mix["intrinsic_density"] * grains
                + mix["air_density"] * (1 - grains))
+        if not cfg["drum"]["gravity"] > 0:
+            print("plot_snapshot.py: --support compares with gravity, and drum.gravity is 0",
+                  file=sys.stderr)
+            return 2
         ratio = 2 * mu_w * np.maximum(pressure, 0) / (rho * wall["gap"] * cfg["drum"]["gravity"])
         key = matplotlib.colors.Normalize(-1, 1)
         cmap_name = "RdBu_r"

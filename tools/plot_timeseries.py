@@ -11,8 +11,10 @@ shows as far as it got); needs Debian's python3-matplotlib.
                 diagnostics rows, "-" past a run's end) for every run, with
                 each run's relative difference from the first run's value.
 --mean A,B      add the mean of S over the rows with A <= t <= B to the table.
+A NaN in S (no grains yet) shows as nan.
 """
 import csv
+import math
 import os
 import sys
 
@@ -24,9 +26,12 @@ import matplotlib.pyplot as plt  # noqa: E402
 
 def read(path):
     with open(path) as f:
-        rows = list(csv.DictReader(f))
+        reader = csv.DictReader(f)
+        rows = list(reader)
+        keys = reader.fieldnames or ["t_s", "S"]
+    # (A run that has just started has the header only: empty columns.)
     return {k: [float(r[k]) if r[k] not in ("", "nan") else float("nan") for r in rows]
-            for k in rows[0]}
+            for k in keys}
 
 
 def value_at(ts, key, t):
@@ -54,7 +59,7 @@ def mean_over(ts, key, a, b):
 def print_table(runs, times, mean):
     heads = [f"{t:g} s" for t in times] + ([f"mean {mean[0]:g}-{mean[1]:g} s"] if mean else [])
     width = max(len(label) for label, _ in runs) + 2
-    print("S".ljust(width) + "".join(h.rjust(20) for h in heads))
+    print("S".ljust(width) + "".join(" " + h.rjust(21) for h in heads))
     first = {}
     for n, (label, ts) in enumerate(runs):
         for key in [k for k in ts if k.startswith("S_")] or ["S"]:
@@ -64,7 +69,7 @@ def print_table(runs, times, mean):
             if n == 0:
                 first[key] = values
             cells = []
-            for v, ref in zip(values, first.get(key, values)):
+            for v, ref in zip(values, first.get(key, [None] * len(values))):
                 if v is None:
                     cells.append("-")
                 elif n == 0 or ref is None or ref == 0:
@@ -72,7 +77,7 @@ def print_table(runs, times, mean):
                 else:
                     cells.append(f"{v:.5g} ({100 * (v / ref - 1):+.2f} %)")
             name = label if key == "S" else f"{label} {key}"
-            print(name.ljust(width) + "".join(c.rjust(20) for c in cells))
+            print(name.ljust(width) + "".join(" " + c.rjust(21) for c in cells))
 
 
 def numbers(text, option, count=None):
@@ -80,10 +85,12 @@ def numbers(text, option, count=None):
         v = [float(x) for x in text.split(",")]
     except ValueError:
         v = []
+    if not all(math.isfinite(x) for x in v) or (count == 2 and len(v) == 2 and v[0] > v[1]):
+        v = []
     if not v or (count and len(v) != count):
         print(f"plot_timeseries.py: {option} takes "
-              + (f"{count} comma-separated numbers" if count else "comma-separated numbers")
-              + f", got '{text}'", file=sys.stderr)
+              + (f"{count} comma-separated numbers A <= B" if count else "comma-separated numbers")
+              + f", got '{text}' (--help for the usage)", file=sys.stderr)
         raise SystemExit(2)
     return v
 
