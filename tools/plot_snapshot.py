@@ -74,6 +74,7 @@ def main():
     # Species order in the file is alphabetical; the mixture order is in the
     # phase datasets' creation order, but colours only need small/medium/large.
     key = None
+    inside = (kappa > 0) & (grains > 0.5)  # cells that hold grains
     if support:
         wall, mix = cfg["sidewall"], cfg["mixture"]
         mu_w = wall["friction"] if wall["enabled"] else 0.0
@@ -87,7 +88,6 @@ def main():
         key = matplotlib.colors.Normalize(-1, 1)
         cmap_name = "RdBu_r"
         rgb = plt.get_cmap(cmap_name)(key(np.log10(np.maximum(ratio, 1e-3))))[..., :3]
-        inside = (kappa > 0) & (grains > 0.5)
         held = float(np.mean(ratio[inside] > 1)) if inside.any() else 0.0
         slow = float(np.mean(speed[inside] < 1e-3)) if inside.any() else 0.0
         print(f"grains: R > 1 in {100 * held:.1f} % of the cells, speed < 1 mm/s in "
@@ -97,7 +97,6 @@ def main():
         rgb = np.stack([c["small"], c["large"], c["medium"]], axis=-1)
     elif stretch:
         small = c.get("small", c[names[0]])
-        inside = (kappa > 0) & (grains > 0.5)
         mean = float(np.mean(small[inside])) if inside.any() else 0.5
         half = max(3 * float(np.std(small[inside])) if inside.any() else 0.5, 0.02)
         key = matplotlib.colors.Normalize(mean - half, mean + half)
@@ -121,7 +120,7 @@ def main():
     if support:
         xs = x0 + dx * (np.arange(nx) + 0.5)
         zs = z0 + dx * (np.arange(nz) + 0.5)
-        grain_speed = np.where((kappa > 0) & (grains > 0.5), speed, np.nan)
+        grain_speed = np.where(inside, speed, np.nan)
         if np.nanmax(grain_speed, initial=0) > 1e-3 > np.nanmin(grain_speed, initial=1):
             ax.contour(xs, zs, grain_speed, levels=[1e-3], colors="k", linewidths=0.8,
                        transform=rotation)

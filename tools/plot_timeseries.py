@@ -34,6 +34,11 @@ def read(path):
             for k in keys}
 
 
+def s_columns(ts):
+    """The S columns of a run: S_<species> for n >= 3 species, else S."""
+    return [k for k in ts if k.startswith("S_")] or ["S"]
+
+
 def value_at(ts, key, t):
     """S at time t, linear between rows; None outside the rows' range."""
     times, values = ts["t_s"], ts[key]
@@ -62,7 +67,7 @@ def print_table(runs, times, mean):
     print("S".ljust(width) + "".join(" " + h.rjust(21) for h in heads))
     first = {}
     for n, (label, ts) in enumerate(runs):
-        for key in [k for k in ts if k.startswith("S_")] or ["S"]:
+        for key in s_columns(ts):
             values = [value_at(ts, key, t) for t in times]
             if mean:
                 values.append(mean_over(ts, key, *mean))
@@ -128,7 +133,7 @@ def main(argv):
         ts = read(os.path.join(d, "timeseries.csv"))
         label = os.path.basename(os.path.normpath(d))
         runs.append((d, ts))
-        s_cols = [k for k in ts if k.startswith("S_")] or ["S"]
+        s_cols = s_columns(ts)
         for k in s_cols:
             ax[0].plot(ts["t_s"], ts[k], label=f"{label} {k}" if len(s_cols) > 1 else label)
         ax[1].plot(ts["t_s"], ts["max_speed_mps"], label=label)
