@@ -540,15 +540,27 @@ int check_command(const RunOptions& opt) {
 // The configuration of a restart: the checkpoint's own, with overrides only
 // of keys that do not change the physics of the run being continued.
 Config restart_config(const RunOptions& opt, const std::string& checkpoint) {
-  for (const auto& o : opt.overrides) {
-    const std::string key = o.substr(0, o.find('='));
-    if (!changeable_on_restart(key))
-      throw InputError("--set", key,
-                       "on --restart only " + keys_changeable_on_restart_text() +
-                           " may change (" + key +
-                           " would change the run being continued or its output schedule)");
-  }
   const std::string text = read_checkpoint_config(checkpoint);
+  // Any other key may be given with the value the run already has (a script
+  // that passes the same --set options to the fresh run and to its restarts).
+  std::vector<std::string> changeable;
+  for (const auto& o : opt.overrides)
+    if (changeable_on_restart(o.substr(0, o.find('=')))) changeable.push_back(o);
+  if (changeable.size() < opt.overrides.size()) {
+    const std::string as_run = to_toml(run_config_from_text(text, checkpoint, changeable));
+    for (const auto& o : opt.overrides) {
+      const std::string key = o.substr(0, o.find('='));
+      if (changeable_on_restart(key)) continue;
+      std::vector<std::string> one = changeable;
+      one.push_back(o);
+      if (to_toml(run_config_from_text(text, checkpoint, one)) != as_run)
+        throw InputError("--set", key,
+                         "on --restart only " + keys_changeable_on_restart_text() +
+                             " may change (" + key +
+                             " would change the run being continued or its output schedule; "
+                             "the same value as the run's is accepted)");
+    }
+  }
   RunConfigNotes notes;
   Config cfg = warned(run_config_from_text(text, checkpoint, opt.overrides, &notes));
   if (notes.predates_linking)

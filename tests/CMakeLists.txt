@@ -35,6 +35,9 @@ set_tests_properties(restart PROPERTIES ENVIRONMENT "OMP_NUM_THREADS=1")
 add_test(NAME batch
          COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/batch.sh $<TARGET_FILE:drumseg> ${CMAKE_SOURCE_DIR}
                  ${CMAKE_CURRENT_BINARY_DIR}/batch)
+add_test(NAME resolution_study
+         COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/resolution_study.sh $<TARGET_FILE:drumseg> ${CMAKE_SOURCE_DIR}
+                 ${CMAKE_CURRENT_BINARY_DIR}/resolution_study)
 add_test(NAME movie
          COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/movie.sh $<TARGET_FILE:drumseg> ${CMAKE_SOURCE_DIR}
                  ${CMAKE_CURRENT_BINARY_DIR}/movie)

@@ -26,17 +26,22 @@ set +e
 st=$?
 set -e
 [ $st -eq 2 ] && grep -q "before the checkpoint" "$work/early.log" || { echo "early end: status $st"; exit 1; }
-"$drumseg" run --restart "$work/split" --set run.end_time=$T2 > "$work/split2.log"
+# The fresh run's --set options may be given again (the same values: accepted).
+"$drumseg" run --restart "$work/split" "${common[@]}" --set run.end_time=$T2 > "$work/split2.log"
 grep -q "restart from .*t = 0.6 s" "$work/split2.log"
 # The continued run keeps its name (the config's, not the folder's).
 grep -q '"config": "triangle_fill70_small50"' "$work/split/summary.json"
 
-# Only run.end_time and output.* may change on restart.
-set +e
-"$drumseg" run --restart "$work/split" --set drum.fill=0.5 > "$work/bad.log" 2>&1
-st=$?
-set -e
-[ $st -eq 2 ] && grep -q "drum.fill" "$work/bad.log" || { echo "bad override: status $st"; cat "$work/bad.log"; exit 1; }
+# Other keys than run.end_time, run.check_tolerance, output.checkpoint_interval
+# and output.movie may be given on restart only with the run's own values.
+for bad in drum.fill=0.5 output.diagnostics_interval=0.2; do
+  set +e
+  "$drumseg" run --restart "$work/split" "${common[@]}" --set $bad > "$work/bad.log" 2>&1
+  st=$?
+  set -e
+  [ $st -eq 2 ] && grep -q "${bad%%=*}: on --restart only" "$work/bad.log" \
+    || { echo "bad override $bad: status $st"; cat "$work/bad.log"; exit 1; }
+done
 
 # SIGKILL after a checkpoint (one per step: output.checkpoint_interval tiny), then restart.
 stop_after_checkpoint() {  # $1 folder, $2 signal; prints the exit status of the run

@@ -6,11 +6,19 @@
 #   tools/resolution_study.sh [OUT_DIR] [--set key=value ...]
 #
 # OUT_DIR (default runs/resolution) gets dx1.0mm/, dx0.7mm/, dx0.5mm/ (each what
-# `drumseg run` writes), S_resolution.png and S_resolution.csv (S at 8, 16, …,
-# 48 s per grid). Rerunning it continues: a finished grid is skipped, an
-# interrupted one restarts from its checkpoint (Ctrl-C / SIGTERM checkpoint
-# and stop cleanly). Extra --set options go to every run (e.g. run.end_time).
-# Threads: OMP_NUM_THREADS (default: all cores).
+# `drumseg run` writes), S_resolution.png (S(t) of every grid, a stopped one up
+# to where it got) and S_resolution.csv (per grid: status, end time, steps,
+# wall time, cell-updates/s, and S at 8, 16, …, 48 s, linear between the rows
+# of timeseries.csv, nan past the grid's end; the table is printed too).
+# Rerunning it continues: a finished grid is skipped, an interrupted one
+# restarts from its checkpoint (Ctrl-C / SIGTERM to drumseg checkpoint and stop
+# it cleanly; the figure and table are then drawn of what there is, and the
+# script exits with drumseg's status). Extra --set options go to every run
+# (e.g. run.end_time; with any, finished grids are continued, not skipped).
+# Threads: OMP_NUM_THREADS (default: all cores). DRUMSEG: the binary (default
+# build/drumseg). RESOLUTION_GRIDS="name cells;name cells;..." replaces the
+# three grids and RESOLUTION_TIMES="t1,t2,..." the table's times (a quick try,
+# the test).
 set -euo pipefail
 here=$(cd "$(dirname "$0")/.." && pwd)
 drumseg=${DRUMSEG:-$here/build/drumseg}
@@ -22,8 +30,9 @@ extra=("$@")
 mkdir -p "$out"
 
 # side 0.257 m across: 257, 367, 514 cells give Δx = 1.0, 0.70, 0.50 mm
-# (RESOLUTION_GRIDS="name cells;name cells;..." replaces them, e.g. for a quick try).
 IFS=';' read -ra grids <<< "${RESOLUTION_GRIDS:-1.0mm 257;0.7mm 367;0.5mm 514}"
+times=${RESOLUTION_TIMES:-8,16,24,32,40,48}
+status=0
 for g in "${grids[@]}"; do
   set -- $g
   dir=$out/dx$1 cells=$2
@@ -32,54 +41,95 @@ for g in "${grids[@]}"; do
     echo "== dx $1: finished before, skipped (give --set run.end_time=T to extend it)"
     continue
   fi
+  set +e
   if [ -f "$dir/checkpoint.h5" ]; then
     echo "== dx $1: continuing from $dir/checkpoint.h5"
-    set +e
     "$drumseg" run --restart "$dir" "${extra[@]}"
-    st=$?
   else
     echo "== dx $1 ($cells cells across) -> $dir"
-    set +e
     "$drumseg" run "$cfg" --out "$dir" --set numerics.cells_across=$cells "${extra[@]}"
-    st=$?
   fi
+  status=$?
   set -e
-  if [ $st -ne 0 ]; then
-    echo "== dx $1 stopped (status $st); rerun this script to continue" >&2
-    exit $st
+  if [ $status -ne 0 ]; then
+    echo "== dx $1 stopped (status $status); rerun this script to continue" >&2
+    break
   fi
 done
 
-dirs=()
-for g in "${grids[@]}"; do set -- $g; [ -f "$out/dx$1/timeseries.csv" ] && dirs+=("$out/dx$1"); done
-/usr/bin/python3 - "$out" "${dirs[@]}" <<'EOF'
-import csv, os, sys
+names=() dirs=()
+for g in "${grids[@]}"; do
+  set -- $g
+  [ -f "$out/dx$1/timeseries.csv" ] && names+=("$1 $2") && dirs+=("$out/dx$1")
+done
+if [ ${#dirs[@]} -gt 0 ]; then
+  /usr/bin/python3 - "$out" "$times" "${#dirs[@]}" "${names[@]}" "${dirs[@]}" <<'PY'
+import csv, json, math, os, sys
 import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
-out, dirs = sys.argv[1], sys.argv[2:]
+out, times, n = sys.argv[1], [float(x) for x in sys.argv[2].split(",")], int(sys.argv[3])
+names, dirs = sys.argv[4:4 + n], sys.argv[4 + n:4 + 2 * n]
+
+
+def s_at(t, s, T):
+    """S at T, linear between the rows; nan outside the rows' range."""
+    if not t or T < t[0] - 1e-9 or T > t[-1] + 1e-9:
+        return math.nan
+    for k in range(1, len(t)):
+        if T <= t[k] + 1e-9:
+            f = (T - t[k - 1]) / (t[k] - t[k - 1]) if t[k] > t[k - 1] else 1.0
+            return s[k - 1] + min(max(f, 0.0), 1.0) * (s[k] - s[k - 1])
+    return s[-1]
+
+
 fig, ax = plt.subplots(figsize=(7, 4.5), dpi=110)
+header = ["grid", "cells_across", "status", "t_end_s", "steps", "wall_s", "cell_updates_per_s"]
+header += ["S_%g" % T for T in times]
 rows = []
-for d in dirs:
+for name, d in zip(names, dirs):
     with open(os.path.join(d, "timeseries.csv")) as f:
-        ts = list(csv.DictReader(f))
+        ts = [r for r in csv.DictReader(f) if r.get("S") not in (None, "")]
     t = [float(r["t_s"]) for r in ts]
     s = [float(r["S"]) for r in ts]
-    name = os.path.basename(d).replace("dx", "Δx = ").replace("mm", " mm")
-    ax.plot(t, s, label=name)
-    at = {}
-    for T in (8, 16, 24, 32, 40, 48):
-        near = [k for k, tk in enumerate(t) if abs(tk - T) < 1e-6]
-        at[T] = s[near[0]] if near else float("nan")
-    rows.append([os.path.basename(d), t[-1]] + [at[T] for T in (8, 16, 24, 32, 40, 48)])
+    summary = {}
+    try:
+        with open(os.path.join(d, "summary.json")) as f:
+            summary = json.load(f)
+    except (OSError, ValueError):
+        pass  # a run that has not yet written one (it is written at each stop)
+    grid, cells = name.split()
+    status = summary.get("status", "running")
+    label = "Δx = %s mm" % grid.replace("mm", "")
+    if status != "finished" and t:
+        label += " (to t = %.3g s)" % t[-1]
+    ax.plot(t, s, label=label)
+    # A running grid's summary.json is the one written at its start (zeros).
+    done = status != "running"
+    rows.append([grid, cells, status, t[-1] if t else math.nan]
+                + [summary.get(k, "") if done else "" for k in ("steps", "wall_s", "cell_updates_per_s")]
+                + [s_at(t, s, T) for T in times])
 ax.axhline(0.77, color="k", ls=":", label="reference, Δx ≈ 0.28 mm, 48 s")
 ax.set_xlabel("t (s)"), ax.set_ylabel("S"), ax.legend(), ax.grid(alpha=0.3)
 ax.set_title("70 % fill, 50:50, 2.5 rpm: segregation intensity")
 fig.tight_layout()
 fig.savefig(os.path.join(out, "S_resolution.png"))
+
+
+def cell(x, digits=6):
+    if isinstance(x, float):
+        return "nan" if math.isnan(x) else "%.*g" % (digits, x)
+    return str(x)
+
+
 with open(os.path.join(out, "S_resolution.csv"), "w") as f:
-    f.write("grid,t_end_s,S_8,S_16,S_24,S_32,S_40,S_48\n")
+    f.write(",".join(header) + "\n")
     for r in rows:
-        f.write(",".join(str(x) for x in r) + "\n")
+        f.write(",".join(cell(x, 10) for x in r) + "\n")
+widths = [max(len(header[k]), *(len(cell(r[k])) for r in rows)) for k in range(len(header))]
+for r in [header] + rows:
+    print("  ".join((cell(x) if r is not header else x).rjust(w) for x, w in zip(r, widths)))
 print("wrote", os.path.join(out, "S_resolution.png"), "and S_resolution.csv")
-EOF
+PY
+fi
+exit $status
