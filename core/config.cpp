@@ -319,11 +319,18 @@ Config run_config_from_text(const std::string& text, const std::string& source,
                             const std::vector<std::string>& overrides, RunConfigNotes* notes) {
   Config cfg = parse_config_string(text, source, overrides);
   RunConfigNotes n;
-  n.predates_linking = !text_sets_key(text, "numerics.viscous_link_fraction");
+  // A key the text predates takes the value the run had, unless an override
+  // gives it (a restart then compares that with the run's, drivers/run.cpp).
+  auto overridden = [&](const char* key) {
+    for (const auto& o : overrides)
+      if (o.rfind(std::string(key) + "=", 0) == 0) return true;
+    return false;
+  };
+  n.predates_linking = !text_sets_key(text, "numerics.viscous_link_fraction") &&
+                       !overridden("numerics.viscous_link_fraction");
   if (n.predates_linking) cfg.numerics.viscous_link_fraction = 0;
-  bool overridden = false;
-  for (const auto& o : overrides) overridden = overridden || o.rfind("run.check_tolerance=", 0) == 0;
-  n.predates_check_tolerance = !text_sets_key(text, "run.check_tolerance") && !overridden;
+  n.predates_check_tolerance =
+      !text_sets_key(text, "run.check_tolerance") && !overridden("run.check_tolerance");
   if (n.predates_check_tolerance) cfg.run.check_tolerance = 1e-10;
   if (notes) *notes = n;
   return cfg;

@@ -143,7 +143,8 @@ bool text_sets_key(const std::string& text, const std::string& key);
 // for keys that text predates, whose default is not how it ran: without
 // numerics.viscous_link_fraction it ran without cell linking; without
 // run.check_tolerance it ran under the fixed 1e-10 of those versions (unless
-// an override gives it). `notes`, when given, lists what applied.
+// an override gives it: then the override's value). `notes`, when given, lists
+// what applied.
 struct RunConfigNotes {
   bool predates_linking = false, predates_check_tolerance = false;
 };

@@ -10,20 +10,21 @@ set -euo pipefail
 drumseg=$1 src=$2 work=$3
 rm -rf "$work" && mkdir -p "$work"
 out=$work/study
-export DRUMSEG=$drumseg RESOLUTION_GRIDS="a 48;b 32" RESOLUTION_TIMES="0.2,0.35,1.5"
+export DRUMSEG=$drumseg RESOLUTION_GRIDS="a 48;b 32" RESOLUTION_TIMES="0.2,0.35,2"
 export OMP_NUM_THREADS=${OMP_NUM_THREADS:-2}
-common=(--set run.end_time=1.5 --set output.diagnostics_interval=0.1
-        --set output.snapshot_interval=1.5 --set output.frame_interval=0 --set output.movie=false)
+common=(--set output.diagnostics_interval=0.1 --set output.snapshot_interval=2
+        --set output.frame_interval=0 --set output.movie=false)
 study=$src/tools/resolution_study.sh
 
-# 1. Stop grid a once it has written a few diagnostics rows.
-"$study" "$out" "${common[@]}" > "$work/first.log" 2>&1 &
+# 1. Stop grid a once it has written a few diagnostics rows (its end, 100 s,
+# is far: it cannot finish first; the restarts below end it at 2 s).
+"$study" "$out" "${common[@]}" --set run.end_time=100 > "$work/first.log" 2>&1 &
 pid=$!
 for _ in $(seq 600); do
   [ -f "$out/dxa/timeseries.csv" ] && [ "$(wc -l < "$out/dxa/timeseries.csv")" -ge 4 ] && break
   sleep 0.1
 done
-child=$(pgrep -P $pid -f "drumseg" || true)
+child=$(pgrep -P $pid -x drumseg || true)
 [ -n "$child" ] || { echo "grid a not running"; cat "$work/first.log"; exit 1; }
 kill -TERM $child
 set +e
@@ -32,15 +33,20 @@ st=$?
 set -e
 [ $st -eq 143 ] || { echo "stopped study: status $st, expected 143"; cat "$work/first.log"; exit 1; }
 grep -q "dx a stopped (status 143)" "$work/first.log"
-[ -f "$out/S_resolution.png" ] && [ -f "$out/dxa/checkpoint.h5" ] && [ ! -d "$out/dxb" ]
+[ -f "$out/S_resolution.png" ] && [ -f "$out/dxa/checkpoint.h5" ] && [ ! -d "$out/dxb" ] \
+  || { echo "after the stop: no figure, no checkpoint of a, or b started"; ls "$out"; exit 1; }
 row=$(grep '^a,' "$out/S_resolution.csv")
 IFS=, read -r _ cells status t_end steps _ <<< "$row"
 [ "$cells" = 48 ] && [ "$status" = interrupted ] || { echo "row after stop: $row"; exit 1; }
-/usr/bin/python3 -c "import sys; t=float(sys.argv[1]); assert 0.2 <= t < 1.5, t" "$t_end"
+/usr/bin/python3 - "$t_end" "$out/dxa/summary.json" <<'PY'
+import json, sys
+t, t_ck = float(sys.argv[1]), json.load(open(sys.argv[2]))["t_s"]
+assert 0.2 <= t < 100 and abs(t - t_ck) <= 1e-9 * t_ck, ("stopped grid's end, checkpoint's t", t, t_ck)
+PY
 [ "$(awk -F, 'END {print $NF}' <<< "$row")" = nan ] || { echo "S past the end not nan: $row"; exit 1; }
 
 # 2. Rerun: a continues from its checkpoint, b runs.
-"$study" "$out" "${common[@]}" > "$work/second.log" 2>&1
+"$study" "$out" "${common[@]}" --set run.end_time=2 > "$work/second.log" 2>&1
 grep -q "dx a: continuing from" "$work/second.log"
 grep -q "dx b (32 cells across)" "$work/second.log"
 /usr/bin/python3 - "$out" <<'PY'
@@ -52,14 +58,14 @@ for g, r in rows.items():
     ts = [(float(x["t_s"]), float(x["S"])) for x in csv.DictReader(open(f"{out}/dx{g}/timeseries.csv"))]
     summ = json.load(open(f"{out}/dx{g}/summary.json"))
     S = dict((round(t, 9), s) for t, s in ts)
-    assert r["status"] == "finished" and float(r["t_end_s"]) == 1.5, r
+    assert r["status"] == "finished" and float(r["t_end_s"]) == 2, r
     assert int(r["steps"]) == summ["steps"] > 0, (r, summ["steps"])
     assert abs(float(r["S_0.2"]) - S[0.2]) <= 1e-6 * abs(S[0.2]), (r, S[0.2])
     mid = 0.5 * (S[0.3] + S[0.4])  # 0.35 s, linear between the rows
     assert abs(float(r["S_0.35"]) - mid) <= 1e-6 * abs(mid), (r, S[0.3], S[0.4])
     assert S[0.3] != S[0.4]  # (else the interpolation would go unchecked)
-    assert abs(float(r["S_1.5"]) - summ["S"]) <= 1e-6 * summ["S"], (r, summ["S"])
-print("table checked:", {g: (r["S_0.35"], r["S_1.5"]) for g, r in rows.items()})
+    assert abs(float(r["S_2"]) - summ["S"]) <= 1e-6 * summ["S"], (r, summ["S"])
+print("table checked:", {g: (r["S_0.35"], r["S_2"]) for g, r in rows.items()})
 PY
 
 # 3. A third run (no --set) skips both.

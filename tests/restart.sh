@@ -107,6 +107,13 @@ with h5py.File(sys.argv[1], "r+") as f:
     del f.attrs["config"]
     f.attrs.create("config", np.bytes_("\n".join(lines).encode() + b"\n"))
 PY
+# Its linking may be given as it ran (0), not otherwise.
+set +e
+"$drumseg" run --restart "$work/old" --set numerics.viscous_link_fraction=0.5 > "$work/old_bad.log" 2>&1
+st=$?
+set -e
+[ $st -eq 2 ] && grep -q "viscous_link_fraction: on --restart only" "$work/old_bad.log" \
+  || { echo "old checkpoint, link 0.5: status $st"; cat "$work/old_bad.log"; exit 1; }
 "$drumseg" run --restart "$work/old" --set run.end_time=$T2 > "$work/old2.log"
 grep -q "predates numerics.viscous_link_fraction" "$work/old2.log" || { cat "$work/old2.log"; exit 1; }
 # ... and, from before run.check_tolerance, keeps the checks at the 1e-10 it ran with.
@@ -119,6 +126,8 @@ done
 if h5diff -q "$work/once/checkpoint.h5" "$work/unlinked/checkpoint.h5" /velocity_x /velocity_x; then
   echo "linked and unlinked runs are identical: the old-checkpoint check proves nothing"; exit 1
 fi
+"$drumseg" run --restart "$work/old" --set run.end_time=$T2 --set numerics.viscous_link_fraction=0 \
+  > "$work/old3.log" || { echo "old checkpoint, link 0 (as it ran) refused"; cat "$work/old3.log"; exit 1; }
 
 # A fresh run into a folder holding a finished run replaces that run's files
 # (none of its later snapshots or frames stay behind) and nothing else.

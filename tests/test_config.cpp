@@ -146,6 +146,12 @@ TEST(Config, DifferencesNameExactlyTheChangedKeys) {
       run_config_from_text("[drum]\nfill = 0.5\n", "old", {"run.check_tolerance=1e-11"}, &notes);
   EXPECT_FALSE(notes.predates_check_tolerance);
   EXPECT_EQ(given.run.check_tolerance, 1e-11);
+  // An override of the predated linking key is what the config then has (so a
+  // restart can refuse a value other than the run's 0).
+  const Config linked =
+      run_config_from_text("[drum]\nfill = 0.5\n", "old", {"numerics.viscous_link_fraction=0.5"}, &notes);
+  EXPECT_FALSE(notes.predates_linking);
+  EXPECT_EQ(linked.numerics.viscous_link_fraction, 0.5);
   const Config current = run_config_from_text(to_toml(b), "new", {}, &notes);
   EXPECT_FALSE(notes.predates_linking || notes.predates_check_tolerance);
   EXPECT_TRUE(config_differences(b, current).empty());

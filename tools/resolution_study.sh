@@ -8,7 +8,8 @@
 # OUT_DIR (default runs/resolution) gets dx1.0mm/, dx0.7mm/, dx0.5mm/ (each what
 # `drumseg run` writes), S_resolution.png (S(t) of every grid, a stopped one up
 # to where it got) and S_resolution.csv (per grid: status, end time, steps,
-# wall time, cell-updates/s, and S at 8, 16, …, 48 s, linear between the rows
+# wall time, cell-updates/s (a running or SIGKILLed grid: blank, its end the
+# last row), and S at 8, 16, …, 48 s, linear between the rows
 # of timeseries.csv, nan past the grid's end; the table is printed too).
 # Rerunning it continues: a finished grid is skipped, an interrupted one
 # restarts from its checkpoint (Ctrl-C / SIGTERM to drumseg checkpoint and stop
@@ -105,8 +106,9 @@ for name, d in zip(names, dirs):
         label += " (to t = %.3g s)" % t[-1]
     ax.plot(t, s, label=label)
     # A running grid's summary.json is the one written at its start (zeros).
-    done = status != "running"
-    rows.append([grid, cells, status, t[-1] if t else math.nan]
+    done = status != "running"  # (also a grid killed by SIGKILL: its last summary)
+    t_end = summary.get("t_s", math.nan) if done else (t[-1] if t else math.nan)
+    rows.append([grid, cells, status, t_end]
                 + [summary.get(k, "") if done else "" for k in ("steps", "wall_s", "cell_updates_per_s")]
                 + [s_at(t, s, T) for T in times])
 ax.axhline(0.77, color="k", ls=":", label="reference, Δx ≈ 0.28 mm, 48 s")
