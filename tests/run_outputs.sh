@@ -71,6 +71,11 @@ assert rows[0][1:] == want, (rows[0], want)
 assert rows[1][1:] == [want[0], "(+0.00", "%)", want[1], "(+0.00", "%)", "-", want[3], "(+0.00", "%)"], rows[1]
 print("S table:", " | ".join(" ".join(r) for r in rows))
 PY
+# A cut-off last line (a killed run) is dropped: the run reads as before it.
+cp -r "$work/t1" "$work/cut" && printf '0.06,0.2' >> "$work/cut/timeseries.csv"
+/usr/bin/python3 "$src/tools/plot_timeseries.py" "$work/t1" "$work/cut" -o "$work/cut.png" \
+  --at 0.05,0.06 > "$work/cut.txt"
+grep -Eq "/cut +[0-9.e-]+ \(\+0\.00 %\) +-$" "$work/cut.txt" || { echo "cut-off line:"; cat "$work/cut.txt"; exit 1; }
 # The resolved configuration reads back to itself.
 "$drumseg" run "$work/t1/config.toml" --out "$work/t3" > /dev/null
 diff <(grep -v '^#' "$work/t1/config.toml") <(grep -v '^#' "$work/t3/config.toml")

@@ -27,8 +27,9 @@ import matplotlib.pyplot as plt  # noqa: E402
 def read(path):
     with open(path) as f:
         reader = csv.DictReader(f)
-        rows = list(reader)
         keys = reader.fieldnames or ["t_s", "S"]
+        # (A killed run can leave a cut-off last line: short of fields, dropped.)
+        rows = [r for r in reader if all(r.get(k) is not None for k in keys)]
     # (A run that has just started has the header only: empty columns.)
     return {k: [float(r[k]) if r[k] not in ("", "nan") else float("nan") for r in rows]
             for k in keys}

@@ -64,24 +64,19 @@ for g in "${grids[@]}"; do
   [ -f "$out/dx$1/timeseries.csv" ] && names+=("$1 $2") && dirs+=("$out/dx$1")
 done
 if [ ${#dirs[@]} -gt 0 ]; then
-  /usr/bin/python3 - "$out" "$times" "${#dirs[@]}" "${names[@]}" "${dirs[@]}" <<'PY'
-import csv, json, math, os, sys
-import matplotlib
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt
-out, times, n = sys.argv[1], [float(x) for x in sys.argv[2].split(",")], int(sys.argv[3])
-names, dirs = sys.argv[4:4 + n], sys.argv[4 + n:4 + 2 * n]
+  /usr/bin/python3 - "$here/tools" "$out" "$times" "${#dirs[@]}" "${names[@]}" "${dirs[@]}" <<'PY'
+import json, math, os, sys
+sys.path.insert(0, sys.argv[1])
+from plot_timeseries import read, value_at  # noqa: E402 (it sets matplotlib to Agg)
+import matplotlib.pyplot as plt  # noqa: E402
+out, times, n = sys.argv[2], [float(x) for x in sys.argv[3].split(",")], int(sys.argv[4])
+names, dirs = sys.argv[5:5 + n], sys.argv[5 + n:5 + 2 * n]
 
 
-def s_at(t, s, T):
+def s_at(ts, T):
     """S at T, linear between the rows; nan outside the rows' range."""
-    if not t or T < t[0] - 1e-9 or T > t[-1] + 1e-9:
-        return math.nan
-    for k in range(1, len(t)):
-        if T <= t[k] + 1e-9:
-            f = (T - t[k - 1]) / (t[k] - t[k - 1]) if t[k] > t[k - 1] else 1.0
-            return s[k - 1] + min(max(f, 0.0), 1.0) * (s[k] - s[k - 1])
-    return s[-1]
+    v = value_at(ts, "S", T)
+    return math.nan if v is None else v
 
 
 fig, ax = plt.subplots(figsize=(7, 4.5), dpi=110)
@@ -89,10 +84,8 @@ header = ["grid", "cells_across", "status", "t_end_s", "steps", "wall_s", "cell_
 header += ["S_%g" % T for T in times]
 rows = []
 for name, d in zip(names, dirs):
-    with open(os.path.join(d, "timeseries.csv")) as f:
-        ts = [r for r in csv.DictReader(f) if r.get("S") not in (None, "")]
-    t = [float(r["t_s"]) for r in ts]
-    s = [float(r["S"]) for r in ts]
+    ts = read(os.path.join(d, "timeseries.csv"))
+    t, s = ts["t_s"], ts["S"]
     summary = {}
     try:
         with open(os.path.join(d, "summary.json")) as f:
@@ -110,7 +103,7 @@ for name, d in zip(names, dirs):
     t_end = summary.get("t_s", math.nan) if done else (t[-1] if t else math.nan)
     rows.append([grid, cells, status, t_end]
                 + [summary.get(k, "") if done else "" for k in ("steps", "wall_s", "cell_updates_per_s")]
-                + [s_at(t, s, T) for T in times])
+                + [s_at(ts, T) for T in times])
 ax.axhline(0.77, color="k", ls=":", label="reference, Δx ≈ 0.28 mm, 48 s")
 ax.set_xlabel("t (s)"), ax.set_ylabel("S"), ax.legend(), ax.grid(alpha=0.3)
 ax.set_title("70 % fill, 50:50, 2.5 rpm: segregation intensity")
