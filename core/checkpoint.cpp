@@ -1,6 +1,8 @@
 #include "checkpoint.hpp"
 
+#include <cstdio>
 #include <filesystem>
+#include <sstream>
 
 #include "files.hpp"
 #include "hdf5_io.hpp"
@@ -98,6 +100,34 @@ void each_field(const Fields& f, const RealArray2D& viscous_u, const RealArray2D
   g("viscous_velocity_z", viscous_w);
 }
 
+// The sessions as text, a line each: git hash, backend, threads, t from, t to,
+// steps, wall seconds (tab-separated; "-" for a backend not recorded).
+std::string sessions_text(const std::vector<RunSession>& sessions) {
+  std::string s;
+  char b[160];
+  for (const auto& r : sessions) {
+    std::snprintf(b, sizeof b, "\t%d\t%.17g\t%.17g\t%ld\t%.17g\n", r.threads, r.t_from, r.t_to,
+                  r.steps, r.wall_s);
+    s += r.git_hash + "\t" + (r.backend.empty() ? "-" : r.backend) + b;
+  }
+  return s;
+}
+
+std::vector<RunSession> sessions_from_text(const std::string& text, const std::string& path) {
+  std::vector<RunSession> v;
+  std::istringstream in(text);
+  std::string line;
+  while (std::getline(in, line)) {
+    std::istringstream l(line);
+    RunSession r;
+    if (!(l >> r.git_hash >> r.backend >> r.threads >> r.t_from >> r.t_to >> r.steps >> r.wall_s))
+      throw RunError(path + ": unreadable session record \"" + line + "\"");
+    if (r.backend == "-") r.backend.clear();
+    v.push_back(r);
+  }
+  return v;
+}
+
 }  // namespace
 
 void write_checkpoint(const std::string& path, const Problem& p, const RunCounters& c,
@@ -109,6 +139,7 @@ void write_checkpoint(const std::string& path, const Problem& p, const RunCounte
                   "create " + tmp);
     attr_provenance(file, config_toml);
     attr_string(file, "run_name", c.name);
+    attr_string(file, "sessions", sessions_text(c.sessions));
     each_counter(c, [&](const char* name, const auto& v) { attr_scalar(file, name, v); });
     dataset(file, "mass0", {hsize_t(c.mass0.size())}, c.mass0);
     if (!c.last_S.empty()) dataset(file, "last_S", {hsize_t(c.last_S.size())}, c.last_S);
@@ -141,6 +172,16 @@ RunCounters read_checkpoint(const std::string& path, Problem& p, const RealArray
   });
   c.mass0 = read_dataset(file, "mass0", {hsize_t(p.fields.species + 1)});
   if (H5Aexists(file, "run_name") > 0) c.name = read_attr_string(file, "run_name");
+  if (H5Aexists(file, "sessions") > 0) {
+    c.sessions = sessions_from_text(read_attr_string(file, "sessions"), path);
+  } else {
+    // From before sessions were kept: all of it as one, by the binary that
+    // wrote the checkpoint (its backend and threads not recorded).
+    RunSession r;
+    r.git_hash = read_attr_string(file, "git_hash");
+    r.t_to = c.t, r.steps = c.step, r.wall_s = c.wall_s;
+    c.sessions.push_back(r);
+  }
   if (H5Lexists(file, "last_S", H5P_DEFAULT) > 0)
     c.last_S = read_dataset(file, "last_S", {hsize_t(p.fields.species)});
   each_field(p.fields, viscous_u, viscous_w,

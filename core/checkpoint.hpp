@@ -16,6 +16,18 @@
 
 namespace drumseg {
 
+// One session of a run (a fresh start or a restart, to its last checkpoint):
+// which binary ran it, where and how far, so a run continued across sessions
+// and builds tells which code made which part of it.
+struct RunSession {
+  std::string git_hash;  // of the binary
+  std::string backend;   // empty: not recorded (a checkpoint from before sessions were kept)
+  int threads = 0;       // 0: not recorded
+  double t_from = 0, t_to = 0;
+  long steps = 0;
+  double wall_s = 0;
+};
+
 // The time loop's own state between steps.
 struct RunCounters {
   double t = 0;
@@ -30,6 +42,7 @@ struct RunCounters {
   double worst_min = 0, worst_max = 0, worst_sum = 0, worst_drift = 0;
   std::vector<double> last_S;  // S per species of the last diagnostics row
   std::string name;            // the run's name (its config file's stem), for summaries and plots
+  std::vector<RunSession> sessions;  // up to the checkpoint, oldest first
 };
 
 void write_checkpoint(const std::string& path, const Problem& p, const RunCounters& c,

@@ -222,6 +222,18 @@ void write_summary(const std::string& dir, const Problem& p, const SummaryInput&
       << ", \"max_phi_minus_1\": " << json_number(c.worst_max - 1)
       << ", \"max_sum_error\": " << json_number(c.worst_sum)
       << ", \"max_mass_drift\": " << json_number(c.worst_drift) << "},\n";
+    // Who ran which part (backend/threads null: from before they were recorded).
+    j << "  \"sessions\": [";
+    for (size_t k = 0; k < c.sessions.size(); ++k) {
+      const RunSession& r = c.sessions[k];
+      j << (k ? ",\n    " : "\n    ") << "{\"git_hash\": \"" << json_escape(r.git_hash)
+        << "\", \"backend\": "
+        << (r.backend.empty() ? std::string("null") : "\"" + json_escape(r.backend) + "\"")
+        << ", \"threads\": " << (r.threads > 0 ? std::to_string(r.threads) : "null")
+        << ", \"t_from_s\": " << json_number(r.t_from) << ", \"t_to_s\": " << json_number(r.t_to)
+        << ", \"steps\": " << r.steps << ", \"wall_s\": " << json_number(r.wall_s) << "}";
+    }
+    j << (c.sessions.empty() ? "],\n" : "\n  ],\n");
   }
   if (in.row) {
     const DiagnosticsRow& d = *in.row;
@@ -309,6 +321,12 @@ class TimeLoop {
     };
     const double wall_before = c_.wall_s;
     const long step_start = c_.step;
+    // This session, brought up to date at each checkpoint (the summary's too).
+    c_.sessions.push_back({git_hash(), backend(), concurrency(), c_.t, c_.t, 0, 0.0});
+    auto update_session = [&] {
+      RunSession& r = c_.sessions.back();
+      r.t_to = c_.t, r.steps = c_.step - step_start, r.wall_s = c_.wall_s - wall_before;
+    };
     double last_print = -1e30, last_checkpoint = 0;
     // Rate and ETA over the last ~2 minutes of wall time (samples at each
     // progress line), not since the start: the resting start is fast per
@@ -329,6 +347,7 @@ class TimeLoop {
       diagnostics_->sync();
       c_.wall_s = wall_before + wall();
       c_.last_S = row_.S_species;
+      update_session();
       write_checkpoint(dir_ + "/checkpoint.h5", p_, c_, solver_.viscous_velocity_x(),
                        solver_.viscous_velocity_z(), to_toml(cfg));
       last_checkpoint = wall();
@@ -547,7 +566,8 @@ Config restart_config(const RunOptions& opt, const std::string& checkpoint) {
   for (const auto& o : opt.overrides)
     if (changeable_on_restart(o.substr(0, o.find('=')))) changeable.push_back(o);
   if (changeable.size() < opt.overrides.size()) {
-    const std::string as_run = to_toml(run_config_from_text(text, checkpoint, changeable));
+    const Config run = run_config_from_text(text, checkpoint, changeable);
+    const std::string as_run = to_toml(run);
     for (const auto& o : opt.overrides) {
       const std::string key = o.substr(0, o.find('='));
       if (changeable_on_restart(key)) continue;
@@ -558,7 +578,8 @@ Config restart_config(const RunOptions& opt, const std::string& checkpoint) {
                          "on --restart only " + keys_changeable_on_restart_text() +
                              " may change (" + key +
                              " would change the run being continued or its output schedule; "
-                             "the same value as the run's is accepted)");
+                             "the run's own value, " + config_value(run, key) +
+                             ", is accepted)");
     }
   }
   RunConfigNotes notes;

@@ -31,16 +31,33 @@ set -e
 grep -q "restart from .*t = 0.6 s" "$work/split2.log"
 # The continued run keeps its name (the config's, not the folder's).
 grep -q '"config": "triangle_fill70_small50"' "$work/split/summary.json"
+# Its summary lists both sessions: 0 → T and T → 2T, this binary, steps adding up.
+/usr/bin/python3 - "$work/split/summary.json" "$work/once/summary.json" "$("$drumseg" --version)" $T $T2 <<'PY' \
+  || { cat "$work/split/summary.json"; exit 1; }
+import json, sys
+split, once = (json.load(open(f)) for f in sys.argv[1:3])
+banner, T, T2 = sys.argv[3], float(sys.argv[4]), float(sys.argv[5])
+s = split["sessions"]
+assert len(s) == 2 and len(once["sessions"]) == 1, s
+assert [(r["t_from_s"], r["t_to_s"]) for r in s] == [(0, T), (T, T2)], s
+assert s[0]["steps"] > 0 and s[1]["steps"] > 0 and s[0]["steps"] + s[1]["steps"] == split["steps"] == once["steps"], s
+assert abs(s[0]["wall_s"] + s[1]["wall_s"] - split["wall_s"]) < 1e-6 * split["wall_s"] + 1e-9, s
+for r in s:
+    assert r["git_hash"] == split["git_hash"] and r["git_hash"] in banner, (r, banner)
+    assert r["backend"] == split["backend"] and r["threads"] == split["threads"], r
+PY
 
 # Other keys than run.end_time, run.check_tolerance, output.checkpoint_interval
-# and output.movie may be given on restart only with the run's own values.
-for bad in drum.fill=0.5 output.diagnostics_interval=0.2; do
+# and output.movie may be given on restart only with the run's own values;
+# the refusal names the run's value (after the colon here).
+for bad in drum.fill=0.5:0.7 output.diagnostics_interval=0.2:0.1; do
   set +e
-  "$drumseg" run --restart "$work/split" "${common[@]}" --set $bad > "$work/bad.log" 2>&1
+  "$drumseg" run --restart "$work/split" "${common[@]}" --set ${bad%:*} > "$work/bad.log" 2>&1
   st=$?
   set -e
   [ $st -eq 2 ] && grep -q "${bad%%=*}: on --restart only" "$work/bad.log" \
-    || { echo "bad override $bad: status $st"; cat "$work/bad.log"; exit 1; }
+    && grep -q "the run's own value, ${bad#*:}, is accepted" "$work/bad.log" \
+    || { echo "bad override ${bad%:*}: status $st"; cat "$work/bad.log"; exit 1; }
 done
 
 # SIGKILL after a checkpoint (one per step: output.checkpoint_interval tiny), then restart.
@@ -81,6 +98,13 @@ for other in split killed term; do
       "$(h5dump -a /$a "$work/$other/checkpoint.h5" | grep '(0)')" ] || { echo "$other: $a differs"; exit 1; }
   done
   cmp "$work/once/timeseries.csv" "$work/$other/timeseries.csv"
+  # Sessions follow on from one another (a killed one's ends at its last checkpoint).
+  /usr/bin/python3 -c '
+import json, sys
+j = json.load(open(sys.argv[1])); s = j["sessions"]
+assert len(s) >= 2 and s[0]["t_from_s"] == 0 and s[-1]["t_to_s"] == j["t_s"], s
+assert all(a["t_to_s"] == b["t_from_s"] for a, b in zip(s, s[1:])) and sum(r["steps"] for r in s) == j["steps"], s
+' "$work/$other/summary.json" || { echo "$other: sessions"; cat "$work/$other/summary.json"; exit 1; }
   cmp "$work/once/steps.csv" "$work/$other/steps.csv"
   cmp "$work/once/snapshots.xmf" "$work/$other/snapshots.xmf"
   h5diff "$work/once/snapshot_000004.h5" "$work/$other/snapshot_000004.h5" /fields /fields
@@ -105,6 +129,7 @@ with h5py.File(sys.argv[1], "r+") as f:
              if not l.startswith("viscous_link_fraction") and not l.startswith("check_tolerance")]
     assert len(lines) == len(text.splitlines()) - 2, "no viscous_link_fraction/check_tolerance line to remove"
     del f.attrs["config"]
+    del f.attrs["sessions"]  # nor were the sessions kept
     f.attrs.create("config", np.bytes_("\n".join(lines).encode() + b"\n"))
 PY
 # Its linking may be given as it ran (0), not otherwise.
@@ -113,9 +138,19 @@ set +e
 st=$?
 set -e
 [ $st -eq 2 ] && grep -q "viscous_link_fraction: on --restart only" "$work/old_bad.log" \
+  && grep -q "the run's own value, 0.0, is accepted" "$work/old_bad.log" \
   || { echo "old checkpoint, link 0.5: status $st"; cat "$work/old_bad.log"; exit 1; }
 "$drumseg" run --restart "$work/old" --set run.end_time=$T2 > "$work/old2.log"
 grep -q "predates numerics.viscous_link_fraction" "$work/old2.log" || { cat "$work/old2.log"; exit 1; }
+# Its part before the checkpoint is one session, by the checkpoint's binary, backend and threads unknown.
+/usr/bin/python3 - "$work/old/summary.json" $T $T2 <<'PY' || { cat "$work/old/summary.json"; exit 1; }
+import json, sys
+j, T, T2 = json.load(open(sys.argv[1])), float(sys.argv[2]), float(sys.argv[3])
+s = j["sessions"]
+assert len(s) == 2 and s[0]["backend"] is None and s[0]["threads"] is None, s
+assert s[0]["git_hash"] == j["git_hash"] and (s[0]["t_from_s"], s[0]["t_to_s"], s[1]["t_to_s"]) == (0, T, T2), s
+assert s[1]["backend"] == j["backend"] and s[0]["steps"] + s[1]["steps"] == j["steps"], s
+PY
 # ... and, from before run.check_tolerance, keeps the checks at the 1e-10 it ran with.
 grep -q "predates run.check_tolerance; continuing with the checks at 1e-10" "$work/old2.log" &&
   grep -q "^check_tolerance = 1e-10 " "$work/old/config.toml" || { cat "$work/old2.log"; exit 1; }
