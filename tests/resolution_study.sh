@@ -2,7 +2,7 @@
 # tools/resolution_study.sh on two small grids: a grid stopped by SIGTERM still
 # gets its S(t) up to where it got into the figure and the table, and the
 # script exits with drumseg's status; rerun, it continues that grid from its
-# checkpoint and runs the next; the table's S at given times is the time
+# checkpoint (before a grid listed ahead of it) and runs the next; the table's S at given times is the time
 # series' (linear between rows; at the end the summary's S); a third run
 # skips the finished grids.
 # Usage: resolution_study.sh DRUMSEG SOURCE_DIR WORK_DIR
@@ -45,10 +45,10 @@ assert 0.2 <= t < 100 and abs(t - t_ck) <= 1e-9 * t_ck, ("stopped grid's end, ch
 PY
 [ "$(awk -F, 'END {print $NF}' <<< "$row")" = nan ] || { echo "S past the end not nan: $row"; exit 1; }
 
-# 2. Rerun: a continues from its checkpoint, b runs.
-"$study" "$out" "${common[@]}" --set run.end_time=2 > "$work/second.log" 2>&1
-grep -q "dx a: continuing from" "$work/second.log"
-grep -q "dx b (32 cells across)" "$work/second.log"
+# 2. Rerun, b listed first: a continues from its checkpoint first, then b runs.
+RESOLUTION_GRIDS="b 32;a 48" "$study" "$out" "${common[@]}" --set run.end_time=2 > "$work/second.log" 2>&1
+[ "$(grep -E -o "dx a: continuing from|dx b \(32 cells across\)" "$work/second.log" | tr '\n' ,)" \
+  = "dx a: continuing from,dx b (32 cells across)," ] || { echo "second run's order"; cat "$work/second.log"; exit 1; }
 /usr/bin/python3 - "$out" <<'PY'
 import csv, json, sys
 out = sys.argv[1]

@@ -12,9 +12,10 @@
 # last row), and S at 8, 16, …, 48 s, linear between the rows
 # of timeseries.csv, nan past the grid's end; the table is printed too).
 # Rerunning it continues: a finished grid is skipped, an interrupted one
-# restarts from its checkpoint (Ctrl-C / SIGTERM to drumseg checkpoint and stop
-# it cleanly; the figure and table are then drawn of what there is, and the
-# script exits with drumseg's status). Extra --set options go to every run
+# restarts from its checkpoint, first, before any grid not yet started
+# (Ctrl-C / SIGTERM to drumseg checkpoint and stop it cleanly; the figure and
+# table are then drawn of what there is, and the script exits with drumseg's
+# status). Extra --set options go to every run
 # (e.g. run.end_time; with any, finished grids are continued, not skipped).
 # Threads: OMP_NUM_THREADS (default: all cores). DRUMSEG: the binary (default
 # build/drumseg). RESOLUTION_GRIDS="name cells;name cells;..." replaces the
@@ -33,12 +34,21 @@ mkdir -p "$out"
 # side 0.257 m across: 257, 367, 514 cells give Δx = 1.0, 0.70, 0.50 mm
 IFS=';' read -ra grids <<< "${RESOLUTION_GRIDS:-1.0mm 257;0.7mm 367;0.5mm 514}"
 times=${RESOLUTION_TIMES:-8,16,24,32,40,48}
-status=0
+finished() { [ -f "$1/summary.json" ] && grep -q '"status": "finished"' "$1/summary.json"; }
+# An interrupted grid (a checkpoint, not finished) goes first, then the others
+# in their order: a study carried over several sessions finishes what it
+# started before it starts another grid.
+order=() rest=()
 for g in "${grids[@]}"; do
   set -- $g
+  if [ -f "$out/dx$1/checkpoint.h5" ] && ! finished "$out/dx$1"; then order+=("$g"); else rest+=("$g"); fi
+done
+order+=(${rest[@]+"${rest[@]}"})
+status=0
+for g in "${order[@]}"; do
+  set -- $g
   dir=$out/dx$1 cells=$2
-  if [ -f "$dir/summary.json" ] && grep -q '"status": "finished"' "$dir/summary.json" \
-     && [ ${#extra[@]} -eq 0 ]; then
+  if finished "$dir" && [ ${#extra[@]} -eq 0 ]; then
     echo "== dx $1: finished before, skipped (give --set run.end_time=T to extend it)"
     continue
   fi
