@@ -20,11 +20,14 @@ study=$src/tools/resolution_study.sh
 # is far: it cannot finish first; the restarts below end it at 2 s).
 "$study" "$out" "${common[@]}" --set run.end_time=100 > "$work/first.log" 2>&1 &
 pid=$!
+# A failure below must not leave that study (to 100 s) running.
+trap 'pkill -TERM -P $pid 2> /dev/null; kill $pid 2> /dev/null || true' EXIT
 for _ in $(seq 600); do
   [ -f "$out/dxa/timeseries.csv" ] && [ "$(wc -l < "$out/dxa/timeseries.csv")" -ge 4 ] && break
   sleep 0.1
 done
-child=$(pgrep -P $pid -x drumseg || true)
+name=$(basename "$drumseg")
+child=$(pgrep -P $pid -x "${name:0:15}" || true)  # (a process name has at most 15 characters)
 [ -n "$child" ] || { echo "grid a not running"; cat "$work/first.log"; exit 1; }
 kill -TERM $child
 set +e
@@ -32,6 +35,7 @@ wait $pid
 st=$?
 set -e
 [ $st -eq 143 ] || { echo "stopped study: status $st, expected 143"; cat "$work/first.log"; exit 1; }
+trap - EXIT
 grep -q "dx a stopped (status 143)" "$work/first.log"
 [ -f "$out/S_resolution.png" ] && [ -f "$out/dxa/checkpoint.h5" ] && [ ! -d "$out/dxb" ] \
   || { echo "after the stop: no figure, no checkpoint of a, or b started"; ls "$out"; exit 1; }
