@@ -222,18 +222,6 @@ void write_summary(const std::string& dir, const Problem& p, const SummaryInput&
       << ", \"max_phi_minus_1\": " << json_number(c.worst_max - 1)
       << ", \"max_sum_error\": " << json_number(c.worst_sum)
       << ", \"max_mass_drift\": " << json_number(c.worst_drift) << "},\n";
-    // Who ran which part (backend/threads null: from before they were recorded).
-    j << "  \"sessions\": [";
-    for (size_t k = 0; k < c.sessions.size(); ++k) {
-      const RunSession& r = c.sessions[k];
-      j << (k ? ",\n    " : "\n    ") << "{\"git_hash\": \"" << json_escape(r.git_hash)
-        << "\", \"backend\": "
-        << (r.backend.empty() ? std::string("null") : "\"" + json_escape(r.backend) + "\"")
-        << ", \"threads\": " << (r.threads > 0 ? std::to_string(r.threads) : "null")
-        << ", \"t_from_s\": " << json_number(r.t_from) << ", \"t_to_s\": " << json_number(r.t_to)
-        << ", \"steps\": " << r.steps << ", \"wall_s\": " << json_number(r.wall_s) << "}";
-    }
-    j << (c.sessions.empty() ? "],\n" : "\n  ],\n");
   }
   if (in.row) {
     const DiagnosticsRow& d = *in.row;
@@ -251,8 +239,24 @@ void write_summary(const std::string& dir, const Problem& p, const SummaryInput&
   j << "  \"backend\": \"" << backend() << "\",\n  \"threads\": " << concurrency()
     << ",\n  \"cells_across\": " << cfg.numerics.cells_across << ",\n  \"dx_m\": "
     << json_number(p.grid.dx) << ",\n  \"grid\": [" << r.nx << ", " << r.nz
-    << "],\n  \"drumseg_version\": \"" << version() << "\",\n  \"git_hash\": \"" << git_hash()
-    << "\"\n}\n";
+    << "],\n  \"drumseg_version\": \"" << version() << "\",\n  \"git_hash\": \"" << git_hash() << "\"";
+  if (in.counters) {
+    // Who ran which part (backend/threads null: from before they were
+    // recorded). Last, so that json_field finds the top-level keys first.
+    const RunCounters& c = *in.counters;
+    j << ",\n  \"sessions\": [";
+    for (size_t k = 0; k < c.sessions.size(); ++k) {
+      const RunSession& se = c.sessions[k];
+      j << (k ? ",\n    " : "\n    ") << "{\"git_hash\": \"" << json_escape(se.git_hash)
+        << "\", \"backend\": "
+        << (se.backend.empty() ? std::string("null") : "\"" + json_escape(se.backend) + "\"")
+        << ", \"threads\": " << (se.threads > 0 ? std::to_string(se.threads) : "null")
+        << ", \"t_from_s\": " << json_number(se.t_from) << ", \"t_to_s\": " << json_number(se.t_to)
+        << ", \"steps\": " << se.steps << ", \"wall_s\": " << json_number(se.wall_s) << "}";
+    }
+    j << (c.sessions.empty() ? "]" : "\n  ]");
+  }
+  j << "\n}\n";
   write_file_atomic(dir + "/summary.json", j.str());
 }
 
