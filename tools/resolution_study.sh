@@ -58,7 +58,11 @@ for g in "${order[@]}"; do
     "$drumseg" run --restart "$dir" "${extra[@]}"
   else
     echo "== dx $1 ($cells cells across) -> $dir"
-    "$drumseg" run "$cfg" --out "$dir" --set numerics.cells_across=$cells "${extra[@]}"
+    # Snapshots every 16 s (0, 16, 32, 48): the run folders are committed
+    # between sessions (README); the steps land on the same times as with the
+    # config's 1 s, so the fields do not change.
+    "$drumseg" run "$cfg" --out "$dir" --set numerics.cells_across=$cells \
+      --set output.snapshot_interval=16 "${extra[@]}"
   fi
   status=$?
   set -e
