@@ -2,9 +2,9 @@
 # tools/resolution_study.sh on two small grids: a grid stopped by SIGTERM still
 # gets its S(t) up to where it got into the figure and the table, and the
 # script exits with drumseg's status; rerun, it continues that grid from its
-# checkpoint (before a grid listed ahead of it) and runs the next; the table's S at given times is the time
-# series' (linear between rows; at the end the summary's S); a third run
-# skips the finished grids.
+# checkpoint (before a grid listed ahead of it) and runs the next; the table's
+# S at given times is the time series' (linear between rows; at the end the
+# summary's S); a third run skips the finished grids.
 # Usage: resolution_study.sh DRUMSEG SOURCE_DIR WORK_DIR
 set -euo pipefail
 drumseg=$1 src=$2 work=$3
