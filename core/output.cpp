@@ -2,10 +2,12 @@
 
 #include <hdf5.h>
 
+#include <cctype>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
 #include <sstream>
+#include <utility>
 
 #include "diagnostics.hpp"
 #include "error.hpp"
@@ -55,21 +57,93 @@ std::string read_text(const std::string& path) {
   return s.str();
 }
 
-std::string json_field(const std::string& text, const std::string& key) {
-  const std::string pat = "\"" + key + "\": ";
-  const auto p = text.find(pat);
-  if (p == std::string::npos) return "";
-  size_t b = p + pat.size();
-  if (b < text.size() && text[b] == '"') {
-    std::string v;
-    for (size_t k = b + 1; k < text.size() && text[k] != '"'; ++k) {
-      if (text[k] == '\\' && k + 1 < text.size()) ++k;
-      v += text[k];
+namespace {
+
+// One past the closing quote of the JSON string that opens at t[b] == '"'.
+size_t string_end(const std::string& t, size_t b) {
+  for (size_t k = b + 1; k < t.size(); ++k) {
+    if (t[k] == '\\')
+      ++k;
+    else if (t[k] == '"')
+      return k + 1;
+  }
+  return t.size();
+}
+
+size_t skip_space(const std::string& t, size_t k) {
+  while (k < t.size() && std::isspace(static_cast<unsigned char>(t[k]))) ++k;
+  return k;
+}
+
+// One past the JSON value that starts at t[b]: a string, an object or array
+// (to its matching bracket, brackets inside strings not counted), or a bare
+// number / true / false / null.
+size_t value_end(const std::string& t, size_t b) {
+  if (b >= t.size()) return b;
+  if (t[b] == '"') return string_end(t, b);
+  if (t[b] == '{' || t[b] == '[') {
+    int depth = 0;
+    for (size_t k = b; k < t.size(); ++k) {
+      if (t[k] == '"') {
+        k = string_end(t, k) - 1;
+      } else if (t[k] == '{' || t[k] == '[') {
+        ++depth;
+      } else if ((t[k] == '}' || t[k] == ']') && --depth == 0) {
+        return k + 1;
+      }
     }
-    return v;
+    return t.size();
   }
   size_t e = b;
-  while (e < text.size() && text[e] != ',' && text[e] != '\n' && text[e] != '}') ++e;
+  while (e < t.size() && t[e] != ',' && t[e] != '}' && t[e] != ']' &&
+         !std::isspace(static_cast<unsigned char>(t[e])))
+    ++e;
+  return e;
+}
+
+// The contents of a JSON string literal [b, e), its \" and \\ undone (json_escape
+// writes no other escapes).
+std::string unquote(const std::string& t, size_t b, size_t e) {
+  std::string v;
+  for (size_t k = b + 1; k + 1 < e; ++k) {
+    if (t[k] == '\\' && k + 2 < e) ++k;
+    v += t[k];
+  }
+  return v;
+}
+
+// [begin, end) of the value of "key" among the members of the outermost object
+// of `text`; {npos, npos} when it has no such member (or is not an object).
+std::pair<size_t, size_t> member(const std::string& t, const std::string& key) {
+  const auto none = std::make_pair(std::string::npos, std::string::npos);
+  size_t k = skip_space(t, 0);
+  if (k >= t.size() || t[k] != '{') return none;
+  for (++k;;) {
+    k = skip_space(t, k);
+    if (k < t.size() && t[k] == ',') k = skip_space(t, k + 1);
+    if (k >= t.size() || t[k] != '"') return none;  // '}' (the end) or not JSON
+    const size_t name_end = string_end(t, k);
+    const std::string name = unquote(t, k, name_end);
+    k = skip_space(t, name_end);
+    if (k >= t.size() || t[k] != ':') return none;
+    k = skip_space(t, k + 1);
+    const size_t e = value_end(t, k);
+    if (name == key) return {k, e};
+    k = e;
+  }
+}
+
+}  // namespace
+
+std::string json_field(const std::string& text, const std::string& key) {
+  const auto [b, e] = member(text, key);
+  if (b == std::string::npos) return "";
+  return text[b] == '"' ? unquote(text, b, e) : text.substr(b, e - b);
+}
+
+std::string json_object(const std::string& text, const std::string& key) {
+  const auto [b, e] = member(text, key);
+  if (b == std::string::npos || text[b] != '{') return "";
   return text.substr(b, e - b);
 }
 

@@ -49,8 +49,14 @@ void write_file_atomic(const std::string& path, const std::string& text);
 // The whole file as text ("" when it cannot be read).
 std::string read_text(const std::string& path);
 
-// Our own summary.json (flat, one key per line; see drivers/run.cpp): the value
-// of "key", unquoted ("" when absent).
+// Our own summary.json (see drivers/run.cpp): the value of the top-level member
+// "key" (a member of a nested object or of the "sessions" list never matches),
+// a string unquoted, a number or null as written, an object or array as its
+// JSON text; "" when there is no such member.
 std::string json_field(const std::string& text, const std::string& key);
+
+// The JSON text of the top-level member "key" when it is an object ("" when it
+// is absent or not an object), e.g. json_field(json_object(s, "S_species"), "small").
+std::string json_object(const std::string& text, const std::string& key);
 
 }  // namespace drumseg

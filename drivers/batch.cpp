@@ -427,9 +427,8 @@ class Batch {
       for (const auto& k : sweep_.keys) csv << "," << (vals.count(k) ? vals[k] : "");
       csv << "," << status << ",\"" << reason << "\"," << json_field(s, "S");
       {
-        const auto p = s.find("\"S_species\": {");
-        for (const auto& n : species)
-          csv << "," << (p == std::string::npos ? "" : json_field(s.substr(p), n));
+        const std::string per_species = json_object(s, "S_species");
+        for (const auto& n : species) csv << "," << json_field(per_species, n);
       }
       for (const auto& f : {"core_area_m2", "max_speed_mps", "surface_angle_deg", "t_s", "steps", "wall_s",
                             "cell_updates_per_s"})

@@ -242,7 +242,8 @@ void write_summary(const std::string& dir, const Problem& p, const SummaryInput&
     << "],\n  \"drumseg_version\": \"" << version() << "\",\n  \"git_hash\": \"" << git_hash() << "\"";
   if (in.counters) {
     // Who ran which part (backend/threads null: from before they were
-    // recorded). Last, so that json_field finds the top-level keys first.
+    // recorded). Last, after the run's own keys, for a person reading it
+    // (json_field reads only top-level members, so the order is not needed).
     const RunCounters& c = *in.counters;
     j << ",\n  \"sessions\": [";
     for (size_t k = 0; k < c.sessions.size(); ++k) {

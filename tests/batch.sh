@@ -185,4 +185,28 @@ set -e
 [ $st -eq 2 ] && grep -q "a drumseg batch (pid $first) is working in it now" "$work/l2.log" \
   || { echo "second batch: status $st"; cat "$work/l2.log"; exit 1; }
 [ $st1 -eq 143 ] || { echo "first batch ended with $st1"; cat "$work/l1.log"; exit 1; }
+# A tridisperse sweep has one S column per species, each the run's own
+# S_species value from its summary.json (not a key of the same name elsewhere
+# in the file).
+cat > "$work/tri.toml" <<TOML
+base = "$src/configs/triangle_fill70_tri30-40-30.toml"
+[set]
+numerics.cells_across = 16
+run.end_time = 0.3
+[sweep]
+drum.fill = [0.7]
+TOML
+OMP_NUM_THREADS=2 "$drumseg" batch "$work/tri.toml" --out "$work/t" > "$work/t.log" 2>&1 \
+  || { echo "tridisperse batch failed"; cat "$work/t.log"; exit 1; }
+csv="$work/t/summary.csv"
+head -1 "$csv" | grep -q '^case,drum.fill,status,reason,S,S_small,S_medium,S_large,core_area_m2,' \
+  || { echo "tridisperse summary.csv header"; cat "$csv"; exit 1; }
+json=$(find "$work/t" -mindepth 2 -name summary.json)
+for k in small medium large; do
+  want=$(grep -o "\"S_species\": {[^}]*}" "$json" | grep -o "\"$k\": [^,}]*" | sed 's/.*: //')
+  col=$(head -1 "$csv" | tr , '\n' | grep -nx "S_$k" | cut -d: -f1)
+  got=$(sed -n 2p "$csv" | cut -d, -f"$col")
+  [ -n "$want" ] && [ "$got" = "$want" ] || { echo "S_$k: csv '$got', summary.json '$want'"; cat "$csv" "$json"; exit 1; }
+done
+
 echo "batch: OK"
