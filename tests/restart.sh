@@ -7,6 +7,10 @@
 # Usage: restart.sh DRUMSEG SOURCE_DIR WORK_DIR
 set -euo pipefail
 drumseg=$1 src=$2 work=$3
+# A failed check must not leave its background runs going (at nice 0 they
+# would slow whatever the machine runs next): stop what is left on exit. A
+# drumseg run or batch takes SIGTERM as a clean stop (a batch passes it on).
+trap 'kill -TERM $(jobs -p) 2> /dev/null || true' EXIT
 rm -rf "$work" && mkdir -p "$work"
 cfg="$src/configs/triangle_fill70_small50.toml"
 # 40 cells across: the avalanche starts at ~0.3 s, so the restart lands in a flowing state.
