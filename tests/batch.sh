@@ -150,14 +150,12 @@ done
 
 # A case folder that a run started by hand is writing into (its lock): the
 # batch leaves it alone, says so, and records no failure over that run.
-cat > "$work/busy.toml" <<TOML
-base = "$src/configs/triangle_fill70_small50.toml"
-[set]
-numerics.cells_across = 16
-run.end_time = 30
-[sweep]
-drum.fill = [0.5]
-TOML
+# A one-case sweep file: $1 config, $2 run.end_time, $3 drum.fill (16 cells across).
+one_case_sweep() {
+  printf 'base = "%s"\n[set]\nnumerics.cells_across = 16\nrun.end_time = %s\n[sweep]\ndrum.fill = [%s]\n' \
+    "$src/configs/$1" "$2" "$3"
+}
+one_case_sweep triangle_fill70_small50.toml 30 0.5 > "$work/busy.toml"
 mkdir -p "$work/h"
 "$drumseg" run "$src/configs/triangle_fill70_small50.toml" --out "$work/h/fill_0.5" \
   --set numerics.cells_across=16 --set run.end_time=30 --set drum.fill=0.5 > "$work/h.log" 2>&1 &
@@ -192,14 +190,7 @@ set -e
 # A tridisperse sweep has one S column per species, each the run's own
 # S_species value from its summary.json (not a key of the same name elsewhere
 # in the file).
-cat > "$work/tri.toml" <<TOML
-base = "$src/configs/triangle_fill70_tri30-40-30.toml"
-[set]
-numerics.cells_across = 16
-run.end_time = 0.3
-[sweep]
-drum.fill = [0.7]
-TOML
+one_case_sweep triangle_fill70_tri30-40-30.toml 0.3 0.7 > "$work/tri.toml"
 OMP_NUM_THREADS=2 "$drumseg" batch "$work/tri.toml" --out "$work/t" > "$work/t.log" 2>&1 \
   || { echo "tridisperse batch failed"; cat "$work/t.log"; exit 1; }
 csv="$work/t/summary.csv"
