@@ -669,6 +669,24 @@ void clear_previous_run(const std::string& dir, bool overwrite) {
                 status.empty() ? "" : (" (" + status + ")").c_str());
 }
 
+namespace {
+
+// The run's name: the config file's stem, except for a run folder's config.toml (the resolved
+// configuration), which is a run of the config that folder's summary.json names: `drumseg run
+// runs/x/config.toml` writes runs/<that name>, as the original config does, not runs/config.
+std::string run_name_for(const std::string& config_path) {
+  const fs::path p(config_path);
+  if (p.filename() == "config.toml") {
+    const std::string name =
+        json_field(read_text((p.parent_path() / "summary.json").string()), "config");
+    if (!name.empty() && name != "." && name != ".." && name.find('/') == std::string::npos)
+      return name;
+  }
+  return p.stem().string();
+}
+
+}  // namespace
+
 int run_command(const RunOptions& opt) {
   const bool restart = !opt.restart_dir.empty();
   std::string dir;
@@ -689,7 +707,7 @@ int run_command(const RunOptions& opt) {
                            " s is before the checkpoint's t = " + fmt_sci(t) + " s");
   } else {
     cfg = load(opt);
-    dir = opt.out_dir.empty() ? "runs/" + fs::path(opt.config_path).stem().string() : opt.out_dir;
+    dir = opt.out_dir.empty() ? "runs/" + run_name_for(opt.config_path) : opt.out_dir;
     std::error_code ec;
     fs::create_directories(dir, ec);
     if (ec) throw InputError("--out", dir, "cannot create the output folder: " + ec.message());
@@ -729,7 +747,7 @@ int run_command(const RunOptions& opt) {
   std::string folder = dir;
   while (folder.size() > 1 && folder.back() == '/') folder.pop_back();
   const std::string name =
-      restart ? fs::path(folder).filename().string() : fs::path(opt.config_path).stem().string();
+      restart ? fs::path(folder).filename().string() : run_name_for(opt.config_path);
   std::unique_ptr<TimeLoop> loop;
   try {
     loop = std::make_unique<TimeLoop>(p, dir, name, restart);

@@ -76,9 +76,13 @@ cp -r "$work/t1" "$work/cut" && printf '0.06,0.2' >> "$work/cut/timeseries.csv"
 /usr/bin/python3 "$src/tools/plot_timeseries.py" "$work/t1" "$work/cut" -o "$work/cut.png" \
   --at 0.05,0.06 > "$work/cut.txt"
 grep -Eq "/cut +[0-9.e-]+ \(\+0\.00 %\) +-$" "$work/cut.txt" || { echo "cut-off line:"; cat "$work/cut.txt"; exit 1; }
-# The resolved configuration reads back to itself.
-"$drumseg" run "$work/t1/config.toml" --out "$work/t3" > /dev/null
-diff <(grep -v '^#' "$work/t1/config.toml") <(grep -v '^#' "$work/t3/config.toml")
+# The resolved configuration reads back to itself, and a run of it is a run of
+# the original config: named after it, in runs/<its name> by default.
+exe=$(realpath "$drumseg") resolved=$(realpath "$work/t1/config.toml")
+mkdir "$work/cwd" && (cd "$work/cwd" && "$exe" run "$resolved" > /dev/null)
+t3="$work/cwd/runs/triangle_fill70_small50"
+diff <(grep -v '^#' "$work/t1/config.toml") <(grep -v '^#' "$t3/config.toml")
+grep -q '^  "config": "triangle_fill70_small50",$' "$t3/summary.json" || { cat "$t3/summary.json"; exit 1; }
 # The per-step checks stop a run: with run.check_tolerance below round-off
 # (|sum - 1| is 1.1e-16 after the first step) the run fails at step 1 with
 # exit status 1, says which check and where the failing state is, and keeps
