@@ -425,7 +425,8 @@ class Batch {
       csv << c.name;
       std::map<std::string, std::string> vals(c.values.begin(), c.values.end());
       for (const auto& k : sweep_.keys) csv << "," << (vals.count(k) ? vals[k] : "");
-      csv << "," << status << ",\"" << reason << "\"," << json_field(s, "S");
+      const std::string S = json_field(s, "S");
+      csv << "," << status << ",\"" << reason << "\"," << S;
       {
         const std::string per_species = json_object(s, "S_species");
         for (const auto& n : species) csv << "," << json_field(per_species, n);
@@ -434,8 +435,8 @@ class Batch {
                             "cell_updates_per_s"})
         csv << "," << json_field(s, f);
       csv << "\n";
-      if (st == Status::Finished && !json_field(s, "S").empty() && json_field(s, "S") != "null")
-        points.push_back({vals, std::strtod(json_field(s, "S").c_str(), nullptr)});
+      if (st == Status::Finished && !S.empty() && S != "null")
+        points.push_back({vals, std::strtod(S.c_str(), nullptr)});
       std::string last;
       std::error_code fe;
       if (fs::is_directory(dir + "/frames", fe))
