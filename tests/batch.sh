@@ -12,10 +12,7 @@
 # Usage: batch.sh DRUMSEG SOURCE_DIR WORK_DIR
 set -euo pipefail
 drumseg=$1 src=$(cd "$2" && pwd) work=$3
-# A failed check must not leave its background runs going (at nice 0 they
-# would slow whatever the machine runs next): stop what is left on exit. A
-# drumseg run or batch takes SIGTERM as a clean stop (a batch passes it on).
-trap 'kill -TERM $(jobs -p) 2> /dev/null || true' EXIT
+source "$src/tests/lib.sh"  # stops what runs in the background on exit; wait_until
 rm -rf "$work" && mkdir -p "$work"
 cat > "$work/sweep.toml" <<TOML
 base = "$src/configs/triangle_fill70_small50.toml"
@@ -32,23 +29,13 @@ drum.fill = 0.65
 TOML
 mkdir -p "$work/a/broken" && touch "$work/a/broken/frames"
 
-# Waits (up to 30 s) until the file $2 has a line matching $1.
-wait_for() {
-  for _ in $(seq 1 600); do
-    grep -q "$1" "$2" 2>/dev/null && return
-    sleep 0.05
-  done
-}
 
 # Runs the sweep into $work/a (log $1), sets st to its exit status, prints its wall time ($2).
 timed_batch() {
   local t0 t1
-  set +e
   t0=$(date +%s.%N)
-  OMP_NUM_THREADS=2 "$drumseg" batch "$work/sweep.toml" --out "$work/a" --jobs 2 > "$work/$1" 2>&1
-  st=$?
+  OMP_NUM_THREADS=2 "$drumseg" batch "$work/sweep.toml" --out "$work/a" --jobs 2 > "$work/$1" 2>&1 && st=0 || st=$?
   t1=$(date +%s.%N)
-  set -e
   echo "$2 took $(echo "$t1 - $t0" | bc) s"
 }
 
@@ -83,10 +70,7 @@ OMP_NUM_THREADS=2 "$drumseg" batch "$work/longer.toml" --out "$work/e" --jobs 2 
 # Any other change stops the batch before anything runs, naming every case
 # and key; --rerun-changed deletes those cases and runs them afresh.
 sed 's/cells_across = 16/cells_across = 18/' "$work/longer.toml" > "$work/finer.toml"
-set +e
-OMP_NUM_THREADS=2 "$drumseg" batch "$work/finer.toml" --out "$work/e" --jobs 2 > "$work/e2.log" 2>&1
-st=$?
-set -e
+OMP_NUM_THREADS=2 "$drumseg" batch "$work/finer.toml" --out "$work/e" --jobs 2 > "$work/e2.log" 2>&1 && st=0 || st=$?
 [ $st -eq 2 ] && [ "$(grep -c 'numerics.cells_across 16 -> 18' "$work/e2.log")" -eq 4 ] &&
   grep -q "nothing was run: add --rerun-changed" "$work/e2.log" &&
   [ "$(grep -l '"cells_across": 16,' "$work"/e/*/summary.json | wc -l)" -eq 4 ] \
@@ -98,10 +82,7 @@ OMP_NUM_THREADS=2 "$drumseg" batch "$work/finer.toml" --out "$work/e" --jobs 2 -
   || { echo "--rerun-changed: not 4 cases rerun at 18 cells"; cat "$work/e3.log"; exit 1; }
 # An end before where the cases got counts as a change.
 sed 's/run.end_time = 0.4/run.end_time = 0.2/' "$work/finer.toml" > "$work/shorter.toml"
-set +e
-"$drumseg" batch "$work/shorter.toml" --out "$work/e" > "$work/e4.log" 2>&1
-st=$?
-set -e
+"$drumseg" batch "$work/shorter.toml" --out "$work/e" > "$work/e4.log" 2>&1 && st=0 || st=$?
 [ $st -eq 2 ] && grep -q "run.end_time 0.4 -> 0.2 (before its t = 0.4 s)" "$work/e4.log" \
   || { echo "shorter sweep: status $st"; cat "$work/e4.log"; exit 1; }
 
@@ -134,10 +115,7 @@ fi
 
 # An invalid case stops the sweep before anything runs, naming the case.
 sed 's/fill = \[0.5, 0.6, 0.7\]/fill = [0.5, 1.5]/' "$work/sweep.toml" > "$work/bad.toml"
-set +e
-"$drumseg" batch "$work/bad.toml" --out "$work/c" > "$work/c.log" 2>&1
-st=$?
-set -e
+"$drumseg" batch "$work/bad.toml" --out "$work/c" > "$work/c.log" 2>&1 && st=0 || st=$?
 [ $st -eq 2 ] && grep -q "case fill_1.5" "$work/c.log" && [ ! -e "$work/c" ] \
   || { echo "invalid sweep: status $st"; cat "$work/c.log"; exit 1; }
 # The shipped sweeps expand to valid cases (--list validates every case first).
@@ -160,13 +138,10 @@ mkdir -p "$work/h"
 "$drumseg" run "$src/configs/triangle_fill70_small50.toml" --out "$work/h/fill_0.5" \
   --set numerics.cells_across=16 --set run.end_time=30 --set drum.fill=0.5 > "$work/h.log" 2>&1 &
 hand=$!
-wait_for '"status": "running"' "$work/h/fill_0.5/summary.json"
-set +e
-OMP_NUM_THREADS=1 "$drumseg" batch "$work/busy.toml" --out "$work/h" > "$work/h2.log" 2>&1
-st=$?
+wait_until grep -q '"status": "running"' "$work/h/fill_0.5/summary.json"
+OMP_NUM_THREADS=1 "$drumseg" batch "$work/busy.toml" --out "$work/h" > "$work/h2.log" 2>&1 && st=0 || st=$?
 kill -TERM $hand
-wait $hand
-set -e
+wait $hand || true
 [ $st -eq 1 ] && grep -q "fill_0.5 not run: a drumseg run (pid $hand) is working in it now" "$work/h2.log" &&
   ! grep -q '"status": "failed"' "$work/h/fill_0.5/summary.json" \
   || { echo "batch over a busy case: status $st"; cat "$work/h2.log"; exit 1; }
@@ -176,14 +151,10 @@ set -e
 sed 's/run.end_time = 0.3/run.end_time = 30/' "$work/sweep.toml" > "$work/long.toml"
 OMP_NUM_THREADS=2 "$drumseg" batch "$work/long.toml" --out "$work/l" --jobs 2 > "$work/l1.log" 2>&1 &
 first=$!
-wait_for "\] start " "$work/l1.log"
-set +e
-"$drumseg" batch "$work/long.toml" --out "$work/l" > "$work/l2.log" 2>&1
-st=$?
+wait_until grep -q "\] start " "$work/l1.log"
+"$drumseg" batch "$work/long.toml" --out "$work/l" > "$work/l2.log" 2>&1 && st=0 || st=$?
 kill -TERM $first
-wait $first
-st1=$?
-set -e
+wait $first && st1=0 || st1=$?
 [ $st -eq 2 ] && grep -q "a drumseg batch (pid $first) is working in it now" "$work/l2.log" \
   || { echo "second batch: status $st"; cat "$work/l2.log"; exit 1; }
 [ $st1 -eq 143 ] || { echo "first batch ended with $st1"; cat "$work/l1.log"; exit 1; }

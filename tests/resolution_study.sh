@@ -30,10 +30,7 @@ name=$(basename "$drumseg")
 child=$(pgrep -P $pid -x "${name:0:15}" || true)  # (a process name has at most 15 characters)
 [ -n "$child" ] || { echo "grid a not running"; cat "$work/first.log"; exit 1; }
 kill -TERM $child
-set +e
-wait $pid
-st=$?
-set -e
+wait $pid && st=0 || st=$?
 [ $st -eq 143 ] || { echo "stopped study: status $st, expected 143"; cat "$work/first.log"; exit 1; }
 trap - EXIT
 grep -q "dx a stopped (status 143)" "$work/first.log"

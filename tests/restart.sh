@@ -7,10 +7,7 @@
 # Usage: restart.sh DRUMSEG SOURCE_DIR WORK_DIR
 set -euo pipefail
 drumseg=$1 src=$2 work=$3
-# A failed check must not leave its background runs going (at nice 0 they
-# would slow whatever the machine runs next): stop what is left on exit. A
-# drumseg run or batch takes SIGTERM as a clean stop (a batch passes it on).
-trap 'kill -TERM $(jobs -p) 2> /dev/null || true' EXIT
+source "$src/tests/lib.sh"  # stops what runs in the background on exit; wait_until
 rm -rf "$work" && mkdir -p "$work"
 cfg="$src/configs/triangle_fill70_small50.toml"
 # 40 cells across: the avalanche starts at ~0.3 s, so the restart lands in a flowing state.
@@ -25,10 +22,7 @@ grep -q '"status": "finished"' "$work/split/summary.json"
 printf '7' >> "$work/split/steps.csv"
 printf '0.6' >> "$work/split/timeseries.csv"
 # An end before the checkpoint is refused.
-set +e
-"$drumseg" run --restart "$work/split" --set run.end_time=0.3 > "$work/early.log" 2>&1
-st=$?
-set -e
+"$drumseg" run --restart "$work/split" --set run.end_time=0.3 > "$work/early.log" 2>&1 && st=0 || st=$?
 [ $st -eq 2 ] && grep -q "before the checkpoint" "$work/early.log" || { echo "early end: status $st"; exit 1; }
 # The fresh run's --set options may be given again (the same values: accepted).
 "$drumseg" run --restart "$work/split" "${common[@]}" --set run.end_time=$T2 > "$work/split2.log"
@@ -55,10 +49,7 @@ PY
 # and output.movie may be given on restart only with the run's own values;
 # the refusal names the run's value (after the colon here).
 for bad in drum.fill=0.5:0.7 output.diagnostics_interval=0.2:0.1; do
-  set +e
-  "$drumseg" run --restart "$work/split" "${common[@]}" --set ${bad%:*} > "$work/bad.log" 2>&1
-  st=$?
-  set -e
+  "$drumseg" run --restart "$work/split" "${common[@]}" --set ${bad%:*} > "$work/bad.log" 2>&1 && st=0 || st=$?
   [ $st -eq 2 ] && grep -q "${bad%%=*}: on --restart only" "$work/bad.log" \
     && grep -q "the run's own value, ${bad#*:}, is accepted" "$work/bad.log" \
     || { echo "bad override ${bad%:*}: status $st"; cat "$work/bad.log"; exit 1; }
@@ -76,10 +67,7 @@ stop_after_checkpoint() {  # $1 folder, $2 signal; prints the exit status of the
     sleep 0.05
   done
   kill -s "$sig" $pid
-  set +e
-  wait $pid
-  echo $?
-  set -e
+  wait $pid && echo 0 || echo $?
 }
 st=$(stop_after_checkpoint "$work/killed" KILL)
 [ "$st" -eq 137 ] || { echo "the SIGKILL run ended with status $st (finished before the kill?)"; exit 1; }
@@ -137,10 +125,7 @@ with h5py.File(sys.argv[1], "r+") as f:
     f.attrs.create("config", np.bytes_("\n".join(lines).encode() + b"\n"))
 PY
 # Its linking may be given as it ran (0), not otherwise.
-set +e
-"$drumseg" run --restart "$work/old" --set numerics.viscous_link_fraction=0.5 > "$work/old_bad.log" 2>&1
-st=$?
-set -e
+"$drumseg" run --restart "$work/old" --set numerics.viscous_link_fraction=0.5 > "$work/old_bad.log" 2>&1 && st=0 || st=$?
 [ $st -eq 2 ] && grep -q "viscous_link_fraction: on --restart only" "$work/old_bad.log" \
   && grep -q "the run's own value, 0.0, is accepted" "$work/old_bad.log" \
   || { echo "old checkpoint, link 0.5: status $st"; cat "$work/old_bad.log"; exit 1; }
@@ -182,10 +167,7 @@ grep -q '"t_s": 0.3,' "$work/reuse/summary.json"
 # as it was; --overwrite starts afresh.
 cp -r "$work/once" "$work/unfinished"
 sed -i 's/"status": "finished"/"status": "interrupted"/' "$work/unfinished/summary.json"
-set +e
-"$drumseg" run "$cfg" --out "$work/unfinished" "${common[@]}" --set run.end_time=0.3 > "$work/unfinished.log" 2>&1
-st=$?
-set -e
+"$drumseg" run "$cfg" --out "$work/unfinished" "${common[@]}" --set run.end_time=0.3 > "$work/unfinished.log" 2>&1 && st=0 || st=$?
 [ $st -eq 2 ] && grep -q "holds an unfinished run (interrupted, checkpoint at t = 1.2 s" "$work/unfinished.log" ||
   { echo "unfinished: status $st"; cat "$work/unfinished.log"; exit 1; }
 cmp "$work/once/checkpoint.h5" "$work/unfinished/checkpoint.h5"
@@ -194,10 +176,7 @@ cmp "$work/once/checkpoint.h5" "$work/unfinished/checkpoint.h5"
   > "$work/overwrite.log"
 grep -q '"status": "finished"' "$work/unfinished/summary.json" && [ ! -e "$work/unfinished/snapshot_000004.h5" ]
 # Over a failed run: its failure state goes too.
-set +e
-"$drumseg" run "$cfg" --out "$work/failed" "${common[@]}" --set run.check_tolerance=1e-17 > "$work/failed.log" 2>&1
-st=$?
-set -e
+"$drumseg" run "$cfg" --out "$work/failed" "${common[@]}" --set run.check_tolerance=1e-17 > "$work/failed.log" 2>&1 && st=0 || st=$?
 [ $st -eq 1 ] && [ -f "$work/failed/failure.h5" ] || { echo "failed run: status $st"; cat "$work/failed.log"; exit 1; }
 "$drumseg" run "$cfg" --out "$work/failed" "${common[@]}" --set run.end_time=0.3 > "$work/failed2.log"
 grep -q "deleted .* files of the earlier run (failed)" "$work/failed2.log" && [ ! -e "$work/failed/failure.h5" ] ||
@@ -212,36 +191,21 @@ mkdir -p "$work/plain" && echo mine > "$work/plain/profile.csv"
 "$drumseg" run "$cfg" --out "$work/live" "${common[@]}" --set run.end_time=30 \
   --set output.checkpoint_interval=1e-6 > "$work/live.log" 2>&1 &
 live=$!
-for _ in $(seq 1 600); do
-  [ -f "$work/live/checkpoint.h5" ] && break
-  sleep 0.05
-done
+wait_until test -f "$work/live/checkpoint.h5"
 for extra in "" "--overwrite"; do
-  set +e
-  "$drumseg" run "$cfg" --out "$work/live" "${common[@]}" --set run.end_time=0.3 $extra > "$work/live2.log" 2>&1
-  st=$?
-  set -e
+  "$drumseg" run "$cfg" --out "$work/live" "${common[@]}" --set run.end_time=0.3 $extra > "$work/live2.log" 2>&1 && st=0 || st=$?
   [ $st -eq 2 ] && grep -q "a drumseg run (pid $live) is working in it now" "$work/live2.log" ||
     { echo "run into a live folder ($extra): status $st"; cat "$work/live2.log"; kill $live; exit 1; }
 done
-set +e
-"$drumseg" run --restart "$work/live" > "$work/live3.log" 2>&1
-st=$?
-set -e
+"$drumseg" run --restart "$work/live" > "$work/live3.log" 2>&1 && st=0 || st=$?
 [ $st -eq 2 ] && grep -q "is working in it now" "$work/live3.log" ||
   { echo "restart of a live folder: status $st"; cat "$work/live3.log"; kill $live; exit 1; }
 kill -TERM $live
-set +e
-wait $live
-st=$?
-set -e
+wait $live && st=0 || st=$?
 [ $st -eq 143 ] || { echo "live run ended with $st"; cat "$work/live.log"; exit 1; }
 # (run.end_time 0 is refused for being before the checkpoint: a check made
 # after the lock was taken)
-set +e
-"$drumseg" run --restart "$work/live" --set run.end_time=0 > "$work/live4.log" 2>&1
-st=$?
-set -e
+"$drumseg" run --restart "$work/live" --set run.end_time=0 > "$work/live4.log" 2>&1 && st=0 || st=$?
 [ $st -eq 2 ] && grep -q "before the checkpoint" "$work/live4.log" ||
   { echo "restart after the live run ended: status $st"; cat "$work/live4.log"; exit 1; }
 echo "restart: OK (T = $T s + restart to $T2 s, SIGKILL and SIGTERM restarts: identical to one run; reused folders)"

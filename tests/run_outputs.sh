@@ -87,11 +87,8 @@ grep -q '^  "config": "triangle_fill70_small50",$' "$t3/summary.json" || { cat "
 # (|sum - 1| is 1.1e-16 after the first step) the run fails at step 1 with
 # exit status 1, says which check and where the failing state is, and keeps
 # what it wrote before (the state at t = 0, the summary with the reason).
-set +e
 OMP_NUM_THREADS=1 "$drumseg" run "$cfg" --out "$work/strict" --set numerics.cells_across=40 \
-  --set run.end_time=0.5 --set run.check_tolerance=1e-17 > "$work/strict.log" 2>&1
-st=$?
-set -e
+  --set run.end_time=0.5 --set run.check_tolerance=1e-17 > "$work/strict.log" 2>&1 && st=0 || st=$?
 [ $st -eq 1 ] && grep -q "no longer sum to 1 .*> run.check_tolerance = 1e-17) at step 1 " "$work/strict.log" ||
   { echo "strict check: status $st"; cat "$work/strict.log"; exit 1; }
 [ -s "$work/strict/failure.h5" ] && [ -s "$work/strict/snapshot_000000.h5" ] &&
