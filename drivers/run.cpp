@@ -689,7 +689,7 @@ std::string run_name_for(const std::string& config_path) {
 
 int run_command(const RunOptions& opt) {
   const bool restart = !opt.restart_dir.empty();
-  std::string dir;
+  std::string dir, name;
   Config cfg;
   if (restart) {
     dir = opt.restart_dir;
@@ -707,7 +707,8 @@ int run_command(const RunOptions& opt) {
                            " s is before the checkpoint's t = " + fmt_sci(t) + " s");
   } else {
     cfg = load(opt);
-    dir = opt.out_dir.empty() ? "runs/" + run_name_for(opt.config_path) : opt.out_dir;
+    name = run_name_for(opt.config_path);  // before the folder's earlier run (its summary) is cleared
+    dir = opt.out_dir.empty() ? "runs/" + name : opt.out_dir;
     std::error_code ec;
     fs::create_directories(dir, ec);
     if (ec) throw InputError("--out", dir, "cannot create the output folder: " + ec.message());
@@ -743,11 +744,11 @@ int run_command(const RunOptions& opt) {
   write_file_atomic(dir + "/config.toml", "# Resolved configuration of this run (drumseg " +
                                               version() + ", git " + git_hash() +
                                               "); `drumseg run` reads it back.\n" + to_toml(cfg));
-  // On restart the checkpoint has the run's name; the folder's is the fallback.
-  std::string folder = dir;
-  while (folder.size() > 1 && folder.back() == '/') folder.pop_back();
-  const std::string name =
-      restart ? fs::path(folder).filename().string() : run_name_for(opt.config_path);
+  if (restart) {  // the checkpoint has the run's name; the folder's is the fallback
+    std::string folder = dir;
+    while (folder.size() > 1 && folder.back() == '/') folder.pop_back();
+    name = fs::path(folder).filename().string();
+  }
   std::unique_ptr<TimeLoop> loop;
   try {
     loop = std::make_unique<TimeLoop>(p, dir, name, restart);

@@ -29,7 +29,6 @@ drum.fill = 0.65
 TOML
 mkdir -p "$work/a/broken" && touch "$work/a/broken/frames"
 
-
 # Runs the sweep into $work/a (log $1), sets st to its exit status, prints its wall time ($2).
 timed_batch() {
   local t0 t1

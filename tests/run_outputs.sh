@@ -83,6 +83,11 @@ mkdir "$work/cwd" && (cd "$work/cwd" && "$exe" run "$resolved" > /dev/null)
 t3="$work/cwd/runs/triangle_fill70_small50"
 diff <(grep -v '^#' "$work/t1/config.toml") <(grep -v '^#' "$t3/config.toml")
 grep -q '^  "config": "triangle_fill70_small50",$' "$t3/summary.json" || { cat "$t3/summary.json"; exit 1; }
+# Run again from there, its default folder is its own: the finished run there is
+# replaced, under the same name (read before that run's summary is deleted).
+(cd "$work/cwd" && "$exe" run runs/triangle_fill70_small50/config.toml > "$work/again.log")
+grep -q "deleted .* files of the earlier run (finished)" "$work/again.log" &&
+  grep -q '^  "config": "triangle_fill70_small50",$' "$t3/summary.json" || { cat "$t3/summary.json"; exit 1; }
 # The per-step checks stop a run: with run.check_tolerance below round-off
 # (|sum - 1| is 1.1e-16 after the first step) the run fails at step 1 with
 # exit status 1, says which check and where the failing state is, and keeps
