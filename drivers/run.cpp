@@ -693,6 +693,10 @@ int run_command(const RunOptions& opt) {
   Config cfg;
   if (restart) {
     dir = opt.restart_dir;
+    // The checkpoint has the run's name; the folder's is the fallback.
+    std::string folder = dir;
+    while (folder.size() > 1 && folder.back() == '/') folder.pop_back();
+    name = fs::path(folder).filename().string();
     const std::string ck = dir + "/checkpoint.h5";
     if (!fs::exists(ck))
       throw InputError("--restart", dir,
@@ -744,11 +748,6 @@ int run_command(const RunOptions& opt) {
   write_file_atomic(dir + "/config.toml", "# Resolved configuration of this run (drumseg " +
                                               version() + ", git " + git_hash() +
                                               "); `drumseg run` reads it back.\n" + to_toml(cfg));
-  if (restart) {  // the checkpoint has the run's name; the folder's is the fallback
-    std::string folder = dir;
-    while (folder.size() > 1 && folder.back() == '/') folder.pop_back();
-    name = fs::path(folder).filename().string();
-  }
   std::unique_ptr<TimeLoop> loop;
   try {
     loop = std::make_unique<TimeLoop>(p, dir, name, restart);
