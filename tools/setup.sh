@@ -32,7 +32,8 @@ SUDO=""
 PACKAGES=(build-essential cmake pkg-config git ca-certificates
           libeigen3-dev libhdf5-dev hdf5-tools libfftw3-dev libtomlplusplus-dev libcli11-dev
           libgtest-dev libpng-dev libopenmpi-dev openmpi-bin
-          python3-numpy python3-matplotlib python3-h5py)
+          python3-numpy python3-matplotlib python3-h5py python3-pil
+          ffmpeg)  # ffmpeg: DIR/movie.mp4 from the frames (test movie)
 missing=()
 for p in "${PACKAGES[@]}"; do
   dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
