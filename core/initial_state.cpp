@@ -29,8 +29,10 @@ void set_initial_state(Fields& f, const Grid& grid, const CutCells& cut, const D
           } else if (z0 < hs) {
             // Cell-local square cut at the free surface, then by the drum.
             const double below = d.area_inside(rectangle(0, h, 0, hs - z0), Vec2{x0, z0});
+            // Cells outside a curved wall can hold a round-off area (κ ~ 1e-12,
+            // no open face): there `below` is noise of either sign.
             grains = below / (kappa(j, i) * h * h);
-            grains = grains > 1 ? 1 : grains;
+            grains = grains > 1 ? 1 : (grains < 0 ? 0 : grains);
           }
         }
         for (int s = 0; s < n; ++s) phi(s, j, i) = grains * cbar(s);
