@@ -60,6 +60,9 @@ KOKKOS_INLINE_FUNCTION Real granular_viscosity(const FrictionLaw& mu, Real mean_
                                                Real intrinsic_density, Real eta_max) {
   const Real pp = pressure > 0 ? pressure : 0;
   if (pp == 0) return 0;
+  // At rest the law's limit is the cap: μ(I) p/(2‖D‖) → ∞ as ‖D‖ → 0, also for
+  // the partially regularised μ, whose μ(0) = 0 would otherwise give 0 · ∞ = 0.
+  if (!(strain_norm > 0)) return eta_max;
   const Real I = inertial_number(mean_diameter, strain_norm, pp, intrinsic_density);
   const Real floor_norm = strain_norm > Real(1e-300) ? strain_norm : Real(1e-300);
   const Real eta = mu(I) * pp / (2 * floor_norm);

@@ -53,6 +53,12 @@ TEST(Rheology, SimpleShearStressIsMuTimesPressure) {
   EXPECT_EQ(granular_viscosity(mu, d, 1e-12, p, rho_star, 1e5), 1e5);
   EXPECT_EQ(granular_viscosity(mu, d, 0, p, rho_star, 1e5), 1e5);
   EXPECT_EQ(granular_viscosity(mu, d, norm, -3, rho_star, 1e5), 0);
+  // The partially regularised law has μ(0) = 0, but μ(I)/I → ∞ as I → 0: its
+  // limit at rest is the cap too (not 0 · ∞ = 0).
+  const FrictionLaw pr = law(RheologyLaw::PartiallyRegularised);
+  EXPECT_EQ(granular_viscosity(pr, d, 0, p, rho_star, 1e5), 1e5);
+  EXPECT_EQ(granular_viscosity(pr, d, 1e-12, p, rho_star, 1e5), 1e5);
+  EXPECT_EQ(granular_viscosity(pr, d, 0, 0, rho_star, 1e5), 0);
   // ‖D‖ of pure extension u = (a x, −a z): sqrt(½(a² + a²)) = a.
   EXPECT_DOUBLE_EQ(strain_rate_norm(3, 0, 0, -3), 3);
 }
