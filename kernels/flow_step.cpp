@@ -97,9 +97,15 @@ double FlowSolver::stable_dt(std::string& limit) const {
 }
 
 void FlowSolver::pressure_gauge() {
-  // Shift p so that its mean over the air cells (φ^a > 0.99) that the flow
-  // reaches (an open face) is 0; cut cells cut off from the flow keep no
-  // meaningful pressure and must not set the level.
+  // Shift p so that the free surface carries p = 0: its mean over the air
+  // cells (φ^a > 0.99) that touch the grains (an open face to a cell with
+  // φ^a < 0.5) is 0. Those lie within a cell of the surface in the air, where
+  // p differs from the surface's by ρ^a |g| Δx (~0.01 Pa at Δx = 1 mm); the
+  // mean over all air cells would leave the surface at the air column's
+  // hydrostatic ρ^a |g| Δz (~0.4 Pa, ~10 % of 𝒞ρ*|g|d̄ in the segregation law).
+  // Without such cells (a packed drum), the mean over the air cells the flow
+  // reaches; cut cells cut off from the flow keep no meaningful pressure and
+  // must not set the level.
   const IndexRange r = p_.grid.range;
   const auto p = p_.fields.pressure;
   const auto phi = p_.fields.phase_fraction;
@@ -108,23 +114,30 @@ void FlowSolver::pressure_gauge() {
   auto reached = KOKKOS_LAMBDA(int j, int i)->bool {
     return fx(j, i) > 0 || fx(j, i + 1) > 0 || fz(j, i) > 0 || fz(j + 1, i) > 0;
   };
-  double sum = 0, count = 0;
-  par_sum_2d(
-      "gauge_sum", r.js, r.je, r.is, r.ie,
-      KOKKOS_LAMBDA(int j, int i, double& acc) {
-        if (reached(j, i) && phi(air, j, i) > 0.99) acc += p(j, i);
-      },
-      sum);
-  par_sum_2d(
-      "gauge_count", r.js, r.je, r.is, r.ie,
-      KOKKOS_LAMBDA(int j, int i, double& acc) {
-        if (reached(j, i) && phi(air, j, i) > 0.99) acc += 1;
-      },
-      count);
-  if (count == 0) return;
-  const Real shift = sum / count;
-  par_for_2d(
-      "gauge_shift", r.js, r.je, r.is, r.ie, KOKKOS_LAMBDA(int j, int i) { p(j, i) -= shift; });
+  auto surface = KOKKOS_LAMBDA(int j, int i)->bool {
+    return (fx(j, i) > 0 && phi(air, j, i - 1) < 0.5) || (fx(j, i + 1) > 0 && phi(air, j, i + 1) < 0.5) ||
+           (fz(j, i) > 0 && phi(air, j - 1, i) < 0.5) || (fz(j + 1, i) > 0 && phi(air, j + 1, i) < 0.5);
+  };
+  for (const bool at_surface : {true, false}) {
+    double sum = 0, count = 0;
+    par_sum_2d(
+        "gauge_sum", r.js, r.je, r.is, r.ie,
+        KOKKOS_LAMBDA(int j, int i, double& acc) {
+          if (reached(j, i) && phi(air, j, i) > 0.99 && (!at_surface || surface(j, i))) acc += p(j, i);
+        },
+        sum);
+    par_sum_2d(
+        "gauge_count", r.js, r.je, r.is, r.ie,
+        KOKKOS_LAMBDA(int j, int i, double& acc) {
+          if (reached(j, i) && phi(air, j, i) > 0.99 && (!at_surface || surface(j, i))) acc += 1;
+        },
+        count);
+    if (count == 0) continue;
+    const Real shift = sum / count;
+    par_for_2d(
+        "gauge_shift", r.js, r.je, r.is, r.ie, KOKKOS_LAMBDA(int j, int i) { p(j, i) -= shift; });
+    return;
+  }
 }
 
 StepReport FlowSolver::step(double t, double dt) {

@@ -5,7 +5,7 @@
 //   3. implicit viscosity: ρ(u** − u*)/Δt = ∇·(2ηD(u**))           (MG-CG);
 //   4. sidewall Coulomb friction as an exact split;
 //   5. projection: u = u** − Δt/ρ ∇p, ∇·u = 0                      (MG-PCG);
-//      the pressure gauge puts p = 0 in the air.
+//      the pressure gauge puts p = 0 at the free surface.
 // The time step is set by the advective CFL, the gravity-driven
 // displacement ½|g|Δt² ≤ CFL·Δx, numerics.max_dt and the output times; never
 // by the viscosity.
