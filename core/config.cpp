@@ -190,6 +190,18 @@ void cross_validate(Config& c, const std::set<std::string>& given) {
     fail(c, "rheology.mu_d",
          "rheology.mu_d = " + std::to_string(c.rheology.mu_d) +
              ": must exceed rheology.mu_s = " + std::to_string(c.rheology.mu_s));
+  if (c.problem == ProblemKind::Kinematic) {
+    if (c.drum.shape != DrumKind::Circle)
+      fail(c, "drum.shape",
+           "problem.kind = \"kinematic\" needs drum.shape = \"circle\" (its analytic flow "
+           "is that of a circular drum)");
+    if (!(c.drum.fill > 0.5 && c.drum.fill < 0.95))
+      fail(c, "drum.fill",
+           "problem.kind = \"kinematic\" needs 0.5 < drum.fill < 0.95 (the avalanche lies "
+           "along a free surface above the axis)");
+    if (!(std::fabs(c.omega()) > 0))
+      fail(c, "drum.rotation_rpm", "problem.kind = \"kinematic\" needs a rotating drum");
+  }
   if (c.drum.shape == DrumKind::Vertices) {
     const auto& v = c.drum.vertices;
     if (!given.count("drum.vertices"))
@@ -332,6 +344,9 @@ Config run_config_from_text(const std::string& text, const std::string& source,
   n.predates_check_tolerance =
       !text_sets_key(text, "run.check_tolerance") && !overridden("run.check_tolerance");
   if (n.predates_check_tolerance) cfg.run.check_tolerance = 1e-10;
+  n.predates_transport_scheme = !text_sets_key(text, "numerics.transport_scheme") &&
+                                !overridden("numerics.transport_scheme");
+  if (n.predates_transport_scheme) cfg.numerics.transport_scheme = TransportScheme::FirstOrder;
   if (notes) *notes = n;
   return cfg;
 }

@@ -14,7 +14,12 @@ namespace drumseg {
 // Most sides of a drum polygon (the geometry kernels use fixed-size arrays).
 inline constexpr int kMaxDrumSides = 64;
 
-enum class ProblemKind { Drum, ShearCell };
+enum class ProblemKind { Drum, ShearCell, Kinematic };
+// Transport of the phase fractions (docs/physics.md, "Transport"): second-order face
+// states, per-concentration limiting and SSP-RK2 substeps, or the first-order
+// scheme of drumseg <= 0.9 (cell-centre swaps, one limiter for all phases, Euler).
+enum class TransportScheme { SecondOrder, FirstOrder };
+enum class SlopeLimiter { Koren, MonotonizedCentral, VanLeer };
 enum class DrumKind { Triangle, Polygon, Vertices, Circle };
 enum class RheologyLaw { PartiallyRegularised, Jop };
 enum class ViscousPreconditioner { BlockJacobi, BlockGaussSeidel };
@@ -77,6 +82,15 @@ struct NumericsConfig {
   ViscousPreconditioner viscous_preconditioner = ViscousPreconditioner::BlockGaussSeidel;
   int viscous_smoothing = 2;  // RB-GS sweeps before/after each coarse correction
   double viscous_link_fraction = 0.5;  // smaller cut cells take the fullest neighbour's η
+  TransportScheme transport_scheme = TransportScheme::SecondOrder;
+  SlopeLimiter transport_limiter = SlopeLimiter::Koren;
+};
+
+// The prescribed-flow drum (problem.kind = "kinematic", docs/verification.md):
+// the transport alone in an analytic lab-frame flow, solid-body rotation under
+// a thin avalanche along the flat free surface, parabolic in depth along it.
+struct KinematicConfig {
+  double depth = 5e-3;  // m, avalanche depth at mid-length
 };
 
 // The verification problem of SPEC §6.3: a gravity-free 1-D column of grains
@@ -109,6 +123,7 @@ struct Config {
   std::vector<std::string> warnings;  // keys given that this configuration ignores
   ProblemKind problem = ProblemKind::Drum;
   ShearCellConfig shear_cell;
+  KinematicConfig kinematic;
   DrumConfig drum;
   MixtureConfig mixture;
   RheologyConfig rheology;
@@ -147,6 +162,7 @@ bool text_sets_key(const std::string& text, const std::string& key);
 // what applied.
 struct RunConfigNotes {
   bool predates_linking = false, predates_check_tolerance = false;
+  bool predates_transport_scheme = false;  // ran the first-order transport
 };
 Config run_config_from_text(const std::string& text, const std::string& source,
                             const std::vector<std::string>& overrides = {},

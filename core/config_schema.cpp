@@ -263,14 +263,24 @@ bool partially_regularised(const Config& c) {
 bool shear_cell(const Config& c) {
   return c.problem == ProblemKind::ShearCell;
 }
+bool kinematic(const Config& c) {
+  return c.problem == ProblemKind::Kinematic;
+}
 
 std::vector<KeySpec> build() {
   std::vector<KeySpec> k;
   // [problem]
   k.push_back(choice<ProblemKind>(
       "problem.kind", [](auto& c) -> auto& { return c.problem; },
-      {{"drum", ProblemKind::Drum}, {"shear_cell", ProblemKind::ShearCell}},
-      "the rotating drum, or the shear-cell verification column of SPEC 6.3"));
+      {{"drum", ProblemKind::Drum},
+       {"shear_cell", ProblemKind::ShearCell},
+       {"kinematic", ProblemKind::Kinematic}},
+      "the rotating drum; the shear-cell verification column; or the prescribed-flow drum "
+      "(transport alone in an analytic avalanche flow, a circle; docs/verification.md)"));
+  k.push_back(real(
+      "kinematic.depth", [](auto& c) -> auto& { return c.kinematic.depth; }, kPositive,
+      "m, depth of the prescribed avalanche at mid-length (problem.kind = \"kinematic\")",
+      kinematic));
   // [shear_cell]
   k.push_back(real(
       "shear_cell.pressure", [](auto& c) -> auto& { return c.shear_cell.pressure; }, kPositive,
@@ -425,6 +435,20 @@ std::vector<KeySpec> build() {
       [](auto& c) -> auto& { return c.numerics.viscous_link_fraction; }, kUnit,
       "cut cells with less than this fraction of their area inside the drum take the viscosity "
       "of their fullest edge neighbour in the implicit viscous solve (0: never)"));
+  k.push_back(choice<TransportScheme>(
+      "numerics.transport_scheme", [](auto& c) -> auto& { return c.numerics.transport_scheme; },
+      {{"second_order", TransportScheme::SecondOrder},
+       {"first_order", TransportScheme::FirstOrder}},
+      "phase transport: limited face states in advection and in the segregation and "
+      "air-expulsion swaps with SSP-RK2 substeps, or the first-order scheme of drumseg 0.9 "
+      "(cell-centre swaps, one limiter for all phases, Euler substeps)"));
+  k.push_back(choice<SlopeLimiter>(
+      "numerics.transport_limiter", [](auto& c) -> auto& { return c.numerics.transport_limiter; },
+      {{"koren", SlopeLimiter::Koren},
+       {"mc", SlopeLimiter::MonotonizedCentral},
+       {"van_leer", SlopeLimiter::VanLeer}},
+      "face states of the second-order transport: Koren's limited third-order upwind-biased "
+      "reconstruction, or linear with monotonized central or van Leer slopes"));
   // [run]
   k.push_back(real(
       "run.end_time", [](auto& c) -> auto& { return c.run.end_time; }, kNonNegative,

@@ -31,7 +31,11 @@ KOKKOS_INLINE_FUNCTION void close_air_and_grains(Real a, Real g, Real& air, Real
 }  // namespace
 
 PhaseTransport::PhaseTransport(const Problem& p)
-    : grid_(p.grid), cut_(p.cut), law_(SegregationLaw::from(p.config)) {
+    : grid_(p.grid),
+      cut_(p.cut),
+      law_(SegregationLaw::from(p.config)),
+      scheme_(p.config.numerics.transport_scheme),
+      limiter_(p.config.numerics.transport_limiter) {
   phases_ = law_.species + 1;
   omega_ = p.config.omega();
   core_threshold_ = p.config.output.core_inertial_number;
@@ -43,10 +47,21 @@ PhaseTransport::PhaseTransport(const Problem& p)
   pair_f_ = RealArray3D("pair_velocity", std::max(1, law_.pairs()), cz, cx);
   diff_ = RealArray2D("diffusion_rate", cz, cx);
   inertial_ = RealArray2D("inertial_number", cz, cx);
-  slope_x_ = RealArray3D("slope_x", phases_ + 1, cz, cx);
-  slope_z_ = RealArray3D("slope_z", phases_ + 1, cz, cx);
-  fx_ = RealArray3D("phase_flux_x", phases_ + 2, cz, cx + 1);
-  fz_ = RealArray3D("phase_flux_z", phases_ + 2, cz + 1, cx);
+  face_ = RealArray3D("face_states", 4 * (phases_ + 1), cz, cx);
+  const int stages = scheme_ == TransportScheme::SecondOrder ? 2 : 1;
+  for (int s = 0; s < stages; ++s) {
+    FaceFluxes& F = stage_[s];
+    F.fwd_x = RealArray3D("phase_flux_fwd_x", phases_, cz, cx + 1);
+    F.bwd_x = RealArray3D("phase_flux_bwd_x", phases_, cz, cx + 1);
+    F.fwd_z = RealArray3D("phase_flux_fwd_z", phases_, cz + 1, cx);
+    F.bwd_z = RealArray3D("phase_flux_bwd_z", phases_, cz + 1, cx);
+    F.marker_x = RealArray2D("marker_flux_x", cz, cx + 1);
+    F.marker_z = RealArray2D("marker_flux_z", cz + 1, cx);
+  }
+  if (stages == 2) {
+    phi0_ = RealArray3D("phase_fraction_stage0", phases_, cz, cx);
+    marker0_ = RealArray2D("core_marker_stage0", cz, cx);
+  }
   content_ = RealArray3D("phase_content", phases_ + 2, cz, cx);
   kappa_eff_ = RealArray2D("group_kappa", cz, cx);
   grouped_ = DevArray2D<int>("grouped", cz, cx);
@@ -148,6 +163,12 @@ void PhaseTransport::set_fluxes(const RealArray2D& u, const RealArray2D& w) {
   correct_divergence();
 }
 
+void PhaseTransport::set_volume_fluxes(const RealArray2D& ux, const RealArray2D& uz) {
+  Kokkos::deep_copy(ux_, ux);
+  Kokkos::deep_copy(uz_, uz);
+  correct_divergence();
+}
+
 void PhaseTransport::correct_divergence() {
   const IndexRange r = grid_.range;
   const auto ax = cut_.flow_aperture_x;
@@ -230,16 +251,149 @@ void PhaseTransport::compute_rates(const Fields& f, const RealArray2D& strain) {
       });
 }
 
-void PhaseTransport::compute_slopes(const Fields& f) {
+namespace {
+
+// Offsets of the west (lo) and east (hi) face values from the cell value,
+// from the one-sided differences a (behind) and b (ahead); both 0 at extrema.
+// Koren: the third-order upwind-biased face value φ + (a + 2b)/6 (east) and
+// φ − (2a + b)/6 (west), limited to within 2a and 2b; MC: the slope
+// minmod(2a, 2b, (a + b)/2); van Leer: the harmonic mean 2ab/(a + b). Each
+// keeps the face values between the neighbours and in [0, 2φ] for φ ≥ 0.
+KOKKOS_INLINE_FUNCTION void face_offsets(SlopeLimiter lim, Real a, Real b, Real& lo, Real& hi) {
+  lo = hi = 0;
+  if (!(a * b > 0)) return;
+  const Real aa = std::fabs(a), bb = std::fabs(b), sg = a > 0 ? Real(1) : Real(-1);
+  auto min3 = [](Real x, Real y, Real z) {
+    const Real m = x < y ? x : y;
+    return m < z ? m : z;
+  };
+  if (lim == SlopeLimiter::Koren) {
+    hi = sg * Real(0.5) * min3(2 * aa, (aa + 2 * bb) / 3, 2 * bb);
+    lo = -sg * Real(0.5) * min3(2 * bb, (2 * aa + bb) / 3, 2 * aa);
+    return;
+  }
+  const Real s = lim == SlopeLimiter::VanLeer ? 2 * a * b / (a + b)
+                                              : sg * min3(2 * aa, 2 * bb, Real(0.5) * (aa + bb));
+  hi = Real(0.5) * s;
+  lo = -hi;
+}
+
+KOKKOS_INLINE_FUNCTION Real clip01(Real v) { return v < 0 ? Real(0) : (v > 1 ? Real(1) : v); }
+
+constexpr double kConcGrains = 1e-6;  // φ^g below which a cell's c does not shape slopes
+
+}  // namespace
+
+// Second-order face states (see transport.hpp): face_(4 q + side, j, i), side
+// 0 = west, 1 = east, 2 = south, 3 = north; q = phases, then the marker.
+void PhaseTransport::reconstruct(const Fields& f) {
   const IndexRange r = grid_.range;
   const auto phi = f.phase_fraction;
   const auto marker = f.core_marker;
   const auto kappa = cut_.volume_fraction;
   const auto ax = cut_.flow_aperture_x, az = cut_.flow_aperture_z;
-  const auto sx = slope_x_, sz = slope_z_;
+  const auto face = face_;
+  const int nphase = phases_, n = phases_ - 1, air = n;
+  const SlopeLimiter lim = limiter_;
+  par_for_2d(
+      "transport_reconstruct", r.js, r.je, r.is, r.ie, KOKKOS_LAMBDA(int j, int i) {
+        if (!(kappa(j, i) > 0)) return;
+        // Neighbours across open faces: W, E, S, N.
+        const int nj[4] = {j, j, j - 1, j + 1}, ni[4] = {i - 1, i + 1, i, i};
+        const bool open[4] = {ax(j, i) > 0, ax(j, i + 1) > 0, az(j, i) > 0, az(j + 1, i) > 0};
+        auto grains = [&](int jj, int ii) {
+          Real g = 0;
+          for (int k = 0; k < n; ++k) g += phi(k, jj, ii);
+          return g;
+        };
+        // 1. The smaller of air and grain total, its slope; the other is 1 − it.
+        const Real a0 = phi(air, j, i), g0 = grains(j, i);
+        const bool use_air = a0 <= g0;
+        const Real m0 = use_air ? a0 : g0;
+        Real dm[4];
+        for (int s = 0; s < 4; ++s) {
+          const Real v = open[s] ? (use_air ? phi(air, nj[s], ni[s]) : grains(nj[s], ni[s])) : m0;
+          dm[s] = v - m0;  // ahead minus here (W and S: here minus behind, negated)
+        }
+        Real gf[4], af[4];
+        for (int d = 0; d < 2; ++d) {
+          Real off[2];
+          face_offsets(lim, -dm[2 * d], dm[2 * d + 1], off[0], off[1]);
+          for (int e = 0; e < 2; ++e) {
+            const Real mf = clip01(m0 + off[e]);
+            gf[2 * d + e] = use_air ? 1 - mf : mf;
+            af[2 * d + e] = use_air ? mf : 1 - mf;
+          }
+        }
+        // 2. Concentrations inside the grains (positive parts), their slopes;
+        //    the main species takes 1 − the others.
+        Real c0[8], cn[4][8];
+        bool ok[4];
+        auto conc = [&](int jj, int ii, Real* c) {
+          Real g = 0;
+          for (int k = 0; k < n; ++k) g += phi(k, jj, ii) > 0 ? phi(k, jj, ii) : Real(0);
+          for (int k = 0; k < n; ++k)
+            c[k] = g > 0 ? (phi(k, jj, ii) > 0 ? phi(k, jj, ii) : Real(0)) / g : Real(0);
+          return g;
+        };
+        const bool own_ok = conc(j, i, c0) > kConcGrains;
+        for (int s = 0; s < 4; ++s) ok[s] = own_ok && open[s] && conc(nj[s], ni[s], cn[s]) > kConcGrains;
+        int big = 0;
+        for (int k = 1; k < n; ++k)
+          if (c0[k] > c0[big]) big = k;
+        for (int d = 0; d < 2; ++d) {
+          Real cf[2][8];
+          Real rest[2] = {0, 0};
+          for (int k = 0; k < n; ++k) {
+            if (k == big) continue;
+            const Real back = ok[2 * d] ? c0[k] - cn[2 * d][k] : Real(0);
+            const Real ahead = ok[2 * d + 1] ? cn[2 * d + 1][k] - c0[k] : Real(0);
+            Real off[2];
+            face_offsets(lim, back, ahead, off[0], off[1]);
+            for (int e = 0; e < 2; ++e) {
+              cf[e][k] = clip01(c0[k] + off[e]);
+              rest[e] += cf[e][k];
+            }
+          }
+          const bool flat = rest[0] > 1 || rest[1] > 1;  // (only with three or more species)
+          for (int e = 0; e < 2; ++e) {
+            const int side = 2 * d + e;
+            const Real g = gf[side];
+            Real others = 0;
+            for (int k = 0; k < n; ++k) {
+              if (k == big) continue;
+              const Real v = g * (flat ? c0[k] : cf[e][k]);
+              face(4 * k + side, j, i) = v;
+              others += v;
+            }
+            face(4 * big + side, j, i) = g - others > 0 ? g - others : Real(0);
+            face(4 * air + side, j, i) = af[side];
+          }
+        }
+        // 3. The core marker.
+        const Real mk = marker(j, i);
+        for (int d = 0; d < 2; ++d) {
+          const Real back = open[2 * d] ? mk - marker(nj[2 * d], ni[2 * d]) : Real(0);
+          const Real ahead = open[2 * d + 1] ? marker(nj[2 * d + 1], ni[2 * d + 1]) - mk : Real(0);
+          Real off[2];
+          face_offsets(lim, back, ahead, off[0], off[1]);
+          face(4 * nphase + 2 * d, j, i) = mk + off[0];
+          face(4 * nphase + 2 * d + 1, j, i) = mk + off[1];
+        }
+      });
+}
+
+// The face states of drumseg 0.9's first-order scheme: φ ± s/2 with slopes
+// limited by one factor θ for all phases (the smallest that each phase's van
+// Leer slope allows of the central one), so the face values sum to 1.
+void PhaseTransport::reconstruct_first_order(const Fields& f) {
+  const IndexRange r = grid_.range;
+  const auto phi = f.phase_fraction;
+  const auto marker = f.core_marker;
+  const auto kappa = cut_.volume_fraction;
+  const auto ax = cut_.flow_aperture_x, az = cut_.flow_aperture_z;
+  const auto face = face_;
   const int nphase = phases_;
-  // 1. Limited slopes: one factor θ for all phases (the smallest that each
-  //    phase's van Leer slope allows of the central one), so Σ slopes = 0.
   par_for_2d(
       "transport_slopes", r.js, r.je, r.is, r.ie, KOKKOS_LAMBDA(int j, int i) {
         if (!(kappa(j, i) > 0)) return;
@@ -257,7 +411,6 @@ void PhaseTransport::compute_slopes(const Fields& f) {
           const Real cx_ = Real(0.5) * (aw[k] + be[k]), cz_ = Real(0.5) * (as[k] + bn[k]);
           // Round-off variations (air = 1 − Σ grains carries ~1e-16 noise)
           // must not flatten the other phases' slopes.
-          // (An extremum, cx_ = 0 with aw = −be, gets slope 0 whatever θ.)
           if (std::fabs(aw[k]) + std::fabs(be[k]) > kFlat && cx_ != 0) {
             const Real t = van_leer(aw[k], be[k]) / cx_;
             thx = t < thx ? t : thx;
@@ -269,109 +422,141 @@ void PhaseTransport::compute_slopes(const Fields& f) {
         }
         thx = thx > 0 ? thx : Real(0);
         thz = thz > 0 ? thz : Real(0);
-        // A flat phase (round-off) keeps slope 0: its face value is its cell
-        // value. The others' slopes then no longer sum to 0 (by up to ~kFlat):
-        // the cell's largest phase takes the remainder, so that the face values
-        // still sum to 1 (the air's flux and the total grain flux then add up
-        // to the volume flux, and each is what the positivity bound saw).
+        // A flat phase (round-off) keeps slope 0; the cell's largest phase
+        // takes the remainder, so that the face values still sum to 1.
         int big = 0;
         for (int k = 1; k < nphase; ++k)
           if (phi(k, j, i) > phi(big, j, i)) big = k;
-        Real rest_x = 0, rest_z = 0;
+        Real sx[kMaxPhases], sz[kMaxPhases], rest_x = 0, rest_z = 0;
         for (int k = 0; k < nphase; ++k) {
           const bool flat_x = !(std::fabs(aw[k]) + std::fabs(be[k]) > kFlat);
           const bool flat_z = !(std::fabs(as[k]) + std::fabs(bn[k]) > kFlat);
-          const Real s_x = flat_x ? Real(0) : thx * Real(0.5) * (aw[k] + be[k]);
-          const Real s_z = flat_z ? Real(0) : thz * Real(0.5) * (as[k] + bn[k]);
-          sx(k, j, i) = s_x;
-          sz(k, j, i) = s_z;
-          if (k != big) rest_x += s_x, rest_z += s_z;
+          sx[k] = flat_x ? Real(0) : thx * Real(0.5) * (aw[k] + be[k]);
+          sz[k] = flat_z ? Real(0) : thz * Real(0.5) * (as[k] + bn[k]);
+          if (k != big) rest_x += sx[k], rest_z += sz[k];
         }
-        sx(big, j, i) = -rest_x;
-        sz(big, j, i) = -rest_z;
+        sx[big] = -rest_x;
+        sz[big] = -rest_z;
+        for (int k = 0; k < nphase; ++k) {
+          const Real c = phi(k, j, i);
+          face(4 * k + 0, j, i) = c - Real(0.5) * sx[k];
+          face(4 * k + 1, j, i) = c + Real(0.5) * sx[k];
+          face(4 * k + 2, j, i) = c - Real(0.5) * sz[k];
+          face(4 * k + 3, j, i) = c + Real(0.5) * sz[k];
+        }
         const Real m = marker(j, i);
-        sx(nphase, j, i) =
+        const Real mx =
             van_leer(w_open ? m - marker(j, i - 1) : Real(0), e_open ? marker(j, i + 1) - m : Real(0));
-        sz(nphase, j, i) =
+        const Real mz =
             van_leer(s_open ? m - marker(j - 1, i) : Real(0), n_open ? marker(j + 1, i) - m : Real(0));
+        face(4 * nphase + 0, j, i) = m - Real(0.5) * mx;
+        face(4 * nphase + 1, j, i) = m + Real(0.5) * mx;
+        face(4 * nphase + 2, j, i) = m - Real(0.5) * mz;
+        face(4 * nphase + 3, j, i) = m + Real(0.5) * mz;
       });
 }
 
-namespace {
-
-// What cell "me" loses of every phase through one open face per unit time
-// (m²/s): the advected volume U_out φ_face (U_out > 0: outflow), and its
-// donor share of the swaps (g_out = ĝ·n, n pointing out of me).
-KOKKOS_INLINE_FUNCTION void face_outflow(const SegregationLaw& s, const Real* me,
-                                         const Real* other, const Real* face_value,
-                                         const Real* f, Real diff_over_dx, Real g_out,
-                                         Real U_out, Real ah, Real* out) {
-  const int n = s.species, air = n;
-  if (U_out > 0)
-    for (int k = 0; k <= n; ++k) out[k] += U_out * face_value[k];
-  Real me_p[kMaxPhases], ot[kMaxPhases];  // positive parts, as in swap_fluxes
-  for (int k = 0; k <= n; ++k) {
-    me_p[k] = me[k] > 0 ? me[k] : Real(0);
-    ot[k] = other[k] > 0 ? other[k] : Real(0);
-  }
-  me = me_p;
-  other = ot;
-  const Real gabs = std::fabs(g_out);
-  if (s.enabled) {
-    int q = 0;
-    for (int v = 0; v < n; ++v)
-      for (int l = v + 1; l < n; ++l, ++q) {
-        if (g_out > 0) out[v] += ah * gabs * f[q] * me[v] * other[l];  // small sinks out
-        if (g_out < 0) out[l] += ah * gabs * f[q] * me[l] * other[v];  // large rises out
-        out[v] += ah * diff_over_dx * me[v] * other[l];
-        out[l] += ah * diff_over_dx * me[l] * other[v];
-      }
-  }
-  for (int v = 0; v < n; ++v) {
-    if (g_out > 0) out[v] += ah * gabs * s.air_velocity * me[v] * other[air];
-    if (g_out < 0) out[air] += ah * gabs * s.air_velocity * me[air] * other[v];
-  }
-}
-
-}  // namespace
-
-double PhaseTransport::max_substep(const Fields& f, double gx, double gz) {
+// One-way face fluxes (m²/s) of every phase: advection of the upwind face
+// state, and the swaps. Second order: segregation and air expulsion of the
+// donor's and the receiver's face states; first order: of the cell values.
+// Diffusion in both: 𝒟/Δx (φ^ν_A φ^λ_B − φ^ν_B φ^λ_A), the central
+// second-order form of 𝒟 (φ^λ ∇φ^ν − φ^ν ∇φ^λ) with face means.
+void PhaseTransport::face_fluxes(const Fields& f, double gx, double gz, const FaceFluxes& out) {
   const IndexRange r = grid_.range;
   const auto phi = f.phase_fraction;
-  const auto kappa = cut_.volume_fraction;
   const auto ax = cut_.flow_aperture_x, az = cut_.flow_aperture_z;
   const auto ux = ux_, uz = uz_;
-  const auto sx = slope_x_, sz = slope_z_;
+  const auto face = face_;
   const auto pf = pair_f_;
   const auto diff = diff_;
-  const auto loss = loss_;
   const SegregationLaw s = law_;
   const int nphase = phases_;
+  const bool states = scheme_ == TransportScheme::SecondOrder;
   const Real h = grid_.dx, ggx = gx, ggz = gz;
   par_for_2d(
-      "transport_losses", r.js, r.je, r.is, r.ie, KOKKOS_LAMBDA(int j, int i) {
-        Real out[kMaxPhases] = {};
-        if (kappa(j, i) > 0) {
-          const int npair = s.pairs();
-          Real me[kMaxPhases], other[kMaxPhases], fv[kMaxPhases], fq[28];
-          for (int k = 0; k < nphase; ++k) me[k] = phi(k, j, i);
-          auto face = [&](Real a, int jj, int ii, Real U_out, Real g_out, const RealArray3D& sl,
-                          Real side) {
-            if (!(a > 0)) return;
-            for (int k = 0; k < nphase; ++k) {
-              other[k] = phi(k, jj, ii);
-              fv[k] = me[k] + side * Real(0.5) * sl(k, j, i);
+      "transport_face_fluxes", r.js, r.je + 1, r.is, r.ie + 1, KOKKOS_LAMBDA(int j, int i) {
+        const int n = s.species, air = n;
+        // Face between A (side sa of it) and B (side sb), normal from A to B,
+        // open length a h, volume flux U, ĝ·n = gn; into (jo, io) of out.
+        auto one = [&](int ja, int ia, int jb, int ib, int sa, int sb, Real a, Real U, Real gn,
+                       const RealArray3D& fwd, const RealArray3D& bwd, const RealArray2D& mk,
+                       int jo, int io) {
+          if (!(a > 0)) {
+            for (int k = 0; k < nphase; ++k) fwd(k, jo, io) = 0, bwd(k, jo, io) = 0;
+            mk(jo, io) = 0;
+            return;
+          }
+          Real F[kMaxPhases], B[kMaxPhases], ca[kMaxPhases], cb[kMaxPhases], sa_[kMaxPhases],
+              sb_[kMaxPhases];
+          for (int k = 0; k < nphase; ++k) {
+            const Real fa = face(4 * k + sa, ja, ia), fb = face(4 * k + sb, jb, ib);
+            F[k] = U > 0 ? U * fa : Real(0);
+            B[k] = U > 0 ? Real(0) : -U * fb;
+            // Only positive amounts swap: round-off traces below zero must not
+            // drive a flux, or they would collect.
+            ca[k] = phi(k, ja, ia) > 0 ? phi(k, ja, ia) : Real(0);
+            cb[k] = phi(k, jb, ib) > 0 ? phi(k, jb, ib) : Real(0);
+            sa_[k] = states ? (fa > 0 ? fa : Real(0)) : ca[k];
+            sb_[k] = states ? (fb > 0 ? fb : Real(0)) : cb[k];
+          }
+          mk(jo, io) = U * (U > 0 ? face(4 * nphase + sa, ja, ia) : face(4 * nphase + sb, jb, ib));
+          const Real ah = a * h, g = std::fabs(gn);
+          // gn > 0: ĝ points from A to B, A is the upper cell (small grains
+          // and all grains sink from it, large grains and air rise into it).
+          if (s.enabled) {
+            const Real D = Real(0.5) * (diff(ja, ia) + diff(jb, ib)) * ah;
+            int q = 0;
+            for (int v = 0; v < n; ++v)
+              for (int l = v + 1; l < n; ++l, ++q) {
+                const Real fq = Real(0.5) * (pf(q, ja, ia) + pf(q, jb, ib)) * ah * g;
+                if (gn > 0) {
+                  const Real seg = fq * sa_[v] * sb_[l];
+                  F[v] += seg, B[l] += seg;
+                } else if (gn < 0) {
+                  const Real seg = fq * sb_[v] * sa_[l];
+                  B[v] += seg, F[l] += seg;
+                }
+                F[v] += D * ca[v] * cb[l];
+                B[v] += D * cb[v] * ca[l];
+                F[l] += D * ca[l] * cb[v];
+                B[l] += D * cb[l] * ca[v];
+              }
+          }
+          const Real ex = s.air_velocity * ah * g;
+          for (int v = 0; v < n; ++v) {
+            if (gn > 0) {
+              const Real e = ex * sa_[v] * sb_[air];
+              F[v] += e, B[air] += e;
+            } else if (gn < 0) {
+              const Real e = ex * sb_[v] * sa_[air];
+              B[v] += e, F[air] += e;
             }
-            for (int q = 0; q < npair; ++q) fq[q] = Real(0.5) * (pf(q, j, i) + pf(q, jj, ii));
-            face_outflow(s, me, other, fv, fq, Real(0.5) * (diff(j, i) + diff(jj, ii)), g_out,
-                         U_out, a * h, out);
-          };
-          face(ax(j, i), j, i - 1, -ux(j, i), -ggx, sx, -1);
-          face(ax(j, i + 1), j, i + 1, ux(j, i + 1), ggx, sx, 1);
-          face(az(j, i), j - 1, i, -uz(j, i), -ggz, sz, -1);
-          face(az(j + 1, i), j + 1, i, uz(j + 1, i), ggz, sz, 1);
-        }
-        for (int k = 0; k < nphase; ++k) loss(k, j, i) = out[k];
+          }
+          for (int k = 0; k < nphase; ++k) fwd(k, jo, io) = F[k], bwd(k, jo, io) = B[k];
+        };
+        if (j <= r.je)
+          one(j, i - 1, j, i, 1, 0, ax(j, i), ux(j, i), ggx, out.fwd_x, out.bwd_x, out.marker_x, j, i);
+        if (i <= r.ie)
+          one(j - 1, i, j, i, 3, 2, az(j, i), uz(j, i), ggz, out.fwd_z, out.bwd_z, out.marker_z, j, i);
+      });
+}
+
+// The longest Δt for which no phase of any cell (group) loses more than it
+// holds: min over phases of (φ + ε) κ h² / (what leaves through the faces), with
+// φ the content (φ + φ¹ for the second RK stage; ε = 1e-14 lets traces of
+// 1e-20 not set the step: they may dip to −ε).
+double PhaseTransport::max_substep(const RealArray3D& phi, const RealArray3D* phi1,
+                                   const FaceFluxes& fl) {
+  const IndexRange r = grid_.range;
+  const auto kappa = cut_.volume_fraction;
+  const auto fx = fl.fwd_x, bx = fl.bwd_x, fz = fl.fwd_z, bz = fl.bwd_z;
+  const auto loss = loss_;
+  const int nphase = phases_;
+  par_for_2d(
+      "transport_losses", r.js, r.je, r.is, r.ie, KOKKOS_LAMBDA(int j, int i) {
+        const bool in = kappa(j, i) > 0;
+        for (int k = 0; k < nphase; ++k)
+          loss(k, j, i) = in ? fx(k, j, i + 1) + bx(k, j, i) + fz(k, j + 1, i) + bz(k, j, i) : Real(0);
       });
   // A group loses what its cells lose (internal faces included: a bound).
   const auto gs = group_start_, gc = group_cells_;
@@ -384,10 +569,10 @@ double PhaseTransport::max_substep(const Fields& f, double gx, double gz) {
           for (int m = gs(g); m < gs(g + 1); ++m) loss(k, gc(m) / cx, gc(m) % cx) = sum;
         }
       });
-  // Δt ≤ (φ + ε) κ h² / loss for every phase: no phase loses more than it
-  // holds (ε = 1e-14 lets traces of 1e-20 not set the step; they may dip to −ε).
   const auto keff = kappa_eff_;
-  const Real area = h * h;
+  const auto p1 = phi1 ? *phi1 : phi;
+  const bool two = phi1 != nullptr;
+  const Real area = grid_.dx * grid_.dx;
   double m = 1e300;
   Kokkos::parallel_reduce(
       "transport_max_substep",
@@ -397,8 +582,9 @@ double PhaseTransport::max_substep(const Fields& f, double gx, double gz) {
         for (int k = 0; k < nphase; ++k) {
           const Real l = loss(k, j, i);
           if (!(l > 0)) continue;
-          const Real p = phi(k, j, i) > 0 ? phi(k, j, i) : Real(0);
-          const double v = (p + kTrace) * keff(j, i) * area / l;
+          Real c = phi(k, j, i) > 0 ? phi(k, j, i) : Real(0);
+          if (two) c += p1(k, j, i) > 0 ? p1(k, j, i) : Real(0);
+          const double v = (c + kTrace) * keff(j, i) * area / l;
           acc = v < acc ? v : acc;
         }
       },
@@ -406,105 +592,71 @@ double PhaseTransport::max_substep(const Fields& f, double gx, double gz) {
   return m;
 }
 
-void PhaseTransport::substep(Fields& f, double dt, double gx, double gz) {
+// φ = φ⁰ − Δt/(κh²) Σ_faces (net flux out), the net flux that of `a`, or the
+// mean of `a` and `b`. Of the excess air and the grain total G, the smaller
+// is updated from its own flux and the larger is 1 minus it; the species
+// holding most of the cell's grains is G minus the others. So Σφ = 1 holds
+// exactly and every phase is conservative (a closure differs from its own
+// flux update by round-off only, ~1e-16 of the phase it closes, which holds
+// most of the cell). The round-off of the O(1) terms never lands on a phase
+// near 0: in packed cells the air is the air's own update (exactly 0 where
+// there is none, not 1 − G with G summed from fluxes of order 1, whose ±1e-16
+// noise the air expulsion rectified), and likewise the grain traces in air
+// cells. Grouped cells keep their contents for share_group_content.
+void PhaseTransport::update(const RealArray3D& phi0, const RealArray2D& marker0, Fields& f,
+                            double dt, const FaceFluxes& a, const FaceFluxes* b) {
   const IndexRange r = grid_.range;
   const auto phi = f.phase_fraction;
   const auto marker = f.core_marker;
   const auto kappa = cut_.volume_fraction;
-  const auto ax = cut_.flow_aperture_x, az = cut_.flow_aperture_z;
-  const auto sx = slope_x_, sz = slope_z_;
-  const int nphase = phases_;
-  // 2. Face fluxes (m²/s): advection of the upwind face value plus the swaps.
-  const auto ux = ux_, uz = uz_;
-  const auto fx = fx_, fz = fz_;
-  const auto pf = pair_f_;
-  const auto diff = diff_;
-  const SegregationLaw s = law_;
-  const Real h = grid_.dx, ggx = gx, ggz = gz;
-  par_for_2d(
-      "transport_face_fluxes", r.js, r.je + 1, r.is, r.ie + 1, KOKKOS_LAMBDA(int j, int i) {
-        const int npair = s.pairs();
-        // Face between cell A = (ja, ia) and B = (jb, ib), normal from A to B,
-        // open length a h, volume flux U, ĝ·n = gn; result into out(·, jo, io).
-        auto face = [&](int ja, int ia, int jb, int ib, Real a, Real U, Real gn,
-                        const RealArray3D& slope, const RealArray3D& out, int jo, int io) {
-          if (!(a > 0)) {
-            for (int k = 0; k <= nphase + 1; ++k) out(k, jo, io) = 0;
-            return;
-          }
-          Real pa[kMaxPhases], pb[kMaxPhases], fl[kMaxPhases], fq[28];
-          for (int k = 0; k < nphase; ++k) {
-            pa[k] = phi(k, ja, ia);
-            pb[k] = phi(k, jb, ib);
-            fl[k] = 0;
-          }
-          for (int q = 0; q < npair; ++q) fq[q] = Real(0.5) * (pf(q, ja, ia) + pf(q, jb, ib));
-          swap_fluxes(s, pa, pb, fq, Real(0.5) * (diff(ja, ia) + diff(jb, ib)), gn, fl);
-          // Every phase's own flux; slot nphase + 1 carries the total grain
-          // flux (see the update).
-          Real total = 0;
-          for (int k = 0; k < nphase; ++k) {
-            const Real up = U > 0 ? pa[k] + Real(0.5) * slope(k, ja, ia)
-                                  : pb[k] - Real(0.5) * slope(k, jb, ib);
-            out(k, jo, io) = U * up + a * h * fl[k];
-            if (k < nphase - 1) total += out(k, jo, io);
-          }
-          out(nphase + 1, jo, io) = total;
-          const Real mu = U > 0 ? marker(ja, ia) + Real(0.5) * slope(nphase, ja, ia)
-                                : marker(jb, ib) - Real(0.5) * slope(nphase, jb, ib);
-          out(nphase, jo, io) = U * mu;
-        };
-        if (j <= r.je) face(j, i - 1, j, i, ax(j, i), ux(j, i), ggx, sx, fx, j, i);
-        if (i <= r.ie) face(j - 1, i, j, i, az(j, i), uz(j, i), ggz, sz, fz, j, i);
-      });
-  // 3. Update, conservative for every phase and the marker. Of the excess air
-  //    and the grain total G, the smaller is updated from its own flux and
-  //    the larger is 1 minus it; the species holding most of the cell's
-  //    grains is G minus the others. So Σφ = 1 holds exactly and every phase
-  //    is conservative (a closure differs from its own flux update by
-  //    round-off only, ~1e-16 of the phase it closes, which holds most of the
-  //    cell). The round-off of the O(1) terms never lands on a phase near 0:
-  //    in packed cells the air is the air's own update (exactly 0 where there
-  //    is none, not 1 − G with G summed from fluxes of order 1, whose ±1e-16
-  //    noise the air expulsion rectified: it carries positive air away and
-  //    leaves negative air, which crept to −1.6e-12 over 10⁶ substeps), and
-  //    likewise the grain traces in air cells. Grouped cells keep their
-  //    contents for share_group_content.
   const auto content = content_;
   const auto grouped = grouped_;
-  const Real c = dt / (h * h);
-  const int air = nphase - 1, gsum = nphase + 1;
+  const FaceFluxes A = a, B = b ? *b : a;
+  const Real wa = b ? Real(0.5) : Real(1), wb = b ? Real(0.5) : Real(0);
+  const Real c = dt / (grid_.dx * grid_.dx);
+  const int nphase = phases_, air = nphase - 1, gsum = nphase + 1;
   par_for_2d(
       "transport_update", r.js, r.je, r.is, r.ie, KOKKOS_LAMBDA(int j, int i) {
         const Real k = kappa(j, i);
         if (!(k > 0)) return;
-        auto net = [&](int q) {
-          return c * (fx(q, j, i + 1) - fx(q, j, i) + fz(q, j + 1, i) - fz(q, j, i));
+        auto side = [&](const FaceFluxes& F, int q) {
+          if (q == nphase)
+            return F.marker_x(j, i + 1) - F.marker_x(j, i) + F.marker_z(j + 1, i) - F.marker_z(j, i);
+          return (F.fwd_x(q, j, i + 1) - F.bwd_x(q, j, i + 1)) - (F.fwd_x(q, j, i) - F.bwd_x(q, j, i)) +
+                 (F.fwd_z(q, j + 1, i) - F.bwd_z(q, j + 1, i)) - (F.fwd_z(q, j, i) - F.bwd_z(q, j, i));
         };
-        const Real m_net = net(nphase);
-        const Real a_old = phi(air, j, i);
+        Real nets[kMaxPhases + 2];
+        for (int q = 0; q <= nphase; ++q) {
+          nets[q] = wa * side(A, q);
+          if (wb != 0) nets[q] += wb * side(B, q);
+          nets[q] *= c;
+        }
+        nets[gsum] = 0;
+        for (int q = 0; q < air; ++q) nets[gsum] += nets[q];
+        const Real a_old = phi0(air, j, i);
         Real g_old = 0;
-        for (int q = 0; q < air; ++q) g_old += phi(q, j, i);
+        for (int q = 0; q < air; ++q) g_old += phi0(q, j, i);
         if (grouped(j, i)) {
-          for (int q = 0; q <= air; ++q) content(q, j, i) = k * phi(q, j, i) - net(q);
-          content(gsum, j, i) = k * g_old - net(gsum);
-          content(nphase, j, i) = k * marker(j, i) - m_net;
+          for (int q = 0; q <= air; ++q) content(q, j, i) = k * phi0(q, j, i) - nets[q];
+          content(gsum, j, i) = k * g_old - nets[gsum];
+          content(nphase, j, i) = k * marker0(j, i) - nets[nphase];
           return;
         }
         int big = 0;
         for (int q = 1; q < air; ++q)
-          if (phi(q, j, i) > phi(big, j, i)) big = q;
+          if (phi0(q, j, i) > phi0(big, j, i)) big = q;
         Real a_new, g;
-        close_air_and_grains(a_old - net(air) / k, g_old - net(gsum) / k, a_new, g);
+        close_air_and_grains(a_old - nets[air] / k, g_old - nets[gsum] / k, a_new, g);
         Real others = 0;
         for (int q = 0; q < air; ++q) {
           if (q == big) continue;
-          phi(q, j, i) -= net(q) / k;
-          others += phi(q, j, i);
+          const Real v = phi0(q, j, i) - nets[q] / k;
+          phi(q, j, i) = v;
+          others += v;
         }
         phi(big, j, i) = g - others;
         phi(air, j, i) = a_new;
-        marker(j, i) -= m_net / k;
+        marker(j, i) = marker0(j, i) - nets[nphase] / k;
       });
   share_group_content(f);
 }
@@ -562,21 +714,52 @@ void PhaseTransport::clear_marker(Fields& f) {
       });
 }
 
+void PhaseTransport::evaluate(Fields& f, const RealArray2D& strain, double gx, double gz,
+                              const FaceFluxes& out) {
+  compute_rates(f, strain);
+  if (scheme_ == TransportScheme::SecondOrder)
+    reconstruct(f);
+  else
+    reconstruct_first_order(f);
+  face_fluxes(f, gx, gz, out);
+}
+
 TransportReport PhaseTransport::advance_with_fluxes(Fields& f, const RealArray2D& strain, double t,
                                                     double dt) {
   TransportReport rep;
   double done = 0;
+  const bool rk2 = scheme_ == TransportScheme::SecondOrder;
   while (dt - done > 1e-12 * dt) {
-    compute_rates(f, strain);
-    compute_slopes(f);
     Real gx, gz;
     drum_gravity(1, omega_, t + done, gx, gz);
-    const double limit = kTransportCfl * max_substep(f, gx, gz);
     const double remaining = dt - done;
-    // Equal substeps for what remains, each within the limit.
-    const double n = std::max(1.0, std::ceil(remaining / limit));
-    const double hs = remaining / n;
-    substep(f, hs, gx, gz);
+    auto equal_steps = [&](double limit) {  // equal substeps for what remains, each within limit
+      const double n = std::max(1.0, std::ceil(remaining / limit));
+      return remaining / n;
+    };
+    if (!rk2) {
+      evaluate(f, strain, gx, gz, stage_[0]);
+      const double hs = equal_steps(kTransportCfl * max_substep(f.phase_fraction, nullptr, stage_[0]));
+      update(f.phase_fraction, f.core_marker, f, hs, stage_[0], nullptr);
+      done += hs;
+      ++rep.substeps;
+      continue;
+    }
+    Kokkos::deep_copy(phi0_, f.phase_fraction);
+    Kokkos::deep_copy(marker0_, f.core_marker);
+    evaluate(f, strain, gx, gz, stage_[0]);
+    double hs = equal_steps(kTransportCfl * max_substep(phi0_, nullptr, stage_[0]));
+    for (;;) {
+      update(phi0_, marker0_, f, hs, stage_[0], nullptr);  // φ¹
+      Real gx1, gz1;
+      drum_gravity(1, omega_, t + done + hs, gx1, gz1);
+      evaluate(f, strain, gx1, gz1, stage_[1]);
+      const double bound = max_substep(phi0_, &f.phase_fraction, stage_[1]);
+      if (hs <= bound) break;
+      ++rep.rejected;
+      hs = std::min(0.5 * hs, kTransportCfl * bound);
+    }
+    update(phi0_, marker0_, f, hs, stage_[0], &stage_[1]);
     done += hs;
     ++rep.substeps;
   }

@@ -1,31 +1,46 @@
-// Transport of the phase fractions (SPEC §2 composition, §6.7): n grain
+// Transport of the phase fractions (docs/physics.md, "Transport"): n grain
 // species and the excess air, conservative finite volumes on the cut-cell
-// grid, plus the advected core marker of SPEC §5.
+// grid, plus the advected core marker.
 //
 // * Face volume fluxes U = a u Δx from the projected MAC velocity, made
 //   discretely divergence-free to round-off before use (the projection leaves
 //   ~1e-10 relative; that would make Σφ drift): the net flux of every grid
 //   line of z-faces is taken out of its widest face, then each row is swept
-//   left to right, every cell's residual going into its east face. The
-//   corrections are of the size of the projection's residual.
-// * Advection: MUSCL face values from the upwind cell with a slope limited by
-//   one common factor for all phases (the smallest that each phase's van Leer
-//   limit allows), so that the face values of the phases still sum to 1 and
-//   each lies in [0, 2φ_upwind] and between the neighbours.
-// * Segregation, air expulsion and diffusion as the swaps of segregation.hpp.
+//   left to right, every cell's residual going into its east face.
+// * Every face carries, per phase, two one-way ("gross") volume fluxes, A→B
+//   and B→A, each ≥ 0: the advected volume U φ_face of the upwind side, and
+//   the swaps of segregation.hpp (segregation, air expulsion, diffusion). Their
+//   difference is the net flux; what leaves a cell through its faces bounds
+//   the substep.
+// * Scheme numerics.transport_scheme = "second_order" (the default):
+//   - face states from a limited upwind-biased reconstruction in each cell
+//     (Koren's third-order one by default; MC or van Leer slopes): of the
+//     smaller of excess air and grain total φ^g (the larger is 1 minus it),
+//     and of the concentrations c^ν = φ^ν/φ^g inside the grains, each with
+//     limits of its own; φ^ν_face = φ^g_face c^ν_face. So the face values of the phases sum to 1, lie in [0, 1],
+//     the air–grain interface does not flatten the slopes of c, and packed
+//     cells have exactly no air at their faces;
+//   - advection takes the upwind side's face state; segregation and air
+//     expulsion the donor's face state of the phase that leaves and the
+//     receiver's of its partner; diffusion the second-order central form with
+//     face means (cell values), f and 𝒟 face means of the two cells;
+//   - SSP-RK2 (Heun) substeps: φ¹ = φ⁰ + Δt L(φ⁰), φ = φ⁰ + ½Δt (L(φ⁰) + L(φ¹)),
+//     as the conservative update of φ⁰ with the mean of the two stages' face
+//     fluxes.
+//   Scheme "first_order" is that of drumseg 0.9: cell-centre swaps, one
+//   van Leer factor for all phases, explicit Euler substeps.
+// * Bounds: a substep Δt lets no phase of any cell (group) lose more than
+//   0.9 of what it holds in its first stage; the second stage is accepted
+//   when Δt · (what leaves at φ¹) ≤ φ⁰ + φ¹ for every phase, which makes
+//   φ ≥ 0 (else the substep is redone with a shorter Δt). Of the excess air
+//   and the grain total, the smaller is updated from its own flux and the
+//   larger is 1 minus it; the main species of a cell is the grain total minus
+//   the others: Σφ = 1 exactly, every phase conservative to round-off, every
+//   φ in [0, 1] (traces below 1e-14 may dip to −1e-14).
 // * Small cells: a cut cell with κ < 0.5 is merged with the neighbour across
 //   its widest open face (following chains to a cell with κ ≥ 0.5); after each
 //   update the members of a group share the group's content, so the group acts
 //   as one cell of the summed volume and small cells do not limit Δt.
-// * Substeps: explicit Euler steps, each as long as every phase of every cell
-//   (group) loses at most 0.9 of what it holds (its actual outflow, advective
-//   and swaps, from the substep's start state; traces below 1e-14 may dip to
-//   −1e-14). So every φ stays in [0, 1]. Of the excess air and the grain
-//   total, the smaller is updated from its own flux and the larger is 1 minus
-//   it; the main species of a cell is the grain total minus the others:
-//   Σφ = 1 exactly, every phase conservative to round-off, and the round-off
-//   of order-1 fluxes never lands on a phase near 0 (see the update in
-//   transport.cpp).
 #pragma once
 
 #include <vector>
@@ -37,6 +52,7 @@ namespace drumseg {
 
 struct TransportReport {
   int substeps = 0;
+  int rejected = 0;  // second stages that failed the bound and were redone shorter
 };
 
 class PhaseTransport {
@@ -47,38 +63,56 @@ class PhaseTransport {
   // velocity and the pressure now in f.
   TransportReport advance(Fields& f, double t, double dt);
 
-  // The same with the volume fluxes already set (set_fluxes) and given ‖D‖ per
-  // cell; for tests that prescribe the flow.
+  // The same with the volume fluxes already set (set_fluxes or
+  // set_volume_fluxes) and given ‖D‖ per cell; for prescribed flows.
   TransportReport advance_with_fluxes(Fields& f, const RealArray2D& strain, double t, double dt);
 
-  // Verification only (SPEC §6.4): every pair's f (m/s) and 𝒟 (m²/s) fixed
-  // instead of computed from the flow.
+  // Verification only (docs/verification.md, closed column): every pair's f
+  // (m/s) and 𝒟 (m²/s) fixed instead of computed from the flow.
   void set_constant_rates(double f, double D) { constant_f_ = f, constant_D_ = D, constant_ = true; }
 
   // Face volume fluxes U = a u Δx (m²/s) from MAC velocities, made
   // divergence-free to round-off.
   void set_fluxes(const RealArray2D& u, const RealArray2D& w);
+  // Face volume fluxes given directly (m²/s; closed faces must carry 0),
+  // made divergence-free to round-off.
+  void set_volume_fluxes(const RealArray2D& ux, const RealArray2D& uz);
   // max over cells of |Σ_faces U| / max over faces |U| (0 when no flow).
   double relative_divergence() const;
 
   const RealArray2D& flux_x() const { return ux_; }
   const RealArray2D& flux_z() const { return uz_; }
   int merged_cells() const { return merged_; }
+  TransportScheme scheme() const { return scheme_; }
+
+  // One-way face fluxes of one evaluation (m²/s): per phase A→B (fwd) and
+  // B→A (bwd), and the marker's net flux.
+  struct FaceFluxes {
+    RealArray3D fwd_x, bwd_x, fwd_z, bwd_z;
+    RealArray2D marker_x, marker_z;
+  };
 
   // Public only because CUDA forbids extended (KOKKOS_LAMBDA) lambdas in
   // private member functions; not part of the interface.
   void correct_divergence();
   void compute_rates(const Fields& f, const RealArray2D& strain);
-  void compute_slopes(const Fields& f);
-  double max_substep(const Fields& f, double gx, double gz);
-  void substep(Fields& f, double dt, double gx, double gz);
+  void reconstruct(const Fields& f);
+  void reconstruct_first_order(const Fields& f);
+  void face_fluxes(const Fields& f, double gx, double gz, const FaceFluxes& out);
+  double max_substep(const RealArray3D& phi, const RealArray3D* phi1, const FaceFluxes& fl);
+  void update(const RealArray3D& phi0, const RealArray2D& marker0, Fields& f, double dt,
+              const FaceFluxes& a, const FaceFluxes* b);
   void share_group_content(Fields& f);
   void clear_marker(Fields& f);
 
  private:
+  void evaluate(Fields& f, const RealArray2D& strain, double gx, double gz, const FaceFluxes& out);
+
   Grid grid_;
   CutCells cut_;
   SegregationLaw law_;
+  TransportScheme scheme_ = TransportScheme::SecondOrder;
+  SlopeLimiter limiter_ = SlopeLimiter::Koren;
   int phases_ = 0;  // n + 1
   double omega_ = 0;           // rad/s, turns ĝ in the drum frame
   double core_threshold_ = 0;
@@ -87,8 +121,10 @@ class PhaseTransport {
   RealArray3D pair_f_;              // f_νλ per pair and cell, m/s
   RealArray2D diff_;                // 𝒟/Δx per cell, m/s
   RealArray2D inertial_;            // I per cell
-  RealArray3D slope_x_, slope_z_;   // limited slopes, phases + marker
-  RealArray3D fx_, fz_;             // face fluxes, m²/s: phases, marker, grain total
+  RealArray3D face_;                // face states: 4 (q) + side (W, E, S, N); q = phases, marker
+  FaceFluxes stage_[2];             // the two RK stages' face fluxes
+  RealArray3D phi0_;                // φ at the start of a substep
+  RealArray2D marker0_;
   RealArray3D content_;             // κ φ after an update: phases, marker, grain total
   RealArray2D kappa_eff_;           // κ of a cell's group (its own κ when not merged)
   DevArray2D<int> grouped_;         // 1 for the cells of a group

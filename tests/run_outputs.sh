@@ -89,16 +89,16 @@ grep -q '^  "config": "triangle_fill70_small50",$' "$t3/summary.json" || { cat "
 grep -q "deleted .* files of the earlier run (finished)" "$work/again.log" &&
   grep -q '^  "config": "triangle_fill70_small50",$' "$t3/summary.json" || { cat "$t3/summary.json"; exit 1; }
 # The per-step checks stop a run: with run.check_tolerance below round-off
-# (|sum - 1| is 1.1e-16 after the first step) the run fails at step 1 with
+# (|sum - 1| or the mass drift is ~1e-16 after the first step) the run fails at step 1 with
 # exit status 1, says which check and where the failing state is, and keeps
 # what it wrote before (the state at t = 0, the summary with the reason).
 OMP_NUM_THREADS=1 "$drumseg" run "$cfg" --out "$work/strict" --set numerics.cells_across=40 \
   --set run.end_time=0.5 --set run.check_tolerance=1e-17 > "$work/strict.log" 2>&1 && st=0 || st=$?
-[ $st -eq 1 ] && grep -q "no longer sum to 1 .*> run.check_tolerance = 1e-17) at step 1 " "$work/strict.log" ||
+[ $st -eq 1 ] && grep -Eq "(no longer sum to 1 .*> run.check_tolerance = 1e-17\)|mass drifted by .* > run.check_tolerance = 1e-17) at step 1 " "$work/strict.log" ||
   { echo "strict check: status $st"; cat "$work/strict.log"; exit 1; }
 [ -s "$work/strict/failure.h5" ] && [ -s "$work/strict/snapshot_000000.h5" ] &&
   grep -q '"status": "failed"' "$work/strict/summary.json" &&
-  grep -q '"reason": "the phase fractions no longer sum to 1' "$work/strict/summary.json"
+  grep -Eq '"reason": "(the phase fractions no longer sum to 1|a phase.s mass drifted)' "$work/strict/summary.json"
 # The default tolerance (1e-12) lets the same run through those steps.
 OMP_NUM_THREADS=1 "$drumseg" run "$cfg" --out "$work/default_tol" --set numerics.cells_across=40 \
   --set run.end_time=0.05 > "$work/default_tol.log"

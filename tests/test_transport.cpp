@@ -6,6 +6,8 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <cstdlib>
+#include <string>
 #include <vector>
 
 #include "config.hpp"
@@ -39,15 +41,16 @@ void random_phases(int n, unsigned& seed, Real* phi) {
 // A closed 192 × 32 channel of 1 mm cells (3 L × L/2, L = 64 mm), no rotation,
 // no segregation or air expulsion: the test bed of the advection checks.
 constexpr double kChannelDx = 1e-3, kChannelL = 64 * kChannelDx;
-Problem channel_problem(const char* name) {
+Problem channel_problem(const char* name, const std::vector<std::string>& extra = {}) {
   const double L = kChannelL;
   char verts[256];
   std::snprintf(verts, sizeof verts, "drum.vertices=[[%.17g,%.17g],[%.17g,%.17g],[%.17g,%.17g],[%.17g,%.17g]]",
                 -1.5 * L, -L / 4, 1.5 * L, -L / 4, 1.5 * L, L / 4, -1.5 * L, L / 4);
-  return make_problem(parse_config_string(
-      "", name,
-      {"drum.shape=\"vertices\"", verts, "drum.rotation_rpm=0", "numerics.cells_across=192",
-       "segregation.enabled=false", "segregation.air_velocity=0", "drum.fill=0.5"}));
+  std::vector<std::string> o{"drum.shape=\"vertices\"", verts, "drum.rotation_rpm=0",
+                             "numerics.cells_across=192", "segregation.enabled=false",
+                             "segregation.air_velocity=0", "drum.fill=0.5"};
+  o.insert(o.end(), extra.begin(), extra.end());
+  return make_problem(parse_config_string("", name, o));
 }
 
 // A uniform volume flux U Δx on every open x-face of the channel.
@@ -177,7 +180,7 @@ struct Column {
 
 // The steady closed column of SPEC §6.4 at `cells` cells over height H:
 // constant f and 𝒟, small grains sink; returns max |c − c_exact| over full cells.
-double column_error(int cells, double H, double f, double D, double T) {
+double column_error(int cells, double H, double f, double D, double T, const char* scheme) {
   const double w = 8 * H / cells;  // eight cells wide
   char verts[256];
   std::snprintf(verts, sizeof verts, "drum.vertices=[[%.17g,%.17g],[%.17g,%.17g],[%.17g,%.17g],[%.17g,%.17g]]",
@@ -185,7 +188,8 @@ double column_error(int cells, double H, double f, double D, double T) {
   Problem p = make_problem(parse_config_string(
       "", "column",
       {"drum.shape=\"vertices\"", verts, "drum.rotation_rpm=0", "numerics.cells_across=8",
-       "segregation.air_velocity=0", "drum.fill=0.5"}));
+       "segregation.air_velocity=0", "drum.fill=0.5",
+       std::string("numerics.transport_scheme=\"") + scheme + "\""}));
   // All grains, 50:50.
   auto phi = Kokkos::create_mirror_view_and_copy(HostSpace(), p.fields.phase_fraction);
   auto kappa = Kokkos::create_mirror_view_and_copy(HostSpace(), p.cut.volume_fraction);
@@ -216,29 +220,50 @@ double column_error(int cells, double H, double f, double D, double T) {
     const double exact = 1 / (1 + std::exp(z / ell));  // small-rich at the bottom, z0 = 0
     err = std::max(err, std::fabs(phi(0, j, i) / (phi(0, j, i) + phi(1, j, i)) - exact));
   }
-  std::printf("column %d cells (dz/l = %.3f): %d substeps, max |c - c_exact| = %.4g\n", cells,
-              H / cells / ell, substeps, err);
+  std::printf("column %s, %d cells (dz/l = %.3f): %d substeps, max |c - c_exact| = %.4g\n",
+              scheme, cells, H / cells / ell, substeps, err);
   return err;
 }
 
 }  // namespace
 
-TEST(Transport, ClosedColumnRelaxesToTheLogisticProfile) {
+TEST(Transport, ClosedColumnConvergesAtSecondOrderToTheLogisticProfile) {
   const double H = 0.02, f = 5e-3, D = 2e-5, T = 15;  // profile width D/f = H/5
-  const double e1 = column_error(25, H, f, D, T);
-  const double e2 = column_error(50, H, f, D, T);
-  const double e3 = column_error(100, H, f, D, T);
-  std::printf("column: error ratios %.2f, %.2f\n", e1 / e2, e2 / e3);
-  EXPECT_LT(e3, 0.01);
-  EXPECT_GT(e1 / e2, 1.8);
-  EXPECT_GT(e2 / e3, 1.8);
+  const double e1 = column_error(25, H, f, D, T, "second_order");
+  const double e2 = column_error(50, H, f, D, T, "second_order");
+  const double e3 = column_error(100, H, f, D, T, "second_order");
+  std::printf("column second_order: error ratios %.2f, %.2f\n", e1 / e2, e2 / e3);
+  EXPECT_LT(e3, 2e-4);
+  EXPECT_GT(e1 / e2, 3.5);
+  EXPECT_GT(e2 / e3, 3.5);
 }
 
-TEST(Transport, SharpSquareStaysSharpAfterOneDomainWidth) {
-  // A 16-cell square of species 0 in a 192 × 32 channel, carried 64 cells
-  // (one width of a 64-cell domain) by a uniform flow along x.
+TEST(Transport, ClosedColumnConvergesAtFirstOrderWithTheFirstOrderScheme) {
+  // drumseg 0.9's cell-centre swaps: numerical diffusivity ½ f Δx, first order.
+  const double H = 0.02, f = 5e-3, D = 2e-5, T = 15;
+  const double e2 = column_error(50, H, f, D, T, "first_order");
+  const double e3 = column_error(100, H, f, D, T, "first_order");
+  std::printf("column first_order: error ratio %.2f\n", e2 / e3);
+  EXPECT_GT(e2 / e3, 1.8);
+  EXPECT_LT(e2 / e3, 2.3);
+  EXPECT_LT(e3, 0.01);
+}
+
+namespace {
+
+// Species 0 in species 1 along the channel's middle rows, as given by
+// profile(x) (x in cells from the channel's left end), carried 64 cells by a
+// uniform flow along x; returns the middle row of species 0 at the end, with
+// the substeps, the extremes over the channel and the relative mass drift.
+struct Carried {
+  std::vector<double> x, c;
+  int substeps = 0;
+  double lo = 1, hi = 0, drift = 0;
+};
+template <class Profile>
+Carried carry_along_channel(const std::string& scheme, Profile profile) {
   const double dx = kChannelDx, L = kChannelL, U = 1;
-  Problem p = channel_problem("square");
+  Problem p = channel_problem("channel", {"numerics.transport_scheme=\"" + scheme + "\""});
   const auto& r = p.grid.range;
   auto phi = Kokkos::create_mirror_view_and_copy(HostSpace(), p.fields.phase_fraction);
   auto kappa = Kokkos::create_mirror_view_and_copy(HostSpace(), p.cut.volume_fraction);
@@ -246,52 +271,89 @@ TEST(Transport, SharpSquareStaysSharpAfterOneDomainWidth) {
   double mass0 = 0;
   for (int j = 0; j < r.cells_z(); ++j)
     for (int i = 0; i < r.cells_x(); ++i) {
-      const double x = p.grid.x_centre(i), z = p.grid.z_centre(j);
+      const double x = (p.grid.x_centre(i) + 1.5 * L) / dx, z = p.grid.z_centre(j);
       const bool in = kappa(j, i) > 0;
-      const bool sq = in && x > -L && x < -L + 16 * dx && std::fabs(z) < 8 * dx;
-      phi(0, j, i) = sq ? 1 : 0;
-      phi(1, j, i) = in && !sq ? 1 : 0;
+      const double c = in && std::fabs(z) < 8 * dx ? profile(x) : 0.0;
+      phi(0, j, i) = c;
+      phi(1, j, i) = in ? 1 - c : 0;
       phi(2, j, i) = in ? 0 : 1;
       inside += kappa(j, i) == 1;
       mass0 += kappa(j, i) * phi(0, j, i);
     }
-  ASSERT_EQ(inside, 192 * 32);
+  EXPECT_EQ(inside, 192 * 32);
   Kokkos::deep_copy(p.fields.phase_fraction, phi);
   PhaseTransport tr(p);
   uniform_channel_flux(p, tr, U);  // the closed channel ends are far away
   RealArray2D strain("strain", r.cells_z(), r.cells_x());
-  const TransportReport rep = tr.advance_with_fluxes(p.fields, strain, 0, L / U);
+  Carried out;
+  out.substeps = tr.advance_with_fluxes(p.fields, strain, 0, L / U).substeps;
   Kokkos::deep_copy(phi, p.fields.phase_fraction);
-  // Along the middle row: the 0.05–0.95 width of both edges, in cells.
   const int j = (r.js + r.je) / 2;
-  std::vector<double> x, c;
-  double mass = 0, lo = 1, hi = 0;
-  for (int i = r.is; i <= r.ie; ++i) x.push_back(p.grid.x_centre(i)), c.push_back(phi(0, j, i));
+  double mass = 0;
+  for (int i = r.is; i <= r.ie; ++i)
+    out.x.push_back((p.grid.x_centre(i) + 1.5 * L) / dx), out.c.push_back(phi(0, j, i));
   for (int jj = r.js; jj <= r.je; ++jj)
     for (int i = r.is; i <= r.ie; ++i) {
       mass += kappa(jj, i) * phi(0, jj, i);
-      lo = std::min(lo, double(phi(0, jj, i)));
-      hi = std::max(hi, double(phi(0, jj, i)));
+      out.lo = std::min(out.lo, double(phi(0, jj, i)));
+      out.hi = std::max(out.hi, double(phi(0, jj, i)));
     }
-  auto crossing = [&](double level, bool rising) {
-    for (size_t k = 0; k + 1 < c.size(); ++k)
-      if (rising ? (c[k] < level && c[k + 1] >= level) : (c[k] >= level && c[k + 1] < level))
-        return x[k] + (level - c[k]) / (c[k + 1] - c[k]) * dx;
-    return 1e30;
+  out.drift = mass / mass0 - 1;
+  return out;
+}
+
+}  // namespace
+
+TEST(Transport, SharpSquareStaysSharpAfterOneDomainWidth) {
+  // A 16-cell square of species 0 in a 192 × 32 channel, carried 64 cells
+  // (one width of a 64-cell domain). Explicit Euler steepens fronts (its
+  // time error is anti-diffusive, which also squares smooth profiles: see
+  // the next test); SSP-RK2 does not, and Koren's face values keep it to
+  // about 6 cells.
+  for (const char* scheme : {"second_order", "first_order"}) {
+    const Carried s = carry_along_channel(scheme, [](double x) { return x > 32 && x < 48 ? 1.0 : 0.0; });
+    auto crossing = [&](double level, bool rising) {
+      for (size_t k = 0; k + 1 < s.c.size(); ++k)
+        if (rising ? (s.c[k] < level && s.c[k + 1] >= level) : (s.c[k] >= level && s.c[k + 1] < level))
+          return s.x[k] + (level - s.c[k]) / (s.c[k + 1] - s.c[k]);
+      return 1e30;
+    };
+    const double lead = crossing(0.05, false) - crossing(0.95, false);
+    const double trail = crossing(0.95, true) - crossing(0.05, true);
+    const double moved = 0.5 * (crossing(0.5, true) + crossing(0.5, false)) - 40;
+    std::printf("square, %s, after %d substeps: 0.05-0.95 width %.2f cells (leading), %.2f "
+                "(trailing); centre moved %.3f cells (exact 64); min %.3g max 1 - %.3g; mass "
+                "drift %.2g\n",
+                scheme, s.substeps, lead, trail, moved, s.lo, 1 - s.hi, s.drift);
+    const double width = std::string(scheme) == "first_order" ? 4 : 7;
+    EXPECT_LT(lead, width);
+    EXPECT_LT(trail, width);
+    EXPECT_NEAR(moved, 64, 0.5);
+    EXPECT_GE(s.lo, -1e-14);
+    EXPECT_LE(s.hi, 1 + 1e-14);
+    EXPECT_NEAR(s.drift, 0, 1e-13);
+  }
+}
+
+TEST(Transport, SmoothProfileKeepsItsShapeAtSecondOrder) {
+  // A Gaussian of species 0 (σ = 4 cells) carried 64 cells: the second-order
+  // scheme's largest error is a fraction of the first-order one's, which
+  // flattens the peak and squares the flanks.
+  auto gauss = [](double x0) {
+    return [x0](double x) { return 0.8 * std::exp(-0.5 * (x - x0) * (x - x0) / 16); };
   };
-  const double lead = (crossing(0.05, false) - crossing(0.95, false)) / dx;
-  const double trail = (crossing(0.95, true) - crossing(0.05, true)) / dx;
-  const double centre = 0.5 * (crossing(0.5, true) + crossing(0.5, false));
-  std::printf("square after %d substeps: 0.05-0.95 width %.2f cells (leading), %.2f (trailing); "
-              "centre moved %.3f cells (exact 64); min %.3g max %.3g; mass drift %.2g\n",
-              rep.substeps, lead, trail, (centre - (-L + 8 * dx)) / dx, lo, 1 - hi,
-              mass / mass0 - 1);
-  EXPECT_LT(lead, 4);
-  EXPECT_LT(trail, 4);
-  EXPECT_NEAR((centre - (-L + 8 * dx)) / dx, 64, 0.5);
-  EXPECT_GE(lo, -1e-14);
-  EXPECT_LE(hi, 1 + 1e-14);
-  EXPECT_NEAR(mass / mass0, 1, 1e-13);
+  double err[2];
+  int k = 0;
+  for (const char* scheme : {"second_order", "first_order"}) {
+    const Carried s = carry_along_channel(scheme, gauss(40));
+    double e = 0;
+    for (size_t m = 0; m < s.x.size(); ++m) e = std::max(e, std::fabs(s.c[m] - gauss(104)(s.x[m])));
+    std::printf("gaussian, %s, after %d substeps: max error %.4f (peak 0.8)\n", scheme, s.substeps, e);
+    EXPECT_NEAR(s.drift, 0, 1e-13);
+    err[k++] = e;
+  }
+  EXPECT_LT(err[0], 0.1);
+  EXPECT_LT(err[0], 0.5 * err[1]);
 }
 
 TEST(Transport, DrumConservesEveryPhaseAndStaysBounded) {
