@@ -68,6 +68,7 @@ add_library(drumseg_core STATIC
   kernels/advection.cpp
   kernels/flow_step.cpp
   kernels/forces.cpp
+  kernels/kinematic.cpp
   kernels/materials.cpp
   kernels/multigrid.cpp
   kernels/mg_pcg.cpp

@@ -24,6 +24,7 @@
 #include "files.hpp"
 #include "flow_step.hpp"
 #include "frames.hpp"
+#include "kinematic.hpp"
 #include "output.hpp"
 #include "parallel.hpp"
 #include "runtime.hpp"
@@ -269,12 +270,17 @@ void write_summary(const std::string& dir, const Problem& p, const SummaryInput&
 class TimeLoop {
  public:
   TimeLoop(Problem& p, const std::string& dir, const std::string& config_name, bool restart)
-      : p_(p), dir_(dir), name_(config_name), solver_(p), writer_(dir, p), frames_(dir, p) {
+      : p_(p),
+        dir_(dir),
+        name_(config_name),
+        solver_(p.config.problem == ProblemKind::Kinematic ? nullptr : new FlowSolver(p)),
+        kinematic_(p.config.problem == ProblemKind::Kinematic ? new KinematicFlow(p) : nullptr),
+        writer_(dir, p),
+        frames_(dir, p) {
     const Config& cfg = p.config;
     tty_ = isatty(fileno(stdout));
     if (restart) {
-      c_ = read_checkpoint(dir + "/checkpoint.h5", p, solver_.viscous_velocity_x(),
-                           solver_.viscous_velocity_z());
+      c_ = read_checkpoint(dir + "/checkpoint.h5", p, flow_state_x(), flow_state_z());
       if (!c_.name.empty()) name_ = c_.name;  // the name the run started with
       writer_.adopt_existing(c_.snapshot_files);
       frames_.set_count(static_cast<int>(c_.frame_files));
@@ -296,6 +302,7 @@ class TimeLoop {
                    "transport_substeps\n");
     diagnostics_ = std::make_unique<Diagnostics>(dir, p, restart);
     transport_ = std::make_unique<PhaseTransport>(p);
+    if (kinematic_) kinematic_->set_flow(c_.t, *transport_);  // for the outputs at t
     if (!restart) {
       // t = 0: the first of every scheduled output.
       writer_.write(p, 0.0, 0);
@@ -353,8 +360,8 @@ class TimeLoop {
       c_.wall_s = wall_before + wall();
       c_.last_S = row_.S_species;
       update_session();
-      write_checkpoint(dir_ + "/checkpoint.h5", p_, c_, solver_.viscous_velocity_x(),
-                       solver_.viscous_velocity_z(), to_toml(cfg));
+      write_checkpoint(dir_ + "/checkpoint.h5", p_, c_, flow_state_x(), flow_state_z(),
+                       to_toml(cfg));
       last_checkpoint = wall();
     };
     StepReport rep;
@@ -362,7 +369,7 @@ class TimeLoop {
     std::string limit = "-";
     double dt = 0;
     while (c_.t < end * (1 - 1e-12) && g_signal == 0) {
-      dt = solver_.stable_dt(limit);
+      dt = solver_ ? solver_->stable_dt(limit) : kinematic_->stable_dt(limit);
       double target = next_output();
       if (end < target * (1 - 1e-9)) target = end;
       if (c_.t + dt >= target * (1 - 1e-12)) dt = target - c_.t, limit = "output";
@@ -457,10 +464,19 @@ class TimeLoop {
 
   void step(double dt, std::string& limit, StepReport& rep, TransportReport& tr) {
     const double t = c_.t;
+    if (kinematic_) {
+      // The prescribed flow at the middle of the step; the transport alone.
+      kinematic_->set_flow(t + 0.5 * dt, *transport_);
+      rep = StepReport{};
+      rep.max_speed = kinematic_->max_speed();
+      tr = transport_->advance_with_fluxes(p_.fields, kinematic_->strain(), t, dt);
+      finish_step(dt, limit, rep, tr);
+      return;
+    }
     // A solve that does not converge is retried from the saved state with
     // half the Δt (up to 4 times), then the run stops.
-    solver_.save_state();
-    rep = solver_.step(t, dt);
+    solver_->save_state();
+    rep = solver_->step(t, dt);
     for (int retry = 1; !(rep.viscous.converged && rep.pressure.converged); ++retry) {
       if (retry > 4)
         throw RunError("a solver did not converge at step " + std::to_string(c_.step + 1) +
@@ -475,15 +491,21 @@ class TimeLoop {
                    rep.viscous.converged ? rep.pressure.relative_residual
                                          : rep.viscous.relative_residual,
                    dt / 2);
-      solver_.restore_state();
+      solver_->restore_state();
       dt /= 2;
       limit = "retry";
-      rep = solver_.step(t, dt);
+      rep = solver_->step(t, dt);
     }
     if (!std::isfinite(rep.max_speed))
       throw RunError("the velocity became NaN/infinite at step " + std::to_string(c_.step + 1) +
                      ", t = " + fmt_sci(t + dt) + " s");
     tr = transport_->advance(p_.fields, t, dt);
+    finish_step(dt, limit, rep, tr);
+  }
+
+  // After the flow and the transport of a step: time, checks, steps.csv.
+  void finish_step(double dt, const std::string& limit, const StepReport& rep,
+                   const TransportReport& tr) {
     c_.t += dt;
     ++c_.step;
     const PhaseCheck check = check_phases(p_);
@@ -535,7 +557,16 @@ class TimeLoop {
 
   Problem& p_;
   std::string dir_, name_;
-  FlowSolver solver_;  // also sets the hydrostatic pressure of the initial state
+  // The flow: the solver (which also sets the hydrostatic pressure of the
+  // initial state), or the prescribed flow of problem.kind = "kinematic".
+  std::unique_ptr<FlowSolver> solver_;
+  std::unique_ptr<KinematicFlow> kinematic_;
+  const RealArray2D& flow_state_x() const {
+    return solver_ ? solver_->viscous_velocity_x() : kinematic_->viscous_velocity_x();
+  }
+  const RealArray2D& flow_state_z() const {
+    return solver_ ? solver_->viscous_velocity_z() : kinematic_->viscous_velocity_z();
+  }
   SnapshotWriter writer_;
   FrameWriter frames_;
   std::unique_ptr<Diagnostics> diagnostics_;

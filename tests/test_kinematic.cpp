@@ -1,0 +1,117 @@
+// The prescribed-flow drum (problem.kind = "kinematic", docs/verification.md):
+// its discrete flow, and the transport in it.
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <string>
+#include <vector>
+
+#include "config.hpp"
+#include "diagnostics.hpp"
+#include "error.hpp"
+#include "kinematic.hpp"
+#include "setup.hpp"
+#include "transport.hpp"
+
+using namespace drumseg;
+
+namespace {
+
+Problem kinematic_problem(int cells, const std::vector<std::string>& extra = {}) {
+  std::vector<std::string> o{"problem.kind=\"kinematic\"", "drum.shape=\"circle\"", "drum.radius=0.1",
+                             "drum.fill=0.7", "drum.rotation_rpm=-2.5",
+                             "numerics.cells_across=" + std::to_string(cells)};
+  o.insert(o.end(), extra.begin(), extra.end());
+  return make_problem(parse_config_string("", "kinematic", o));
+}
+
+}  // namespace
+
+TEST(Kinematic, ConfigurationNeedsACircleAboveHalfFull) {
+  auto parse = [](const std::vector<std::string>& o) {
+    std::vector<std::string> all{"problem.kind=\"kinematic\"", "drum.shape=\"circle\""};
+    all.insert(all.end(), o.begin(), o.end());
+    return parse_config_string("", "k", all);
+  };
+  EXPECT_NO_THROW(parse({}));
+  EXPECT_THROW(parse({"drum.shape=\"triangle\""}), InputError);
+  EXPECT_THROW(parse({"drum.fill=0.4"}), InputError);
+  EXPECT_THROW(parse({"drum.rotation_rpm=0"}), InputError);
+}
+
+TEST(Kinematic, FlowIsDivergenceFreeAtRestInTheBulkAndTurnsTheAir) {
+  Problem p = kinematic_problem(100);
+  PhaseTransport tr(p);
+  KinematicFlow flow(p);
+  const double t = 1.3, om = p.config.omega(), R = 0.1, s = p.surface_height;
+  flow.set_flow(t, tr);
+  const double div = tr.relative_divergence();
+  // u_s = 2Q/h − u_b at mid-length, Q = −Ω (R² − z_b²)/2, u_b = −Ω z_b.
+  const double zb = s - 5e-3, us = -om * (R * R - zb * zb) / 5e-3 + om * zb;
+  std::printf("kinematic: surface at z = %.5f m, u_s = %.4f m/s (model %.4f), divergence %.2g of "
+              "max |U|\n",
+              s, flow.surface_speed(), us, div);
+  EXPECT_NEAR(flow.surface_speed(), us, 1e-12);
+  EXPECT_NEAR(flow.surface_speed(), 0.47, 0.02);
+  EXPECT_LT(div, 1e-13);
+  // Drum-frame velocity on the x-faces: 0 in the bulk (solid-body rotation),
+  // Ω × x... reversed in the air (at rest in the laboratory): u = Ω z.
+  const auto& r = p.grid.range;
+  auto u = Kokkos::create_mirror_view_and_copy(HostSpace(), p.fields.velocity_x);
+  auto ax = Kokkos::create_mirror_view_and_copy(HostSpace(), p.cut.flow_aperture_x);
+  const double h = p.grid.dx, ct = std::cos(om * t), st = std::sin(om * t);
+  double bulk = 0, air = 0;
+  int nb = 0, na = 0;
+  for (int j = r.js; j <= r.je; ++j)
+    for (int i = r.is; i <= r.ie + 1; ++i) {
+      const double x = p.grid.x_face(i), z = p.grid.z_centre(j);
+      const double zl = x * st + z * ct;  // laboratory height
+      if (!(ax(j, i) == 1) || std::hypot(x, z) > R - 2 * h) continue;
+      if (zl < s - 5e-3 - 2 * h) bulk = std::max(bulk, std::fabs(u(j, i))), ++nb;
+      if (zl > s + 2 * h) air = std::max(air, std::fabs(u(j, i) - om * z)), ++na;
+    }
+  std::printf("kinematic: |u| in the bulk <= %.2g m/s (%d faces), |u - Omega z| in the air <= "
+              "%.2g m/s (%d faces)\n",
+              bulk, nb, air, na);
+  EXPECT_GT(nb, 1000);
+  EXPECT_GT(na, 200);
+  EXPECT_LT(bulk, 1e-12);
+  // (Ω z from corner differences of ψ, exact for the quadratic ψ of the air.)
+  EXPECT_LT(air, 1e-12);
+}
+
+TEST(Kinematic, TransportConservesStaysBoundedAndSegregates) {
+  for (const char* scheme : {"second_order", "first_order"}) {
+    Problem p = kinematic_problem(64, {std::string("numerics.transport_scheme=\"") + scheme + "\"",
+                                       "segregation.air_velocity=0.5"});
+    PhaseTransport tr(p);
+    KinematicFlow flow(p);
+    const PhaseCheck c0 = check_phases(p);
+    double t = 0, drift = 0, lo = 0, hi = 1, dev = 0;
+    int steps = 0, substeps = 0;
+    std::string limit;
+    while (t < 2 - 1e-12) {
+      const double dt = std::min(flow.stable_dt(limit), 2 - t);
+      flow.set_flow(t + 0.5 * dt, tr);
+      substeps += tr.advance_with_fluxes(p.fields, flow.strain(), t, dt).substeps;
+      t += dt, ++steps;
+      const PhaseCheck c = check_phases(p);
+      for (size_t k = 0; k < c.mass.size(); ++k)
+        drift = std::max(drift, std::fabs(c.mass[k] / c0.mass[k] - 1));
+      lo = std::min(lo, c.min_phi), hi = std::max(hi, c.max_phi), dev = std::max(dev, c.max_sum_error);
+    }
+    auto phi = Kokkos::create_mirror_view_and_copy(HostSpace(), p.fields.phase_fraction);
+    auto kappa = Kokkos::create_mirror_view_and_copy(HostSpace(), p.cut.volume_fraction);
+    const double S = segregation_intensity(p, phi, kappa, 0);
+    std::printf("kinematic, %s: %d steps (%d substeps) to t = 2 s, S = %.4f; phi in [%.2g, 1 + %.2g], "
+                "max |sum - 1| %.2g, mass drift %.2g\n",
+                scheme, steps, substeps, S, lo, hi - 1, dev, drift);
+    EXPECT_GE(lo, -1e-13);
+    EXPECT_LE(hi, 1 + 1e-13);
+    EXPECT_LT(dev, 1e-13);
+    EXPECT_LT(drift, 1e-13);
+    EXPECT_GT(S, 0.02);  // the avalanche has begun to segregate the mixture
+  }
+}

@@ -1,0 +1,34 @@
+#!/usr/bin/env bash
+# The prescribed-flow drum study (docs/verification.md): S(t) of
+# configs/verify/kinematic_drum.toml over one revolution on several grids,
+# with the second-order transport (the default) and the first-order one.
+#
+#   tools/kinematic_study.sh [OUT] [GRIDS] [SCHEMES]
+#     OUT      run folders (default runs/kinematic)
+#     GRIDS    cells across the 0.2 m drum (default "100 200 400": Δx = 2, 1, 0.5 mm; 800 = 0.25 mm)
+#     SCHEMES  default "second_order first_order"
+#
+# A finished grid is skipped, an interrupted one continued from its checkpoint.
+# Then docs/kinematic/S_kinematic.csv and docs/kinematic/S_kinematic.png are
+# remade from every finished or partial run under OUT.
+set -euo pipefail
+ROOT=$(cd "$(dirname "$0")/.." && pwd)
+OUT=${1:-runs/kinematic}
+GRIDS=${2:-"100 200 400"}
+SCHEMES=${3:-"second_order first_order"}
+BIN=${DRUMSEG:-$ROOT/build/drumseg}
+for n in $GRIDS; do
+  for s in $SCHEMES; do
+    dir="$OUT/${s}_n$n"
+    status=$(sed -n 's/.*"status": "\([a-z]*\)".*/\1/p' "$dir/summary.json" 2>/dev/null | head -1 || true)
+    if [ "$status" = finished ]; then echo "$dir: finished"; continue; fi
+    if [ -f "$dir/checkpoint.h5" ]; then
+      "$BIN" run --restart "$dir"
+    else
+      "$BIN" run "$ROOT/configs/verify/kinematic_drum.toml" --out "$dir" \
+        --set numerics.cells_across="$n" --set numerics.transport_scheme="\"$s\""
+    fi
+  done
+done
+mkdir -p "$ROOT/docs/kinematic"
+/usr/bin/python3 "$ROOT/tools/plot_kinematic.py" "$OUT" "$ROOT/docs/kinematic"

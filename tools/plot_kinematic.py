@@ -1,0 +1,97 @@
+#!/usr/bin/python3
+"""Table and figure of the prescribed-flow drum study (tools/kinematic_study.sh).
+
+    /usr/bin/python3 tools/plot_kinematic.py RUNS_DIR OUT_DIR
+
+Reads RUNS_DIR/<scheme>_n<cells>/{timeseries.csv,steps.csv,summary.json} (a
+run still going shows as far as it got) and writes OUT_DIR/S_kinematic.csv
+(one row per run: S at 4, 8, ..., 24 s, cost) and OUT_DIR/S_kinematic.png
+(S(t) per grid, second order solid, first order dashed). Needs Debian's
+python3-matplotlib.
+"""
+import csv
+import json
+import os
+import re
+import sys
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+
+TIMES = [4, 8, 12, 16, 20, 24]
+
+
+def read_csv(path):
+    with open(path) as f:
+        rows = [r for r in csv.DictReader(f)]
+    return [r for r in rows if all(v not in (None, "") for v in r.values())]
+
+
+def at(ts, S, t):
+    """S at time t, linear between rows; None past the end."""
+    for k in range(1, len(ts)):
+        if ts[k] >= t - 1e-9:
+            w = (t - ts[k - 1]) / (ts[k] - ts[k - 1])
+            return S[k - 1] + w * (S[k] - S[k - 1])
+    return None
+
+
+def main(runs, out):
+    found = []
+    for name in sorted(os.listdir(runs)):
+        m = re.fullmatch(r"(second_order|first_order)_n(\d+)", name)
+        d = os.path.join(runs, name)
+        if not m or not os.path.exists(os.path.join(d, "timeseries.csv")):
+            continue
+        rows = read_csv(os.path.join(d, "timeseries.csv"))
+        steps = read_csv(os.path.join(d, "steps.csv"))
+        try:
+            with open(os.path.join(d, "summary.json")) as f:
+                summary = json.load(f)
+        except (OSError, ValueError):
+            summary = {}
+        ts = [float(r["t_s"]) for r in rows]
+        S = [float(r["S"]) for r in rows]
+        sub = [int(r["transport_substeps"]) for r in steps]
+        found.append(dict(scheme=m.group(1), cells=int(m.group(2)), dx=summary.get("dx_m"),
+                          t=ts, S=S, status=summary.get("status", "?"),
+                          steps=len(sub), substeps=sum(sub), wall=summary.get("wall_s")))
+    if not found:
+        sys.exit(f"plot_kinematic.py: no runs under {runs}")
+    os.makedirs(out, exist_ok=True)
+    with open(os.path.join(out, "S_kinematic.csv"), "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(["scheme", "cells_across", "dx_mm", "status", "t_end_s"]
+                   + [f"S_{t}s" for t in TIMES]
+                   + ["steps", "substeps_per_step", "wall_s"])
+        for r in sorted(found, key=lambda r: (r["scheme"] != "second_order", r["cells"])):
+            vals = [at(r["t"], r["S"], t) for t in TIMES]
+            w.writerow([r["scheme"], r["cells"], f"{1e3 * r['dx']:.3g}" if r["dx"] else "",
+                        r["status"], f"{r['t'][-1]:.4g}"]
+                       + ["" if v is None else f"{v:.5f}" for v in vals]
+                       + [r["steps"], f"{r['substeps'] / max(r['steps'], 1):.2f}",
+                          "" if r["wall"] is None else f"{r['wall']:.0f}"])
+    fig, ax = plt.subplots(figsize=(7, 4.5))
+    colours = {}
+    palette = ["#d7191c", "#2b5ac8", "#1a9641", "#f08c00", "#7b3294"]
+    for r in sorted(found, key=lambda r: r["cells"]):
+        c = colours.setdefault(r["cells"], palette[len(colours) % len(palette)])
+        dx = f"{1e3 * r['dx']:.3g} mm" if r["dx"] else f"{r['cells']} cells"
+        ax.plot(r["t"], r["S"], color=c, ls="-" if r["scheme"] == "second_order" else "--",
+                label=f"{dx}, {r['scheme'].replace('_', ' ')}")
+    ax.set_xlabel("t (s)")
+    ax.set_ylabel("S")
+    ax.set_title("Prescribed-flow drum: segregation intensity S(t)")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(os.path.join(out, "S_kinematic.png"), dpi=110)
+    print(f"wrote {out}/S_kinematic.csv, {out}/S_kinematic.png")
+
+
+if __name__ == "__main__":
+    if len(sys.argv) != 3:
+        sys.exit(__doc__)
+    main(sys.argv[1], sys.argv[2])
