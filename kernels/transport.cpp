@@ -457,8 +457,9 @@ void PhaseTransport::reconstruct_first_order(const Fields& f) {
 }
 
 // One-way face fluxes (m²/s) of every phase: advection of the upwind face
-// state, and the swaps. Second order: segregation and air expulsion of the
-// donor's and the receiver's face states; first order: of the cell values.
+// state, and the swaps. Second order: segregation of the donor's and the
+// receiver's face states; first order: of the cell values. Air expulsion of
+// the cell values in both.
 // Diffusion in both: 𝒟/Δx (φ^ν_A φ^λ_B − φ^ν_B φ^λ_A), the central
 // second-order form of 𝒟 (φ^λ ∇φ^ν − φ^ν ∇φ^λ) with face means.
 void PhaseTransport::face_fluxes(const Fields& f, double gx, double gz, const FaceFluxes& out) {
@@ -522,13 +523,17 @@ void PhaseTransport::face_fluxes(const Fields& f, double gx, double gz, const Fa
                 B[l] += D * cb[l] * ca[v];
               }
           }
+          // Air expulsion of the cell values in both schemes: it acts only where
+          // air and grains mix, at the free surface, which is a front of its
+          // compressive flux (sharp either way); face states there would only
+          // shorten the substeps, which it sets (f_ag = 5 m/s).
           const Real ex = s.air_velocity * ah * g;
           for (int v = 0; v < n; ++v) {
             if (gn > 0) {
-              const Real e = ex * sa_[v] * sb_[air];
+              const Real e = ex * ca[v] * cb[air];
               F[v] += e, B[air] += e;
             } else if (gn < 0) {
-              const Real e = ex * sb_[v] * sa_[air];
+              const Real e = ex * cb[v] * ca[air];
               B[v] += e, F[air] += e;
             }
           }

@@ -20,10 +20,12 @@
 //     limits of its own; φ^ν_face = φ^g_face c^ν_face. So the face values of the phases sum to 1, lie in [0, 1],
 //     the air–grain interface does not flatten the slopes of c, and packed
 //     cells have exactly no air at their faces;
-//   - advection takes the upwind side's face state; segregation and air
-//     expulsion the donor's face state of the phase that leaves and the
-//     receiver's of its partner; diffusion the second-order central form with
-//     face means (cell values), f and 𝒟 face means of the two cells;
+//   - advection takes the upwind side's face state; segregation the donor's
+//     face state of the phase that leaves and the receiver's of its partner;
+//     diffusion the second-order central form with face means (cell values),
+//     f and 𝒟 face means of the two cells; air expulsion the cell values (it
+//     acts only at the free surface, a front of its compressive flux, where
+//     face states would only shorten the substeps it sets);
 //   - SSP-RK2 (Heun) substeps: φ¹ = φ⁰ + Δt L(φ⁰), φ = φ⁰ + ½Δt (L(φ⁰) + L(φ¹)),
 //     as the conservative update of φ⁰ with the mean of the two stages' face
 //     fluxes.
