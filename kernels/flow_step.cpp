@@ -65,9 +65,7 @@ void FlowSolver::restore_state() {
   Kokkos::deep_copy(w_visc_, saved_wv_);
 }
 
-double FlowSolver::max_speed() const {
-  const IndexRange r = p_.grid.range;
-  const auto u = p_.fields.velocity_x, w = p_.fields.velocity_z;
+double max_face_speed(const IndexRange& r, const RealArray2D& u, const RealArray2D& w) {
   double m = 0;
   Kokkos::parallel_reduce(
       "max_speed",
@@ -80,6 +78,10 @@ double FlowSolver::max_speed() const {
       },
       Kokkos::Max<double>(m));
   return m;
+}
+
+double FlowSolver::max_speed() const {
+  return max_face_speed(p_.grid.range, p_.fields.velocity_x, p_.fields.velocity_z);
 }
 
 double FlowSolver::stable_dt(std::string& limit) const {

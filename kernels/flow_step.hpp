@@ -27,6 +27,9 @@ struct StepReport {
   double max_speed = 0;  // m/s relative to the drum, after the step
 };
 
+// max over the faces of |u| (x-faces) and |w| (z-faces) in the range.
+double max_face_speed(const IndexRange& r, const RealArray2D& u, const RealArray2D& w);
+
 class FlowSolver {
  public:
   // Also sets the pressure to the discrete hydrostatic balance of the state

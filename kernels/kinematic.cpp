@@ -4,6 +4,7 @@
 #include <cmath>
 
 #include "error.hpp"
+#include "flow_step.hpp"
 #include "parallel.hpp"
 
 namespace drumseg {
@@ -138,17 +139,7 @@ void KinematicFlow::set_flow(double t, PhaseTransport& transport) {
         strain(j, i) = d;
         p(j, i) = Z < s ? rg * (s - Z) : Real(0);
       });
-  double vmax = 0;
-  Kokkos::parallel_reduce(
-      "kinematic_max_speed", policy_2d(r.js, r.je + 1, r.is, r.ie + 1),
-      KOKKOS_LAMBDA(int j, int i, double& acc) {
-        const double a = j <= r.je ? std::fabs(u(j, i)) : 0.0;
-        const double b = i <= r.ie ? std::fabs(w(j, i)) : 0.0;
-        acc = a > acc ? a : acc;
-        acc = b > acc ? b : acc;
-      },
-      Kokkos::Max<double>(vmax));
-  max_speed_ = vmax;
+  max_speed_ = max_face_speed(r, u, w);
 }
 
 }  // namespace drumseg
