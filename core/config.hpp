@@ -157,6 +157,7 @@ bool text_sets_key(const std::string& text, const std::string& key);
 // config.toml, or the copy in its checkpoint): parse_config_string, except
 // for keys that text predates, whose default is not how it ran: without
 // numerics.viscous_link_fraction it ran without cell linking; without
+// numerics.transport_scheme with the first-order transport; without
 // run.check_tolerance it ran under the fixed 1e-10 of those versions (unless
 // an override gives it: then the override's value). `notes`, when given, lists
 // what applied.

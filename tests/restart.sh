@@ -152,6 +152,23 @@ if h5diff -q "$work/once/checkpoint.h5" "$work/unlinked/checkpoint.h5" /velocity
 fi
 "$drumseg" run --restart "$work/old" --set run.end_time=$T2 --set numerics.viscous_link_fraction=0 \
   > "$work/old3.log" || { echo "old checkpoint, link 0 (as it ran) refused"; cat "$work/old3.log"; exit 1; }
+# A checkpoint from before numerics.transport_scheme continues with the
+# first-order transport it ran with.
+"$drumseg" run "$cfg" --out "$work/old_tr" "${common[@]}" --set run.end_time=$T \
+  --set numerics.transport_scheme='"first_order"' > "$work/old_tr1.log"
+/usr/bin/python3 - "$work/old_tr/checkpoint.h5" <<'PY'
+import sys, h5py, numpy as np
+with h5py.File(sys.argv[1], "r+") as f:
+    text = f.attrs["config"]
+    text = text.decode() if isinstance(text, bytes) else str(text)
+    lines = [l for l in text.splitlines() if not l.startswith("transport_scheme")]
+    assert len(lines) == len(text.splitlines()) - 1, "no transport_scheme line to remove"
+    del f.attrs["config"]
+    f.attrs.create("config", np.bytes_("\n".join(lines).encode() + b"\n"))
+PY
+"$drumseg" run --restart "$work/old_tr" --set run.end_time=$T2 > "$work/old_tr2.log"
+grep -q "predates numerics.transport_scheme; continuing with the first-order transport" "$work/old_tr2.log" &&
+  grep -q '^transport_scheme = "first_order"' "$work/old_tr/config.toml" || { cat "$work/old_tr2.log"; exit 1; }
 
 # A fresh run into a folder holding a finished run replaces that run's files
 # (none of its later snapshots or frames stay behind) and nothing else.
