@@ -14,6 +14,7 @@ namespace {
 // The laboratory-frame avalanche model (see kinematic.hpp).
 struct AvalancheModel {
   Real R, s, h0, omega, L2;
+  Real strain_cap;  // ‖D‖ at mid-length: the layer's shear rate there
 
   // Lab stream function at (x, z); fills the layer's ‖D‖ when inside it.
   KOKKOS_INLINE_FUNCTION Real psi(Real x, Real z, Real* strain = nullptr) const {
@@ -27,7 +28,13 @@ struct AvalancheModel {
         const Real ub = -omega * zb;
         const Real us = -2 * psib / h - ub;
         const Real zeta = z - zb;
-        if (strain) *strain = std::fabs(us - ub) / (2 * h);
+        // (u_s − u_b)/(2h) grows without bound towards the ends, where the
+        // layer thins to nothing at a nearly constant surface speed; it is
+        // held at its mid-length value.
+        if (strain) {
+          const Real d = std::fabs(us - ub) / (2 * h);
+          *strain = d < strain_cap ? d : strain_cap;
+        }
         return psib + ub * zeta + (us - ub) * zeta * zeta / (2 * h);
       }
     }
@@ -75,8 +82,10 @@ double KinematicFlow::stable_dt(std::string& limit) const {
 void KinematicFlow::set_flow(double t, PhaseTransport& transport) {
   const IndexRange r = p_.grid.range;
   const Grid g = p_.grid;
+  const double zb = surface_ - depth_;
   const AvalancheModel m{Real(radius_), Real(surface_), Real(depth_), Real(omega_),
-                         Real(radius_ * radius_ - surface_ * surface_)};
+                         Real(radius_ * radius_ - surface_ * surface_),
+                         Real(std::fabs(surface_speed() + omega_ * zb) / (2 * depth_))};
   const Real ct = std::cos(omega_ * t), st = std::sin(omega_ * t), R = radius_, om = omega_;
   // Drum-frame point → lab point: rotated by Ωt.
   auto lab = [=] KOKKOS_FUNCTION(Real x, Real z, Real& X, Real& Z) {

@@ -18,7 +18,9 @@
 // The solver works in the drum frame: ψ_drum(x) = ψ_lab(R(Ωt) x) − Ω (R² −
 // |x|²)/2, sampled at the cell corners, gives face volume fluxes that are
 // discretely divergence-free (differences of corner values). ‖D‖ =
-// |u_s − u_b|/(2h) in the layer (0 elsewhere) and p = ρ^g |g| (s − z_lab)
+// |u_s − u_b|/(2h) in the layer (0 elsewhere; held at its mid-length value
+// towards the ends, where it would grow without bound as the layer thins
+// to nothing) and p = ρ^g |g| (s − z_lab)
 // below the surface (0 above) at the cell centres feed the segregation and
 // diffusion laws; there is no flow solve.
 #pragma once

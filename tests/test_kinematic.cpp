@@ -56,6 +56,16 @@ TEST(Kinematic, FlowIsDivergenceFreeAtRestInTheBulkAndTurnsTheAir) {
   EXPECT_NEAR(flow.surface_speed(), us, 1e-12);
   EXPECT_NEAR(flow.surface_speed(), 0.47, 0.02);
   EXPECT_LT(div, 1e-13);
+  // ‖D‖ of the layer's linear profile, held at its mid-length value where the
+  // layer thins towards the ends.
+  auto d = Kokkos::create_mirror_view_and_copy(HostSpace(), flow.strain());
+  double dmax = 0;
+  for (size_t j = 0; j < d.extent(0); ++j)
+    for (size_t i = 0; i < d.extent(1); ++i) dmax = std::max(dmax, double(d(j, i)));
+  const double d0 = std::fabs(us + om * zb) / (2 * 5e-3);
+  std::printf("kinematic: max ||D|| %.3f 1/s, mid-length %.3f 1/s\n", dmax, d0);
+  EXPECT_LE(dmax, d0 * (1 + 1e-12));
+  EXPECT_GT(dmax, 0.99 * d0);
   // Drum-frame velocity on the x-faces: 0 in the bulk (solid-body rotation),
   // Ω × x... reversed in the air (at rest in the laboratory): u = Ω z.
   const auto& r = p.grid.range;
