@@ -10,7 +10,8 @@
 #
 # A finished grid is skipped, an interrupted one continued from its checkpoint.
 # Then docs/kinematic/S_kinematic.csv and docs/kinematic/S_kinematic.png are
-# remade from every finished or partial run under OUT.
+# remade from every finished or partial run under OUT, and the last frame of
+# the finest finished run of each scheme is copied there.
 set -euo pipefail
 ROOT=$(cd "$(dirname "$0")/.." && pwd)
 OUT=${1:-runs/kinematic}
@@ -32,3 +33,14 @@ for n in $GRIDS; do
 done
 mkdir -p "$ROOT/docs/kinematic"
 /usr/bin/python3 "$ROOT/tools/plot_kinematic.py" "$OUT" "$ROOT/docs/kinematic"
+for s in second_order first_order; do
+  best=""
+  for d in "$OUT"/${s}_n*; do
+    grep -q '"status": "finished"' "$d/summary.json" 2>/dev/null || continue
+    n=${d##*_n}
+    if [ -z "$best" ] || [ "$n" -gt "${best##*_n}" ]; then best=$d; fi
+  done
+  [ -n "$best" ] || continue
+  last=$(ls "$best"/frames/frame_*.png 2>/dev/null | tail -n 1)
+  [ -n "$last" ] && cp "$last" "$ROOT/docs/kinematic/frame_${s}_n${best##*_n}.png"
+done
