@@ -15,7 +15,7 @@ namespace drumseg {
 inline constexpr int kMaxDrumSides = 64;
 
 enum class ProblemKind { Drum, ShearCell, Kinematic };
-// Transport of the phase fractions (docs/physics.md, "Transport"): second-order face
+// Transport of the phase fractions (docs/transport.md): second-order face
 // states, per-concentration limiting and SSP-RK2 substeps, or the first-order
 // scheme of drumseg <= 0.9 (cell-centre swaps, one limiter for all phases, Euler).
 enum class TransportScheme { SecondOrder, FirstOrder };

@@ -105,42 +105,58 @@ struct SegregationLaw {
   KOKKOS_INLINE_FUNCTION int pairs() const { return species * (species - 1) / 2; }
 };
 
-// Net volume flux of every phase from cell A to cell B across one face, per
-// unit face length (m/s; multiply by the open face length): the swaps of
-// segregation (pair velocities f, face means), air expulsion (f_ag) and
-// diffusion (D/Δx, face mean) along g_n = ĝ·n, n the unit normal from A to B.
-// Adds into flux[0..n] (which the advective part may already hold).
-KOKKOS_INLINE_FUNCTION void swap_fluxes(const SegregationLaw& s, const Real* phiA,
-                                        const Real* phiB, const Real* f, Real diff_over_dx,
-                                        Real g_n, Real* flux) {
-  const int n = s.species;
+// One-way volume fluxes of every phase across one face between cell A and
+// cell B, n the unit normal from A to B, g_n = ĝ·n: the swaps of segregation
+// (pair velocities f, face means), air expulsion (f_ag) and diffusion (D/Δx,
+// face mean), times the open face length w. Adds what goes from A to B into
+// fwd[0..n] and what goes from B to A into bwd[0..n], each ≥ 0 (the net flux
+// is fwd − bwd; what leaves a cell bounds the substep). Segregation swaps the
+// states sA, sB (the face states of the second-order scheme, or the cell
+// values); air expulsion and diffusion the cell values cA, cB (diffusion's
+// central form is second order as it is).
+KOKKOS_INLINE_FUNCTION void swap_fluxes(const SegregationLaw& s, const Real* cA, const Real* cB,
+                                        const Real* sA, const Real* sB, const Real* f,
+                                        Real diff_over_dx, Real g_n, Real w, Real* fwd,
+                                        Real* bwd) {
+  const int n = s.species, air = n;
   // Only positive amounts swap: round-off traces below zero (air = 1 − Σ
   // grains carries ±1e-16) must not drive a flux, or they would collect.
-  Real a[kMaxPhases], b[kMaxPhases];
+  Real a[kMaxPhases], b[kMaxPhases], sa[kMaxPhases], sb[kMaxPhases];
   for (int k = 0; k <= n; ++k) {
-    a[k] = phiA[k] > 0 ? phiA[k] : Real(0);
-    b[k] = phiB[k] > 0 ? phiB[k] : Real(0);
+    a[k] = cA[k] > 0 ? cA[k] : Real(0);
+    b[k] = cB[k] > 0 ? cB[k] : Real(0);
+    sa[k] = sA[k] > 0 ? sA[k] : Real(0);
+    sb[k] = sB[k] > 0 ? sB[k] : Real(0);
   }
-  // Donor along ĝ: A when ĝ points from A to B.
-  const Real* down = g_n > 0 ? a : b;  // the cell the sinking phase leaves
-  const Real* up = g_n > 0 ? b : a;    // the cell it enters
-  const Real sign = g_n > 0 ? Real(1) : Real(-1);
-  const Real gabs = std::fabs(g_n);
+  // g_n > 0: ĝ points from A to B, A is the upper cell (small grains and all
+  // grains sink from it, large grains and air rise into it).
+  const Real g = std::fabs(g_n) * w;
   if (s.enabled) {
+    const Real D = diff_over_dx * w;
     int q = 0;
     for (int v = 0; v < n; ++v)
       for (int l = v + 1; l < n; ++l, ++q) {
-        const Real seg = gabs * f[q] * down[v] * up[l];  // small sinks, large rises
-        const Real dif = diff_over_dx * (a[v] * b[l] - b[v] * a[l]);
-        flux[v] += sign * seg + dif;
-        flux[l] -= sign * seg + dif;
+        if (g_n > 0) {
+          const Real seg = g * f[q] * sa[v] * sb[l];
+          fwd[v] += seg, bwd[l] += seg;
+        } else if (g_n < 0) {
+          const Real seg = g * f[q] * sb[v] * sa[l];
+          bwd[v] += seg, fwd[l] += seg;
+        }
+        fwd[v] += D * a[v] * b[l];
+        bwd[v] += D * b[v] * a[l];
+        fwd[l] += D * a[l] * b[v];
+        bwd[l] += D * b[l] * a[v];
       }
   }
-  const int air = n;
   for (int v = 0; v < n; ++v) {
-    const Real ex = gabs * s.air_velocity * down[v] * up[air];  // grains settle, air rises
-    flux[v] += sign * ex;
-    flux[air] -= sign * ex;
+    if (g_n > 0) {
+      const Real e = g * s.air_velocity * a[v] * b[air];
+      fwd[v] += e, bwd[air] += e;
+    } else if (g_n < 0) {
+      const Real e = g * s.air_velocity * b[v] * a[air];
+      bwd[v] += e, fwd[air] += e;
+    }
   }
 }
 

@@ -457,11 +457,12 @@ void PhaseTransport::reconstruct_first_order(const Fields& f) {
 }
 
 // One-way face fluxes (m²/s) of every phase: advection of the upwind face
-// state, and the swaps. Second order: segregation of the donor's and the
-// receiver's face states; first order: of the cell values. Air expulsion of
-// the cell values in both.
-// Diffusion in both: 𝒟/Δx (φ^ν_A φ^λ_B − φ^ν_B φ^λ_A), the central
-// second-order form of 𝒟 (φ^λ ∇φ^ν − φ^ν ∇φ^λ) with face means.
+// state, and the swaps of segregation.hpp. Second order: segregation of the
+// donor's and the receiver's face states; first order: of the cell values.
+// Air expulsion (at the free surface only, a front of its compressive flux,
+// where face states would only shorten the substeps it sets) and diffusion
+// (𝒟/Δx (φ^ν_A φ^λ_B − φ^ν_B φ^λ_A), the central second-order form of
+// 𝒟 (φ^λ ∇φ^ν − φ^ν ∇φ^λ) with face means) of the cell values in both.
 void PhaseTransport::face_fluxes(const Fields& f, double gx, double gz, const FaceFluxes& out) {
   const IndexRange r = grid_.range;
   const auto phi = f.phase_fraction;
@@ -476,7 +477,6 @@ void PhaseTransport::face_fluxes(const Fields& f, double gx, double gz, const Fa
   const Real h = grid_.dx, ggx = gx, ggz = gz;
   par_for_2d(
       "transport_face_fluxes", r.js, r.je + 1, r.is, r.ie + 1, KOKKOS_LAMBDA(int j, int i) {
-        const int n = s.species, air = n;
         // Face between A (side sa of it) and B (side sb), normal from A to B,
         // open length a h, volume flux U, ĝ·n = gn; into (jo, io) of out.
         auto one = [&](int ja, int ia, int jb, int ib, int sa, int sb, Real a, Real U, Real gn,
@@ -488,55 +488,20 @@ void PhaseTransport::face_fluxes(const Fields& f, double gx, double gz, const Fa
             return;
           }
           Real F[kMaxPhases], B[kMaxPhases], ca[kMaxPhases], cb[kMaxPhases], sa_[kMaxPhases],
-              sb_[kMaxPhases];
+              sb_[kMaxPhases], fq[28];
           for (int k = 0; k < nphase; ++k) {
             const Real fa = face(4 * k + sa, ja, ia), fb = face(4 * k + sb, jb, ib);
             F[k] = U > 0 ? U * fa : Real(0);
             B[k] = U > 0 ? Real(0) : -U * fb;
-            // Only positive amounts swap: round-off traces below zero must not
-            // drive a flux, or they would collect.
-            ca[k] = phi(k, ja, ia) > 0 ? phi(k, ja, ia) : Real(0);
-            cb[k] = phi(k, jb, ib) > 0 ? phi(k, jb, ib) : Real(0);
-            sa_[k] = states ? (fa > 0 ? fa : Real(0)) : ca[k];
-            sb_[k] = states ? (fb > 0 ? fb : Real(0)) : cb[k];
+            ca[k] = phi(k, ja, ia);
+            cb[k] = phi(k, jb, ib);
+            sa_[k] = states ? fa : ca[k];
+            sb_[k] = states ? fb : cb[k];
           }
           mk(jo, io) = U * (U > 0 ? face(4 * nphase + sa, ja, ia) : face(4 * nphase + sb, jb, ib));
-          const Real ah = a * h, g = std::fabs(gn);
-          // gn > 0: ĝ points from A to B, A is the upper cell (small grains
-          // and all grains sink from it, large grains and air rise into it).
-          if (s.enabled) {
-            const Real D = Real(0.5) * (diff(ja, ia) + diff(jb, ib)) * ah;
-            int q = 0;
-            for (int v = 0; v < n; ++v)
-              for (int l = v + 1; l < n; ++l, ++q) {
-                const Real fq = Real(0.5) * (pf(q, ja, ia) + pf(q, jb, ib)) * ah * g;
-                if (gn > 0) {
-                  const Real seg = fq * sa_[v] * sb_[l];
-                  F[v] += seg, B[l] += seg;
-                } else if (gn < 0) {
-                  const Real seg = fq * sb_[v] * sa_[l];
-                  B[v] += seg, F[l] += seg;
-                }
-                F[v] += D * ca[v] * cb[l];
-                B[v] += D * cb[v] * ca[l];
-                F[l] += D * ca[l] * cb[v];
-                B[l] += D * cb[l] * ca[v];
-              }
-          }
-          // Air expulsion of the cell values in both schemes: it acts only where
-          // air and grains mix, at the free surface, which is a front of its
-          // compressive flux (sharp either way); face states there would only
-          // shorten the substeps, which it sets (f_ag = 5 m/s).
-          const Real ex = s.air_velocity * ah * g;
-          for (int v = 0; v < n; ++v) {
-            if (gn > 0) {
-              const Real e = ex * ca[v] * cb[air];
-              F[v] += e, B[air] += e;
-            } else if (gn < 0) {
-              const Real e = ex * cb[v] * ca[air];
-              B[v] += e, F[air] += e;
-            }
-          }
+          for (int q = 0; q < s.pairs(); ++q) fq[q] = Real(0.5) * (pf(q, ja, ia) + pf(q, jb, ib));
+          swap_fluxes(s, ca, cb, sa_, sb_, fq, Real(0.5) * (diff(ja, ia) + diff(jb, ib)), gn, a * h,
+                      F, B);
           for (int k = 0; k < nphase; ++k) fwd(k, jo, io) = F[k], bwd(k, jo, io) = B[k];
         };
         if (j <= r.je)

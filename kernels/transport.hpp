@@ -1,4 +1,4 @@
-// Transport of the phase fractions (docs/physics.md, "Transport"): n grain
+// Transport of the phase fractions (docs/transport.md): n grain
 // species and the excess air, conservative finite volumes on the cut-cell
 // grid, plus the advected core marker.
 //

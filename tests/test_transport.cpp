@@ -109,6 +109,21 @@ TEST(Segregation, PairVelocityIsSymmetricAndScalesAsTrewhela) {
   EXPECT_NEAR(scale, 2 * 0.7125 * rg * 10 * 0.16e-6 / (0.2712 * rg * 0.4e-3 + 200), 1e-15);
 }
 
+namespace {
+// The net flux A → B of swap_fluxes (fwd − bwd) with the states of the cell
+// values, per unit face length; checks that both one-way parts are ≥ 0.
+void net_swap_fluxes(const SegregationLaw& s, const Real* a, const Real* b, const Real* f, Real D,
+                     Real gn, Real* flux) {
+  Real fwd[kMaxPhases] = {}, bwd[kMaxPhases] = {};
+  swap_fluxes(s, a, b, a, b, f, D, gn, 1, fwd, bwd);
+  for (int k = 0; k <= s.species; ++k) {
+    EXPECT_GE(fwd[k], 0);
+    EXPECT_GE(bwd[k], 0);
+    flux[k] += fwd[k] - bwd[k];
+  }
+}
+}  // namespace
+
 TEST(Segregation, SwapFluxesSumToZeroAndMatchTheContinuumFluxes) {
   for (int n : {2, 3}) {
     const SegregationLaw s =
@@ -124,14 +139,14 @@ TEST(Segregation, SwapFluxesSumToZeroAndMatchTheContinuumFluxes) {
       random_phases(n, seed, b);
       for (int q = 0; q < s.pairs(); ++q) f[q] = 0.1 * rnd(seed);
       const Real D = 0.05 * rnd(seed), gn = 2 * rnd(seed) - 1;
-      swap_fluxes(s, a, b, f, D, gn, flux);
+      net_swap_fluxes(s, a, b, f, D, gn, flux);
       double sum = 0, scale = 0;
       for (int k = 0; k <= n; ++k) sum += flux[k], scale += std::fabs(flux[k]);
       worst_sum = std::max(worst_sum, std::fabs(sum) / scale);
       // Equal states: no diffusion, and the segregation/air fluxes are those
       // of SPEC §2 projected on the face normal, F^k·n with F = value ĝ.
       Real same[kMaxPhases] = {};
-      swap_fluxes(s, a, a, f, D, gn, same);
+      net_swap_fluxes(s, a, a, f, D, gn, same);
       Real cont[kMaxPhases] = {};
       int q = 0;
       double grains = 0;
@@ -149,7 +164,7 @@ TEST(Segregation, SwapFluxesSumToZeroAndMatchTheContinuumFluxes) {
       SegregationLaw d = s;
       d.air_velocity = 0;
       Real zero[3] = {0, 0, 0}, dfl[kMaxPhases] = {};
-      swap_fluxes(d, a, b, zero, D, gn, dfl);
+      net_swap_fluxes(d, a, b, zero, D, gn, dfl);
       Real dexp[kMaxPhases] = {};
       for (int v = 0; v < n; ++v)
         for (int l = 0; l < n; ++l)
