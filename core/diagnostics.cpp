@@ -24,24 +24,22 @@ PhaseCheck check_phases(const Problem& p) {
         KOKKOS_LAMBDA(int j, int i, double& acc) { acc += kappa(j, i) * phi(k, j, i); }, m);
     c.mass.push_back(m * p.grid.cell_area());
   }
-  const auto policy =
-      policy_2d(r.js, r.je, r.is, r.ie);
-  Kokkos::parallel_reduce(
-      "phase_min", policy,
+  par_min_2d(
+      "phase_min", r.js, r.je, r.is, r.ie,
       KOKKOS_LAMBDA(int j, int i, double& acc) {
         if (!(kappa(j, i) > 0)) return;
         for (int k = 0; k < n; ++k) acc = phi(k, j, i) < acc ? phi(k, j, i) : acc;
       },
-      Kokkos::Min<double>(c.min_phi));
-  Kokkos::parallel_reduce(
-      "phase_max", policy,
+      c.min_phi, 1e300);
+  par_max_2d(
+      "phase_max", r.js, r.je, r.is, r.ie,
       KOKKOS_LAMBDA(int j, int i, double& acc) {
         if (!(kappa(j, i) > 0)) return;
         for (int k = 0; k < n; ++k) acc = phi(k, j, i) > acc ? phi(k, j, i) : acc;
       },
-      Kokkos::Max<double>(c.max_phi));
-  Kokkos::parallel_reduce(
-      "phase_sum_error", policy,
+      c.max_phi, -1e300);
+  par_max_2d(
+      "phase_sum_error", r.js, r.je, r.is, r.ie,
       KOKKOS_LAMBDA(int j, int i, double& acc) {
         if (!(kappa(j, i) > 0)) return;
         double s = 0;
@@ -49,16 +47,16 @@ PhaseCheck check_phases(const Problem& p) {
         const double e = std::fabs(s - 1);
         acc = e > acc ? e : acc;
       },
-      Kokkos::Max<double>(c.max_sum_error));
-  Kokkos::parallel_reduce(
-      "phase_nonfinite", policy,
+      c.max_sum_error, 0.0);
+  par_sum_2d(
+      "phase_nonfinite", r.js, r.je, r.is, r.ie,
       KOKKOS_LAMBDA(int j, int i, long& acc) {
         for (int k = 0; k < n; ++k) {
           const double v = phi(k, j, i);
           if (v - v != 0) ++acc;  // NaN or ±inf
         }
       },
-      Kokkos::Sum<long>(c.nonfinite));
+      c.nonfinite);
   return c;
 }
 

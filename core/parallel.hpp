@@ -7,6 +7,7 @@
 #include <type_traits>
 
 #include "drumseg.hpp"
+#include "profiling.hpp"
 
 namespace drumseg {
 
@@ -36,13 +37,18 @@ inline bool runs_serially(int jb, int je, int ib, int ie) {
 // lower half of the rows, which a static split gives to one of two threads).
 // The schedule changes no result: every cell's work is independent of it, and
 // min/max reductions do not depend on the order.
-using Policy2D = Kokkos::MDRangePolicy<ExecSpace, Kokkos::Schedule<Kokkos::Dynamic>, Kokkos::Rank<2>>;
+// Iterate::Right over (j, i) for the LayoutRight views: consecutive threads of
+// a device take consecutive i (coalesced); on the host, rows are walked in
+// memory order (the host default already).
+using Policy2D = Kokkos::MDRangePolicy<ExecSpace, Kokkos::Schedule<Kokkos::Dynamic>,
+                                       Kokkos::Rank<2, Kokkos::Iterate::Right, Kokkos::Iterate::Right>>;
 inline Policy2D policy_2d(int jb, int je, int ib, int ie) { return Policy2D({jb, ib}, {je + 1, ie + 1}); }
 
 // Loop over j in [jb, je], i in [ib, ie] (inclusive); f(j, i).
 template <class F>
 void par_for_2d(const std::string& name, int jb, int je, int ib, int ie, const F& f) {
   if (je < jb || ie < ib) return;
+  count_loop();
   if constexpr (kHostKernels) {
     if (runs_serially(jb, je, ib, ie)) {
       for (int j = jb; j <= je; ++j)
@@ -61,15 +67,40 @@ void par_for_2d(const std::string& name, int jb, int je, int ib, int ie, const F
   }
 }
 
+namespace detail {
+// Scratch of the row sums, kept between calls (no allocation per reduction)
+// and released before Kokkos is finalised.
+template <class T>
+struct RowScratch {
+  Kokkos::View<T*, MemSpace> rows;
+  typename Kokkos::View<T*, MemSpace>::HostMirror host;
+  static RowScratch& get(size_t n) {
+    static RowScratch s;
+    static bool hooked = false;
+    if (!hooked) {
+      Kokkos::push_finalize_hook([] { s = RowScratch(); });
+      hooked = true;
+    }
+    if (s.rows.extent(0) < n) {
+      s.rows = Kokkos::View<T*, MemSpace>(Kokkos::view_alloc(Kokkos::WithoutInitializing, "row_sums"), n);
+      s.host = Kokkos::create_mirror_view(s.rows);
+    }
+    return s;
+  }
+};
+}  // namespace detail
+
 // Sum over j in [jb, je], i in [ib, ie]; f(j, i, acc) adds into acc. The order
 // of every addition is fixed (each row summed in i order, then the rows in j
 // order), so the result is bitwise the same for any thread count or backend
-// (STYLE: results independent of the thread count); the row sums cross to
-// the host, a few kB per call.
+// (STYLE: results independent of the thread count); on a device the row
+// sums cross to the host, a few kB per call.
 template <class F, class T>
 void par_sum_2d(const std::string& name, int jb, int je, int ib, int ie, const F& f, T& result) {
   result = T(0);
   if (je < jb || ie < ib) return;
+  count_loop();
+  count_host_read();
   if constexpr (kHostKernels) {
     if (runs_serially(jb, je, ib, ie)) {
       for (int j = jb; j <= je; ++j) {
@@ -80,17 +111,75 @@ void par_sum_2d(const std::string& name, int jb, int je, int ib, int ie, const F
       return;
     }
   }
-  Kokkos::View<T*, MemSpace> rows(Kokkos::view_alloc(Kokkos::WithoutInitializing, name + "_rows"),
-                                  je - jb + 1);
+  const int n = je - jb + 1;
+  auto& s = detail::RowScratch<T>::get(n);
+  const auto rows = s.rows;
   Kokkos::parallel_for(
-      name, Kokkos::RangePolicy<ExecSpace, Kokkos::Schedule<Kokkos::Dynamic>>(0, je - jb + 1),
+      name, Kokkos::RangePolicy<ExecSpace, Kokkos::Schedule<Kokkos::Dynamic>>(0, n),
       KOKKOS_LAMBDA(const int k) {
         T acc = T(0);
         for (int i = ib; i <= ie; ++i) f(jb + k, i, acc);
         rows(k) = acc;
       });
-  auto host = Kokkos::create_mirror_view_and_copy(HostSpace(), rows);
-  for (size_t k = 0; k < host.extent(0); ++k) result += host(k);
+  Kokkos::deep_copy(Kokkos::subview(s.host, std::make_pair(0, n)),
+                    Kokkos::subview(rows, std::make_pair(0, n)));
+  for (int k = 0; k < n; ++k) result += s.host(k);
+}
+
+// Largest / smallest of f(j, i, acc) over j in [jb, je], i in [ib, ie]: f
+// folds its values into acc (acc = v > acc ? v : acc). The result does not
+// depend on the order. `result` starts at `init` (the value of an empty range).
+template <class F, class T>
+void par_max_2d(const std::string& name, int jb, int je, int ib, int ie, const F& f, T& result,
+                T init) {
+  result = init;
+  if (je < jb || ie < ib) return;
+  count_loop();
+  count_host_read();
+  if constexpr (kHostKernels) {
+    if (runs_serially(jb, je, ib, ie)) {
+      for (int j = jb; j <= je; ++j)
+        for (int i = ib; i <= ie; ++i) f(j, i, result);
+      return;
+    }
+  }
+  T m = init;
+  Kokkos::parallel_reduce(name, policy_2d(jb, je, ib, ie), f, Kokkos::Max<T>(m));
+  result = m > init ? m : init;
+}
+template <class F, class T>
+void par_min_2d(const std::string& name, int jb, int je, int ib, int ie, const F& f, T& result,
+                T init) {
+  result = init;
+  if (je < jb || ie < ib) return;
+  count_loop();
+  count_host_read();
+  if constexpr (kHostKernels) {
+    if (runs_serially(jb, je, ib, ie)) {
+      for (int j = jb; j <= je; ++j)
+        for (int i = ib; i <= ie; ++i) f(j, i, result);
+      return;
+    }
+  }
+  T m = init;
+  Kokkos::parallel_reduce(name, policy_2d(jb, je, ib, ie), f, Kokkos::Min<T>(m));
+  result = m < init ? m : init;
+}
+
+// Loop over k in [kb, ke] (inclusive); f(k). For work that is one thread per
+// row, line or cell group.
+template <class F>
+void par_for_1d(const std::string& name, int kb, int ke, const F& f) {
+  if (ke < kb) return;
+  count_loop();
+  if constexpr (kHostKernels) {
+    if (ke - kb + 1 <= 64) {  // a few rows: not worth a fork and join
+      for (int k = kb; k <= ke; ++k) f(k);
+      return;
+    }
+  }
+  Kokkos::parallel_for(
+      name, Kokkos::RangePolicy<ExecSpace, Kokkos::Schedule<Kokkos::Dynamic>>(kb, ke + 1), f);
 }
 
 // Set every element of a 2-D view to v: a kernel through par_for_2d (so small

@@ -109,9 +109,8 @@ double Projection::max_divergence(const RealArray2D& u, const RealArray2D& w) co
   const Real h = grid_.dx;
   const auto ax = cut_.flow_aperture_x, az = cut_.flow_aperture_z;
   double m = 0;
-  Kokkos::parallel_reduce(
-      "max_divergence",
-      policy_2d(r.js, r.je, r.is, r.ie),
+  par_max_2d(
+      "max_divergence", r.js, r.je, r.is, r.ie,
       KOKKOS_LAMBDA(const int j, const int i, double& acc) {
         const double div = (ax(j, i + 1) * u(j, i + 1) - ax(j, i) * u(j, i) +
                             az(j + 1, i) * w(j + 1, i) - az(j, i) * w(j, i)) /
@@ -119,7 +118,7 @@ double Projection::max_divergence(const RealArray2D& u, const RealArray2D& w) co
         const double a = div < 0 ? -div : div;
         if (a > acc) acc = a;
       },
-      Kokkos::Max<double>(m));
+      m, 0.0);
   return m;
 }
 

@@ -176,8 +176,8 @@ void PhaseTransport::correct_divergence() {
   const auto line = line_face_;
   // 1. Every line of z-faces carries no net flux (the domain is closed): take
   //    the line's net out of its widest face. Then every row's net is zero.
-  Kokkos::parallel_for(
-      "divergence_lines", Kokkos::RangePolicy<ExecSpace>(r.js, r.je + 2), KOKKOS_LAMBDA(int j) {
+  par_for_1d(
+      "divergence_lines", r.js, r.je + 1, KOKKOS_LAMBDA(int j) {
         const int b = line(j);
         if (b < 0) return;
         Real net = 0;
@@ -185,8 +185,8 @@ void PhaseTransport::correct_divergence() {
         uz(j, b) -= net;
       });
   // 2. Sweep each row: a cell's residual goes into its east face.
-  Kokkos::parallel_for(
-      "divergence_rows", Kokkos::RangePolicy<ExecSpace>(r.js, r.je + 1), KOKKOS_LAMBDA(int j) {
+  par_for_1d(
+      "divergence_rows", r.js, r.je, KOKKOS_LAMBDA(int j) {
         for (int i = r.is; i <= r.ie; ++i) {
           if (!(ax(j, i + 1) > 0)) continue;
           const Real res = ux(j, i + 1) - ux(j, i) + uz(j + 1, i) - uz(j, i);
@@ -199,23 +199,21 @@ double PhaseTransport::relative_divergence() const {
   const IndexRange r = grid_.range;
   const auto ux = ux_, uz = uz_;
   double umax = 0, dmax = 0;
-  Kokkos::parallel_reduce(
-      "max_volume_flux",
-      policy_2d(r.js, r.je, r.is, r.ie),
+  par_max_2d(
+      "max_volume_flux", r.js, r.je, r.is, r.ie,
       KOKKOS_LAMBDA(int j, int i, double& m) {
         const double a = std::fabs(ux(j, i)), b = std::fabs(uz(j, i));
         m = a > m ? a : m;
         m = b > m ? b : m;
       },
-      Kokkos::Max<double>(umax));
-  Kokkos::parallel_reduce(
-      "max_divergence",
-      policy_2d(r.js, r.je, r.is, r.ie),
+      umax, 0.0);
+  par_max_2d(
+      "max_divergence", r.js, r.je, r.is, r.ie,
       KOKKOS_LAMBDA(int j, int i, double& m) {
         const double d = std::fabs(ux(j, i + 1) - ux(j, i) + uz(j + 1, i) - uz(j, i));
         m = d > m ? d : m;
       },
-      Kokkos::Max<double>(dmax));
+      dmax, 0.0);
   return umax > 0 ? dmax / umax : 0.0;
 }
 
@@ -531,8 +529,8 @@ double PhaseTransport::max_substep(const RealArray3D& phi, const RealArray3D* ph
   // A group loses what its cells lose (internal faces included: a bound).
   const auto gs = group_start_, gc = group_cells_;
   const int cx = r.cells_x();
-  Kokkos::parallel_for(
-      "transport_group_losses", Kokkos::RangePolicy<ExecSpace>(0, groups_), KOKKOS_LAMBDA(int g) {
+  par_for_1d(
+      "transport_group_losses", 0, groups_ - 1, KOKKOS_LAMBDA(int g) {
         for (int k = 0; k < nphase; ++k) {
           Real sum = 0;
           for (int m = gs(g); m < gs(g + 1); ++m) sum += loss(k, gc(m) / cx, gc(m) % cx);
@@ -544,9 +542,8 @@ double PhaseTransport::max_substep(const RealArray3D& phi, const RealArray3D* ph
   const bool two = phi1 != nullptr;
   const Real area = grid_.dx * grid_.dx;
   double m = 1e300;
-  Kokkos::parallel_reduce(
-      "transport_max_substep",
-      policy_2d(r.js, r.je, r.is, r.ie),
+  par_min_2d(
+      "transport_max_substep", r.js, r.je, r.is, r.ie,
       KOKKOS_LAMBDA(int j, int i, double& acc) {
         if (!(kappa(j, i) > 0)) return;
         for (int k = 0; k < nphase; ++k) {
@@ -558,7 +555,7 @@ double PhaseTransport::max_substep(const RealArray3D& phi, const RealArray3D* ph
           acc = v < acc ? v : acc;
         }
       },
-      Kokkos::Min<double>(m));
+      m, 1e300);
   return m;
 }
 
@@ -638,8 +635,8 @@ void PhaseTransport::share_group_content(Fields& f) {
   const auto keff = kappa_eff_;
   const auto gs = group_start_, gc = group_cells_;
   const int cx = grid_.range.cells_x(), nphase = phases_;
-  Kokkos::parallel_for(
-      "transport_groups", Kokkos::RangePolicy<ExecSpace>(0, groups_), KOKKOS_LAMBDA(int g) {
+  par_for_1d(
+      "transport_groups", 0, groups_ - 1, KOKKOS_LAMBDA(int g) {
         const int first = gc(gs(g));
         const Real vol = keff(first / cx, first % cx);
         const int air = nphase - 1;

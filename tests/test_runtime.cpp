@@ -3,6 +3,8 @@
 // the fixed order of the sums of core/parallel.hpp; and the durable file
 // replacement of core/files.cpp.
 #include <gtest/gtest.h>
+
+#include <cmath>
 #include <unistd.h>
 
 #include <Kokkos_Core.hpp>
@@ -77,6 +79,58 @@ TEST(Parallel, SumsAddTheRowsInOrderOnTheSerialAndTheParallelPath) {
     EXPECT_EQ(runs_serially(1, n, 1, n), kHostKernels && n * n <= kSerialLoopPoints);
     EXPECT_EQ(got, want);
     EXPECT_NE(reverse, want);  // the terms do expose the order
+  }
+}
+
+// par_max_2d / par_min_2d find the extreme value and where none applies keep
+// the given initial value; par_for_1d visits every index of [kb, ke] once; a
+// loop and a reduction each count as one loop, the reduction also as one host
+// read-back (core/profiling.hpp), on the serial and the parallel path alike.
+struct ValueAt {
+  drumseg::RealArray2D a;
+  KOKKOS_INLINE_FUNCTION void operator()(int j, int i, double& acc) const {
+    acc = a(j, i) > acc ? a(j, i) : acc;
+  }
+};
+struct NegValueAt {
+  drumseg::RealArray2D a;
+  KOKKOS_INLINE_FUNCTION void operator()(int j, int i, double& acc) const {
+    acc = -a(j, i) < acc ? -a(j, i) : acc;
+  }
+};
+// hits(k) += 1 for k in [kb, ke] through par_for_1d (a free function: CUDA
+// takes no device lambda in a test body).
+void count_hits(const Kokkos::View<int*, drumseg::MemSpace>& hits, int kb, int ke) {
+  drumseg::par_for_1d("hits", kb, ke, KOKKOS_LAMBDA(int k) { hits(k) += 1; });
+}
+
+TEST(Parallel, MinMaxAndOneDimensionalLoopsCoverTheRangeAndAreCounted) {
+  using namespace drumseg;
+  for (const int n : {40, 120}) {
+    RealArray2D a("a", n + 2, n + 2);
+    auto h = Kokkos::create_mirror_view(a);
+    for (int j = 0; j < n + 2; ++j)
+      for (int i = 0; i < n + 2; ++i) h(j, i) = std::sin(0.37 * j + 1.3 * i) * (j + 1);
+    h(0, 0) = 1e9;  // outside the range: must not be seen
+    Kokkos::deep_copy(a, h);
+    double want = -1e300;
+    for (int j = 1; j <= n; ++j)
+      for (int i = 1; i <= n; ++i) want = std::max(want, h(j, i));
+    const long loops0 = profile().loops, reads0 = profile().host_reads;
+    double mx = 0, mn = 0, none = 0;
+    par_max_2d("max", 1, n, 1, n, ValueAt{a}, mx, -1e300);
+    par_min_2d("min", 1, n, 1, n, NegValueAt{a}, mn, 1e300);
+    par_max_2d("max_empty", 1, 0, 1, n, ValueAt{a}, none, -7.0);
+    EXPECT_EQ(mx, want);
+    EXPECT_EQ(mn, -want);
+    EXPECT_EQ(none, -7.0);
+    EXPECT_EQ(profile().loops - loops0, 2);  // the empty range launches nothing
+    EXPECT_EQ(profile().host_reads - reads0, 2);
+    Kokkos::View<int*, MemSpace> hits("hits", 5 * n);
+    count_hits(hits, 3, 5 * n - 2);
+    auto hh = Kokkos::create_mirror_view_and_copy(HostSpace(), hits);
+    for (int k = 0; k < 5 * n; ++k) EXPECT_EQ(hh(k), (k >= 3 && k <= 5 * n - 2) ? 1 : 0) << k;
+    EXPECT_EQ(profile().loops - loops0, 3);
   }
 }
 
