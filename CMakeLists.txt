@@ -73,6 +73,7 @@ add_library(drumseg_core STATIC
   kernels/multigrid.cpp
   kernels/mg_pcg.cpp
   kernels/projection.cpp
+  kernels/simulation.cpp
   kernels/transport.cpp
   kernels/viscosity.cpp
 )
@@ -96,7 +97,7 @@ if(DRUMSEG_FLAT_LOOPS)
 endif()
 
 # --- The executable ----------------------------------------------------------
-add_executable(drumseg drivers/main.cpp drivers/run.cpp drivers/bench.cpp drivers/shear_cell.cpp
+add_executable(drumseg drivers/main.cpp drivers/run.cpp drivers/bench.cpp drivers/bench_state.cpp drivers/shear_cell.cpp
                        drivers/batch.cpp)
 target_link_libraries(drumseg PRIVATE drumseg_core CLI11::CLI11)
 # MPI (optional, e.g. Debian's OpenMPI): `mpirun -n R drumseg batch` hands the

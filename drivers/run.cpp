@@ -30,7 +30,7 @@
 #include "runtime.hpp"
 #include "setup.hpp"
 #include "shear_cell.hpp"
-#include "transport.hpp"
+#include "simulation.hpp"
 
 namespace drumseg {
 
@@ -91,32 +91,6 @@ std::string fmt_sci(double v) {
   char b[32];
   std::snprintf(b, sizeof b, "%.3g", v);
   return b;
-}
-
-// The per-step checks of SPEC §6.7 (run.check_tolerance); throws RunError
-// naming what failed.
-void check_state(const PhaseCheck& c, double drift, double tol, long step, double t) {
-  auto fail = [&](const std::string& what) {
-    char at[96];
-    std::snprintf(at, sizeof at, " at step %ld (t = %.6g s)", step, t);
-    throw RunError(what + at);
-  };
-  if (c.nonfinite > 0) fail(std::to_string(c.nonfinite) + " phase fractions became NaN/infinite");
-  char buf[200];
-  if (c.min_phi < -tol || c.max_phi > 1 + tol) {
-    std::snprintf(buf, sizeof buf, "a phase fraction left [0, 1] by more than run.check_tolerance = %.3g (min %.3g, max 1 + %.3g)",
-                  tol, c.min_phi, c.max_phi - 1);
-    fail(buf);
-  }
-  if (c.max_sum_error > tol) {
-    std::snprintf(buf, sizeof buf, "the phase fractions no longer sum to 1 (max |sum - 1| = %.3g > run.check_tolerance = %.3g)",
-                  c.max_sum_error, tol);
-    fail(buf);
-  }
-  if (drift > tol) {
-    std::snprintf(buf, sizeof buf, "a phase's mass drifted by %.3g (relative) > run.check_tolerance = %.3g", drift, tol);
-    fail(buf);
-  }
 }
 
 // SIGINT/SIGTERM: finish the step, write a checkpoint, stop cleanly.
@@ -273,14 +247,14 @@ class TimeLoop {
       : p_(p),
         dir_(dir),
         name_(config_name),
-        solver_(p.config.problem == ProblemKind::Kinematic ? nullptr : new FlowSolver(p)),
-        kinematic_(p.config.problem == ProblemKind::Kinematic ? new KinematicFlow(p) : nullptr),
+        sim_(std::make_unique<Simulation>(p)),
         writer_(dir, p),
         frames_(dir, p) {
     const Config& cfg = p.config;
     tty_ = isatty(fileno(stdout));
     if (restart) {
-      c_ = read_checkpoint(dir + "/checkpoint.h5", p, flow_state_x(), flow_state_z());
+      c_ = read_checkpoint(dir + "/checkpoint.h5", p, sim_->flow_state_x(), sim_->flow_state_z());
+      sim_->set_reference_mass(c_.mass0);
       if (!c_.name.empty()) name_ = c_.name;  // the name the run started with
       writer_.adopt_existing(c_.snapshot_files);
       frames_.set_count(static_cast<int>(c_.frame_files));
@@ -291,7 +265,7 @@ class TimeLoop {
     } else {
       const PhaseCheck first = check_phases(p);
       c_.name = name_;
-      c_.mass0 = first.mass;
+      c_.mass0 = sim_->reference_mass();
       c_.worst_min = first.min_phi, c_.worst_max = first.max_phi, c_.worst_sum = first.max_sum_error;
     }
     log_.reset(std::fopen((dir + "/steps.csv").c_str(), restart ? "a" : "w"));
@@ -301,8 +275,7 @@ class TimeLoop {
                    "step,t_s,dt_s,dt_limit,max_speed_mps,viscous_iterations,pressure_iterations,"
                    "transport_substeps\n");
     diagnostics_ = std::make_unique<Diagnostics>(dir, p, restart);
-    transport_ = std::make_unique<PhaseTransport>(p);
-    if (kinematic_) kinematic_->set_flow(c_.t, *transport_);  // for the outputs at t
+    sim_->set_flow_time(c_.t);  // a prescribed flow: for the outputs at t
     if (!restart) {
       // t = 0: the first of every scheduled output.
       writer_.write(p, 0.0, 0);
@@ -316,7 +289,7 @@ class TimeLoop {
       }
     } else {
       // The S of the last diagnostics row (frame labels between rows use it).
-      row_ = diagnostics_->compute(p, c_.t, mass_drift(check_phases(p)));
+      row_ = diagnostics_->compute(p, c_.t, sim_->mass_drift(check_phases(p)));
       row_.S = c_.last_S.empty() ? row_.S : c_.last_S[0];
       if (c_.last_S.size() == row_.S_species.size()) row_.S_species = c_.last_S;
     }
@@ -360,8 +333,8 @@ class TimeLoop {
       c_.wall_s = wall_before + wall();
       c_.last_S = row_.S_species;
       update_session();
-      write_checkpoint(dir_ + "/checkpoint.h5", p_, c_, flow_state_x(), flow_state_z(),
-                       to_toml(cfg));
+      write_checkpoint(dir_ + "/checkpoint.h5", p_, c_, sim_->flow_state_x(),
+                       sim_->flow_state_z(), to_toml(cfg));
       last_checkpoint = wall();
     };
     StepReport rep;
@@ -369,7 +342,7 @@ class TimeLoop {
     std::string limit = "-";
     double dt = 0;
     while (c_.t < end * (1 - 1e-12) && g_signal == 0) {
-      dt = solver_ ? solver_->stable_dt(limit) : kinematic_->stable_dt(limit);
+      dt = sim_->stable_dt(limit);
       double target = next_output();
       if (end < target * (1 - 1e-9)) target = end;
       if (c_.t + dt >= target * (1 - 1e-12)) dt = target - c_.t, limit = "output";
@@ -451,82 +424,36 @@ class TimeLoop {
     return t;
   }
 
-  // Largest |M_k/M_k(0) − 1| over the phases (phases absent at t = 0 by their
-  // absolute mass relative to the drum area).
-  double mass_drift(const PhaseCheck& now) const {
-    double d = 0;
-    for (size_t k = 0; k < now.mass.size(); ++k) {
-      const double ref = c_.mass0[k] > 0 ? c_.mass0[k] : p_.drum.area();
-      d = std::max(d, std::fabs(now.mass[k] - c_.mass0[k]) / ref);
-    }
-    return d;
-  }
-
   void step(double dt, std::string& limit, StepReport& rep, TransportReport& tr) {
-    const double t = c_.t;
-    if (kinematic_) {
-      // The prescribed flow at the middle of the step; the transport alone.
-      kinematic_->set_flow(t + 0.5 * dt, *transport_);
-      rep = StepReport{};
-      rep.max_speed = kinematic_->max_speed();
-      tr = transport_->advance_with_fluxes(p_.fields, kinematic_->strain(), t, dt);
-      finish_step(dt, limit, rep, tr);
-      return;
-    }
-    // A solve that does not converge is retried from the saved state with
-    // half the Δt (up to 4 times), then the run stops.
-    solver_->save_state();
-    rep = solver_->step(t, dt);
-    for (int retry = 1; !(rep.viscous.converged && rep.pressure.converged); ++retry) {
-      if (retry > 4)
-        throw RunError("a solver did not converge at step " + std::to_string(c_.step + 1) +
-                       " (t = " + fmt_sci(t) + " s) even with dt = " + fmt_sci(dt) +
-                       " s (relative residuals: viscous " +
-                       fmt_sci(rep.viscous.relative_residual) + ", pressure " +
-                       fmt_sci(rep.pressure.relative_residual) + ")");
-      std::fprintf(stderr,
-                   "%sdrumseg: warning: step %ld: the %s solve stopped at a relative residual of "
-                   "%.3g; retrying with dt = %.3g s\n",
-                   tty_ ? "\n" : "", c_.step + 1, rep.viscous.converged ? "pressure" : "viscous",
-                   rep.viscous.converged ? rep.pressure.relative_residual
-                                         : rep.viscous.relative_residual,
-                   dt / 2);
-      solver_->restore_state();
-      dt /= 2;
-      limit = "retry";
-      rep = solver_->step(t, dt);
-    }
-    if (!std::isfinite(rep.max_speed))
-      throw RunError("the velocity became NaN/infinite at step " + std::to_string(c_.step + 1) +
-                     ", t = " + fmt_sci(t + dt) + " s");
-    tr = transport_->advance(p_.fields, t, dt);
-    finish_step(dt, limit, rep, tr);
-  }
-
-  // After the flow and the transport of a step: time, checks, steps.csv.
-  void finish_step(double dt, const std::string& limit, const StepReport& rep,
-                   const TransportReport& tr) {
-    c_.t += dt;
-    ++c_.step;
-    const PhaseCheck check = check_phases(p_);
-    drift_ = mass_drift(check);
-    c_.worst_min = std::min(c_.worst_min, check.min_phi);
-    c_.worst_max = std::max(c_.worst_max, check.max_phi);
-    c_.worst_sum = std::max(c_.worst_sum, check.max_sum_error);
-    c_.worst_drift = std::max(c_.worst_drift, drift_);
+    StepResult res;
     try {
-      check_state(check, drift_, p_.config.run.check_tolerance, c_.step, c_.t);
-    } catch (const RunError& e) {
-      const std::string kept = writer_.write(p_, c_.t, c_.step, "failure");
+      res = sim_->advance(c_.t, dt, limit, c_.step + 1);
+    } catch (const StepFailure& e) {
+      if (e.kind() == StepFailure::Kind::Solver) throw RunError(e.what());
+      // The failing state is kept; round-off beyond the tolerance can be
+      // accepted on a restart, a NaN cannot.
+      const std::string kept = writer_.write(p_, e.t(), c_.step + 1, "failure");
       std::string more;
-      if (check.nonfinite == 0 && fs::exists(dir_ + "/checkpoint.h5"))
+      if (e.kind() == StepFailure::Kind::Checks && fs::exists(dir_ + "/checkpoint.h5"))
         more = "; if this much round-off is acceptable, `drumseg run --restart " +
                shell_quoted(dir_) + " --set run.check_tolerance=...` continues from the last checkpoint";
       throw RunError(std::string(e.what()) + "; the failing state is in " + kept +
                      ", the outputs before it are kept" + more);
     }
-    std::fprintf(log_.get(), "%ld,%.9g,%.6g,%s,%.6g,%d,%d,%d\n", c_.step, c_.t, dt, limit.c_str(),
-                 rep.max_speed, rep.viscous.iterations, rep.pressure.iterations, tr.substeps);
+    rep = res.flow;
+    tr = res.transport;
+    limit = res.limit;
+    c_.t += res.dt;
+    ++c_.step;
+    const PhaseCheck& check = res.check;
+    drift_ = res.mass_drift;
+    c_.worst_min = std::min(c_.worst_min, check.min_phi);
+    c_.worst_max = std::max(c_.worst_max, check.max_phi);
+    c_.worst_sum = std::max(c_.worst_sum, check.max_sum_error);
+    c_.worst_drift = std::max(c_.worst_drift, drift_);
+    std::fprintf(log_.get(), "%ld,%.9g,%.6g,%s,%.6g,%d,%d,%d\n", c_.step, c_.t, res.dt,
+                 limit.c_str(), rep.max_speed, rep.viscous.iterations, rep.pressure.iterations,
+                 tr.substeps);
   }
 
   // The outputs due at c_.t: scheduled ones, and at the end every kind once.
@@ -557,20 +484,11 @@ class TimeLoop {
 
   Problem& p_;
   std::string dir_, name_;
-  // The flow: the solver (which also sets the hydrostatic pressure of the
-  // initial state), or the prescribed flow of problem.kind = "kinematic".
-  std::unique_ptr<FlowSolver> solver_;
-  std::unique_ptr<KinematicFlow> kinematic_;
-  const RealArray2D& flow_state_x() const {
-    return solver_ ? solver_->viscous_velocity_x() : kinematic_->viscous_velocity_x();
-  }
-  const RealArray2D& flow_state_z() const {
-    return solver_ ? solver_->viscous_velocity_z() : kinematic_->viscous_velocity_z();
-  }
+  // The coupled step: flow (or the prescribed flow), transport, checks.
+  std::unique_ptr<Simulation> sim_;
   SnapshotWriter writer_;
   FrameWriter frames_;
   std::unique_ptr<Diagnostics> diagnostics_;
-  std::unique_ptr<PhaseTransport> transport_;
   std::unique_ptr<std::FILE, int (*)(std::FILE*)> log_{nullptr, &std::fclose};
   RunCounters c_;
   DiagnosticsRow row_;

@@ -13,6 +13,7 @@ add_executable(drumseg_tests
   test_runtime.cpp
   test_transport.cpp
   test_kinematic.cpp
+  test_simulation.cpp
   test_output.cpp
 )
 target_link_libraries(drumseg_tests PRIVATE drumseg_core GTest::gtest)

@@ -1,0 +1,131 @@
+#include "simulation.hpp"
+
+#include <cmath>
+#include <cstdio>
+
+#include "profiling.hpp"
+
+namespace drumseg {
+
+namespace {
+std::string sci(double v) {
+  char b[32];
+  std::snprintf(b, sizeof b, "%.6g", v);
+  return b;
+}
+}  // namespace
+
+Simulation::Simulation(Problem& problem)
+    : p_(problem),
+      flow_(problem.config.problem == ProblemKind::Kinematic ? nullptr : new FlowSolver(problem)),
+      kinematic_(problem.config.problem == ProblemKind::Kinematic ? new KinematicFlow(problem)
+                                                                  : nullptr),
+      transport_(new PhaseTransport(problem)) {
+  mass0_ = check_phases(p_).mass;
+}
+
+double Simulation::stable_dt(std::string& limit) const {
+  return flow_ ? flow_->stable_dt(limit) : kinematic_->stable_dt(limit);
+}
+
+void Simulation::set_flow_time(double t) {
+  if (kinematic_) kinematic_->set_flow(t, *transport_);
+}
+
+const RealArray2D& Simulation::flow_state_x() const {
+  return flow_ ? flow_->viscous_velocity_x() : kinematic_->viscous_velocity_x();
+}
+const RealArray2D& Simulation::flow_state_z() const {
+  return flow_ ? flow_->viscous_velocity_z() : kinematic_->viscous_velocity_z();
+}
+
+double Simulation::mass_drift(const PhaseCheck& now) const {
+  // Phases absent at t = 0 by their absolute mass relative to the drum area.
+  double d = 0;
+  for (size_t k = 0; k < now.mass.size() && k < mass0_.size(); ++k) {
+    const double ref = mass0_[k] > 0 ? mass0_[k] : p_.drum.area();
+    d = std::max(d, std::fabs(now.mass[k] - mass0_[k]) / ref);
+  }
+  return d;
+}
+
+StepResult Simulation::advance(double t, double dt, const std::string& limit, long step) {
+  StepResult res;
+  res.limit = limit;
+  if (kinematic_) {
+    // The prescribed flow at the middle of the step; the transport alone.
+    kinematic_->set_flow(t + 0.5 * dt, *transport_);
+    res.flow.dt = dt;
+    res.flow.max_speed = kinematic_->max_speed();
+    StageTimer timer(Stage::Transport);
+    res.transport = transport_->advance_with_fluxes(p_.fields, kinematic_->strain(), t, dt);
+  } else {
+    flow_->save_state();
+    res.flow = flow_->step(t, dt);
+    while (!(res.flow.viscous.converged && res.flow.pressure.converged)) {
+      if (++res.retries > 4)
+        throw StepFailure("a solver did not converge at step " + std::to_string(step) + " (t = " +
+                              sci(t) + " s) even with dt = " +
+                              sci(dt) + " s (relative residuals: viscous " +
+                              sci(res.flow.viscous.relative_residual) + ", pressure " +
+                              sci(res.flow.pressure.relative_residual) + ")",
+                          StepFailure::Kind::Solver, t + dt);
+      std::fprintf(stderr,
+                   "drumseg: warning: step %ld: the %s solve stopped at a relative residual of "
+                   "%.3g; retrying with dt = %.3g s\n",
+                   step, res.flow.viscous.converged ? "pressure" : "viscous",
+                   res.flow.viscous.converged ? res.flow.pressure.relative_residual
+                                              : res.flow.viscous.relative_residual,
+                   dt / 2);
+      flow_->restore_state();
+      dt /= 2;
+      res.limit = "retry";
+      res.flow = flow_->step(t, dt);
+    }
+    if (!std::isfinite(res.flow.max_speed))
+      throw StepFailure("the velocity became NaN/infinite at step " + std::to_string(step) +
+                            ", t = " + sci(t + dt) + " s",
+                        StepFailure::Kind::NonFinite, t + dt);
+    StageTimer timer(Stage::Transport);
+    res.transport = transport_->advance(p_.fields, t, dt);
+  }
+  res.dt = dt;
+  StageTimer timer(Stage::Checks);
+  res.check = check_phases(p_);
+  res.mass_drift = mass_drift(res.check);
+  check_step(res.check, res.mass_drift, p_.config.run.check_tolerance, step, t + dt);
+  return res;
+}
+
+void check_step(const PhaseCheck& c, double drift, double tol, long step, double t) {
+  auto fail = [&](const std::string& what) {
+    char at[96];
+    std::snprintf(at, sizeof at, " at step %ld (t = %.6g s)", step, t);
+    throw StepFailure(what + at,
+                      c.nonfinite > 0 ? StepFailure::Kind::NonFinite : StepFailure::Kind::Checks, t);
+  };
+  if (c.nonfinite > 0) fail(std::to_string(c.nonfinite) + " phase fractions became NaN/infinite");
+  char buf[200];
+  if (c.min_phi < -tol || c.max_phi > 1 + tol) {
+    std::snprintf(buf, sizeof buf,
+                  "a phase fraction left [0, 1] by more than run.check_tolerance = %.3g (min "
+                  "%.3g, max 1 + %.3g)",
+                  tol, c.min_phi, c.max_phi - 1);
+    fail(buf);
+  }
+  if (c.max_sum_error > tol) {
+    std::snprintf(buf, sizeof buf,
+                  "the phase fractions no longer sum to 1 (max |sum - 1| = %.3g > "
+                  "run.check_tolerance = %.3g)",
+                  c.max_sum_error, tol);
+    fail(buf);
+  }
+  if (drift > tol) {
+    std::snprintf(buf, sizeof buf,
+                  "a phase's mass drifted by %.3g (relative) > run.check_tolerance = %.3g", drift,
+                  tol);
+    fail(buf);
+  }
+}
+
+}  // namespace drumseg

@@ -1,0 +1,92 @@
+// The coupled step of a drum run as one library unit: the flow (or the
+// prescribed flow of problem.kind = "kinematic"), the phase transport, the
+// retry of a step whose solve did not converge, and the per-step checks
+// (docs/physics.md, "Checks"). Drivers schedule outputs, checkpoints and
+// progress around it; `drumseg run`, `drumseg bench --state` and the tests
+// advance the same step.
+#pragma once
+
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "diagnostics.hpp"
+#include "flow_step.hpp"
+#include "kinematic.hpp"
+#include "setup.hpp"
+#include "transport.hpp"
+
+namespace drumseg {
+
+// A step that failed: its solves did not converge even after the retries
+// (Solver), the velocity or a phase fraction became NaN/infinite (NonFinite),
+// or it failed the checks of run.check_tolerance (Checks).
+class StepFailure : public std::runtime_error {
+ public:
+  enum class Kind { Solver, NonFinite, Checks };
+  StepFailure(const std::string& what, Kind kind, double t)
+      : std::runtime_error(what), kind_(kind), t_(t) {}
+  Kind kind() const { return kind_; }
+  double t() const { return t_; }  // s, the time of the state the step left
+
+ private:
+  Kind kind_;
+  double t_;
+};
+
+struct StepResult {
+  double dt = 0;      // the Δt taken (shorter than asked after a retry)
+  std::string limit;  // what set it ("retry" after a retry)
+  int retries = 0;
+  StepReport flow;
+  TransportReport transport;
+  PhaseCheck check;
+  double mass_drift = 0;  // largest |M_k/M_k(0) − 1| over the phases
+};
+
+class Simulation {
+ public:
+  // The flow solver of the configuration (it sets the hydrostatic pressure
+  // of the state) and the transport. The reference masses of the drift check
+  // are those of the state now; set_reference_mass() for a restart.
+  explicit Simulation(Problem& problem);
+
+  Problem& problem() { return p_; }
+  bool kinematic() const { return kinematic_ != nullptr; }
+
+  // The largest stable Δt at this state and what limits it.
+  double stable_dt(std::string& limit) const;
+
+  // Advance from t by dt: the flow (a step whose viscous or pressure solve
+  // did not converge is redone from the saved state with half the Δt, up to
+  // 4 times), then the transport, then the checks against `check_tolerance`
+  // (run.check_tolerance). `step` numbers the step in messages. Throws
+  // StepFailure.
+  StepResult advance(double t, double dt, const std::string& limit, long step);
+
+  // For outputs at t of a kinematic run: the prescribed flow at t.
+  void set_flow_time(double t);
+
+  // The velocity the next η comes from (part of a checkpoint's state).
+  const RealArray2D& flow_state_x() const;
+  const RealArray2D& flow_state_z() const;
+
+  const std::vector<double>& reference_mass() const { return mass0_; }
+  void set_reference_mass(const std::vector<double>& m) { mass0_ = m; }
+  double mass_drift(const PhaseCheck& now) const;
+
+  FlowSolver* flow() { return flow_.get(); }
+  PhaseTransport& transport() { return *transport_; }
+
+ private:
+  Problem& p_;
+  std::unique_ptr<FlowSolver> flow_;
+  std::unique_ptr<KinematicFlow> kinematic_;
+  std::unique_ptr<PhaseTransport> transport_;
+  std::vector<double> mass0_;
+};
+
+// The checks of one step (throws StepFailure naming what failed).
+void check_step(const PhaseCheck& c, double drift, double tol, long step, double t);
+
+}  // namespace drumseg
