@@ -23,6 +23,9 @@ enum class SlopeLimiter { Koren, MonotonizedCentral, VanLeer };
 enum class DrumKind { Triangle, Polygon, Vertices, Circle };
 enum class RheologyLaw { PartiallyRegularised, Jop };
 enum class ViscousPreconditioner { BlockJacobi, BlockGaussSeidel };
+// Initial guess of the viscous CG: u* (the explicit velocity) or the previous
+// step's viscous solution.
+enum class ViscousGuess { Explicit, Previous };
 
 struct DrumConfig {
   DrumKind shape = DrumKind::Triangle;
@@ -79,7 +82,9 @@ struct NumericsConfig {
   double eta_max = 1e5;  // viscosity cap, Pa s (README: what doubling it does)
   double max_dt = 1e-2;  // s
   double viscous_tolerance = 1e-10;  // relative residual of the implicit viscous solve
+  double pressure_tolerance = 1e-12;  // relative residual of the pressure solve
   ViscousPreconditioner viscous_preconditioner = ViscousPreconditioner::BlockGaussSeidel;
+  ViscousGuess viscous_initial_guess = ViscousGuess::Explicit;
   int viscous_smoothing = 2;  // RB-GS sweeps before/after each coarse correction
   double viscous_link_fraction = 0.5;  // smaller cut cells take the fullest neighbour's η
   TransportScheme transport_scheme = TransportScheme::SecondOrder;

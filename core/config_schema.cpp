@@ -418,6 +418,10 @@ std::vector<KeySpec> build() {
       "numerics.viscous_tolerance",
       [](auto& c) -> auto& { return c.numerics.viscous_tolerance; }, kHalfOpenUnit,
       "relative residual at which the implicit viscous solve (MG-preconditioned CG) stops"));
+  k.push_back(real(
+      "numerics.pressure_tolerance",
+      [](auto& c) -> auto& { return c.numerics.pressure_tolerance; }, kHalfOpenUnit,
+      "relative residual at which the pressure solve of the projection (MG-PCG) stops"));
   k.push_back(choice<ViscousPreconditioner>(
       "numerics.viscous_preconditioner",
       [](auto& c) -> auto& { return c.numerics.viscous_preconditioner; },
@@ -425,6 +429,12 @@ std::vector<KeySpec> build() {
        {"block_gauss_seidel", ViscousPreconditioner::BlockGaussSeidel}},
       "preconditioner of the viscous CG: one V-cycle per velocity component, or block "
       "symmetric Gauss-Seidel over the components (3 V-cycles, couples u and w)"));
+  k.push_back(choice<ViscousGuess>(
+      "numerics.viscous_initial_guess",
+      [](auto& c) -> auto& { return c.numerics.viscous_initial_guess; },
+      {{"explicit", ViscousGuess::Explicit}, {"previous", ViscousGuess::Previous}},
+      "initial guess of the viscous CG: the explicit velocity u*, or the previous step's "
+      "viscous solution"));
   k.push_back(integer(
       "numerics.viscous_smoothing",
       [](auto& c) -> auto& { return c.numerics.viscous_smoothing; }, 1, 16,

@@ -22,6 +22,8 @@ double seconds_since(Clock::time_point t0) {
   return std::chrono::duration<double>(Clock::now() - t0).count();
 }
 
+}  // namespace
+
 // Best of `repeat` triads a = b + s c over n doubles: GB/s counting 3 arrays.
 double stream_triad_gbs(size_t n, int repeat) {
   Kokkos::View<Real*, MemSpace> a("a", n), b("b", n), c("c", n);
@@ -40,9 +42,8 @@ double stream_triad_gbs(size_t n, int repeat) {
   return 3.0 * sizeof(Real) * n / best / 1e9;
 }
 
-}  // namespace
-
 int bench_command(const BenchOptions& opt) {
+  if (!opt.state.empty()) return bench_state_command(opt);
   std::printf("drumseg %s (git %s), Kokkos %s %s, concurrency %d\n", version().c_str(),
               git_hash().c_str(), kokkos_version().c_str(), backend().c_str(), concurrency());
   const double triad = stream_triad_gbs(size_t(1) << 25, 5);

@@ -18,6 +18,12 @@ struct BenchOptions {
   std::vector<int> cells_across{256, 1024};
   int repeat = 5;
   double tolerance = 1e-8;
+  // The drum benchmark: steps of the coupled solver from a stored state.
+  std::string state;                   // a checkpoint.h5 (empty: the solver benchmark)
+  int steps = 20;
+  std::vector<std::string> overrides;  // --set on the checkpoint's configuration
+  std::string save_state;              // write the state after the steps (checkpoint format)
+  std::string reference;               // compare the velocity after the steps with this one
 };
 
 struct BatchOptions {
@@ -33,6 +39,7 @@ struct BatchOptions {
 int run_command(const RunOptions& opt);
 int check_command(const RunOptions& opt);
 int bench_command(const BenchOptions& opt);
+int bench_state_command(const BenchOptions& opt);  // bench --state
 // 0 when every case finished, 1 when any did not, 2 bad input, 128 + signal.
 int batch_command(const BatchOptions& opt);
 

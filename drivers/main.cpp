@@ -41,13 +41,29 @@ int main(int argc, char** argv) {
   auto* keys = app.add_subcommand("keys", "list every configuration key with its default and unit");
   BenchOptions bench_opt;
   auto* bench =
-      app.add_subcommand("bench", "time the MG-PCG pressure solve and full flow steps, next to a triad bandwidth");
+      app.add_subcommand("bench", "time the solvers, or (--state) the coupled steps from a stored drum state, next to a triad bandwidth");
   bench->add_option("--cells-across", bench_opt.cells_across, "grid sizes (default 256 1024)")
       ->check(CLI::Range(8, 16384));
   bench->add_option("--repeat", bench_opt.repeat, "timed solves per size (default 5)")
       ->check(CLI::Range(1, 1000));
   bench->add_option("--tolerance", bench_opt.tolerance, "relative residual (default 1e-8)")
       ->check(CLI::Range(1e-15, 1e-1));
+  bench->add_option("--state", bench_opt.state,
+                    "drum benchmark: run --steps coupled steps from this checkpoint.h5 (e.g. the "
+                    "one tools/make_bench_state.sh writes) and report each step's cost")
+      ->check(CLI::ExistingFile);
+  bench->add_option("--steps", bench_opt.steps, "steps of the drum benchmark (default 20)")
+      ->check(CLI::Range(1, 100000));
+  bench->add_option("--set", bench_opt.overrides,
+                    "drum benchmark: override a key of the checkpoint's configuration "
+                    "(e.g. numerics.viscous_tolerance=1e-8)");
+  bench->add_option("--save-state", bench_opt.save_state,
+                    "drum benchmark: write the state after the steps to this file (checkpoint "
+                    "format)");
+  bench->add_option("--reference", bench_opt.reference,
+                    "drum benchmark: compare the velocity after the steps with the state in this "
+                    "file (from --save-state)")
+      ->check(CLI::ExistingFile);
 
   BatchOptions batch_opt;
   auto* batch = app.add_subcommand(

@@ -25,6 +25,12 @@ FlowSolver::FlowSolver(Problem& problem)
   w_visc_ = RealArray2D("w_viscous", r.cells_z() + 1, r.cells_x());
   Kokkos::deep_copy(u_visc_, p_.fields.velocity_x);
   Kokkos::deep_copy(w_visc_, p_.fields.velocity_z);
+  // The retry state, allocated once (no allocation inside the time loop).
+  saved_u_ = RealArray2D("velocity_x_saved", r.cells_z(), r.cells_x() + 1);
+  saved_uv_ = RealArray2D("u_viscous_saved", r.cells_z(), r.cells_x() + 1);
+  saved_w_ = RealArray2D("velocity_z_saved", r.cells_z() + 1, r.cells_x());
+  saved_wv_ = RealArray2D("w_viscous_saved", r.cells_z() + 1, r.cells_x());
+  saved_p_ = RealArray2D("pressure_saved", r.cells_z(), r.cells_x());
   viscous_.set_block_gauss_seidel(problem.config.numerics.viscous_preconditioner ==
                                   ViscousPreconditioner::BlockGaussSeidel);
   hydrostatic_pressure();
@@ -45,16 +51,11 @@ void FlowSolver::hydrostatic_pressure() {
 }
 
 void FlowSolver::save_state() {
-  auto keep = [](RealArray2D& to, const RealArray2D& from) {
-    if (to.extent(0) != from.extent(0))
-      to = RealArray2D(from.label() + "_saved", from.extent(0), from.extent(1));
-    Kokkos::deep_copy(to, from);
-  };
-  keep(saved_u_, p_.fields.velocity_x);
-  keep(saved_w_, p_.fields.velocity_z);
-  keep(saved_p_, p_.fields.pressure);
-  keep(saved_uv_, u_visc_);
-  keep(saved_wv_, w_visc_);
+  Kokkos::deep_copy(saved_u_, p_.fields.velocity_x);
+  Kokkos::deep_copy(saved_w_, p_.fields.velocity_z);
+  Kokkos::deep_copy(saved_p_, p_.fields.pressure);
+  Kokkos::deep_copy(saved_uv_, u_visc_);
+  Kokkos::deep_copy(saved_wv_, w_visc_);
 }
 
 void FlowSolver::restore_state() {
@@ -67,16 +68,15 @@ void FlowSolver::restore_state() {
 
 double max_face_speed(const IndexRange& r, const RealArray2D& u, const RealArray2D& w) {
   double m = 0;
-  Kokkos::parallel_reduce(
-      "max_speed",
-      policy_2d(r.js, r.je + 1, r.is, r.ie + 1),
+  par_max_2d(
+      "max_speed", r.js, r.je + 1, r.is, r.ie + 1,
       KOKKOS_LAMBDA(int j, int i, double& acc) {
         const double a = j <= r.je ? std::fabs(u(j, i)) : 0.0;
         const double b = i <= r.ie ? std::fabs(w(j, i)) : 0.0;
         acc = a > acc ? a : acc;
         acc = b > acc ? b : acc;
       },
-      Kokkos::Max<double>(m));
+      m, 0.0);
   return m;
 }
 
@@ -147,33 +147,45 @@ StepReport FlowSolver::step(double t, double dt) {
   rep.dt = dt;
   const auto& c = p_.config;
   Fields& f = p_.fields;
-  // 1. material properties at t
-  compute_density(f, model_.mix, rho_);
-  // η from the velocity of the last viscous step, before the friction split:
-  // the split stops slow material exactly, but whether it yields is judged on
-  // the creep its stress produced (from the clamped velocity, the capped
-  // material under a flowing layer would lock it under a rigid lid; see the
-  // shear-cell check).
-  compute_viscosity(f, u_visc_, w_visc_, p_.cut, p_.grid, model_, eta_, strain_);
-  // 2. explicit advection and drum-frame forces (u0, w0 keep u^n)
-  Kokkos::deep_copy(u0_, f.velocity_x);
-  Kokkos::deep_copy(w0_, f.velocity_z);
-  advect_momentum(u0_, w0_, p_.cut, p_.grid, dt, f.velocity_x, f.velocity_z);
-  add_drum_frame_forces(u0_, w0_, f.velocity_x, f.velocity_z, p_.cut, p_.grid, c.drum.gravity,
-                        c.omega(), t, dt);
-  projection_.set_density(rho_);
-  projection_.subtract_pressure_gradient(f.velocity_x, f.velocity_z, f.pressure, dt);
-  // 3. implicit viscosity
-  viscous_.set_coefficients(eta_, rho_, dt);
-  rep.viscous = viscous_.solve(f.velocity_x, f.velocity_z, c.numerics.viscous_tolerance, 500);
-  Kokkos::deep_copy(u_visc_, f.velocity_x);
-  Kokkos::deep_copy(w_visc_, f.velocity_z);
-  // 4. sidewall friction
-  if (c.sidewall.enabled && c.sidewall.friction > 0)
-    apply_sidewall_friction(f.velocity_x, f.velocity_z, u_visc_, w_visc_, f.pressure, rho_, p_.cut,
-                            p_.grid, c.sidewall.friction, c.sidewall.gap, dt);
+  {  // 1. material properties at t
+    StageTimer timer(Stage::Materials);
+    compute_density(f, model_.mix, rho_);
+    // η from the velocity of the last viscous step, before the friction split:
+    // the split stops slow material exactly, but whether it yields is judged on
+    // the creep its stress produced (from the clamped velocity, the capped
+    // material under a flowing layer would lock it under a rigid lid; see the
+    // shear-cell check).
+    compute_viscosity(f, u_visc_, w_visc_, p_.cut, p_.grid, model_, eta_, strain_);
+  }
+  {  // 2. explicit advection and drum-frame forces (u0, w0 keep u^n)
+    StageTimer timer(Stage::Advection);
+    Kokkos::deep_copy(u0_, f.velocity_x);
+    Kokkos::deep_copy(w0_, f.velocity_z);
+    advect_momentum(u0_, w0_, p_.cut, p_.grid, dt, f.velocity_x, f.velocity_z);
+    add_drum_frame_forces(u0_, w0_, f.velocity_x, f.velocity_z, p_.cut, p_.grid, c.drum.gravity,
+                          c.omega(), t, dt);
+    projection_.set_density(rho_);
+    projection_.subtract_pressure_gradient(f.velocity_x, f.velocity_z, f.pressure, dt);
+  }
+  {  // 3. implicit viscosity
+    StageTimer timer(Stage::Viscous);
+    viscous_.set_coefficients(eta_, rho_, dt);
+    const bool previous = c.numerics.viscous_initial_guess == ViscousGuess::Previous;
+    rep.viscous = viscous_.solve(f.velocity_x, f.velocity_z, c.numerics.viscous_tolerance, 500,
+                                 previous ? &u_visc_ : nullptr, previous ? &w_visc_ : nullptr);
+    Kokkos::deep_copy(u_visc_, f.velocity_x);
+    Kokkos::deep_copy(w_visc_, f.velocity_z);
+  }
+  {  // 4. sidewall friction
+    StageTimer timer(Stage::Advection);
+    if (c.sidewall.enabled && c.sidewall.friction > 0)
+      apply_sidewall_friction(f.velocity_x, f.velocity_z, u_visc_, w_visc_, f.pressure, rho_,
+                              p_.cut, p_.grid, c.sidewall.friction, c.sidewall.gap, dt);
+  }
   // 5. projection (pressure increment)
-  rep.pressure = projection_.project(f.velocity_x, f.velocity_z, f.pressure, dt, 1e-12, 200);
+  StageTimer timer(Stage::Pressure);
+  rep.pressure = projection_.project(f.velocity_x, f.velocity_z, f.pressure, dt,
+                                     c.numerics.pressure_tolerance, 200);
   pressure_gauge();
   rep.max_speed = max_speed();
   return rep;

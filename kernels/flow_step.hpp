@@ -56,6 +56,10 @@ class FlowSolver {
   const RealArray2D& viscous_velocity_x() const { return u_visc_; }
   const RealArray2D& viscous_velocity_z() const { return w_visc_; }
 
+  // The two solvers (for benchmarks).
+  ViscousSolver& viscous() { return viscous_; }
+  Projection& projection() { return projection_; }
+
 
   // Public only because CUDA forbids extended (KOKKOS_LAMBDA) lambdas in
   // private member functions; not part of the interface.

@@ -60,17 +60,28 @@ KOKKOS_INLINE_FUNCTION Real resistance_fraction(Real c_inner, Real c_face, Real 
 
 }  // namespace
 
-// Direct solve of the coarsest level (host, Eigen), regularised by a relative
-// 1e-10 on the diagonal so that the pure-Neumann (pressure) operator factorises.
+// Direct solve of the coarsest level, regularised by a relative 1e-10 on the
+// diagonal so that the pure-Neumann (pressure) operator factorises: Eigen's
+// sparse LDLᵀ, on the host, once per operator. Where the kernels run on the
+// host, each V-cycle's coarsest solve is the LDLᵀ solve in place (no copy).
+// On a device, the factorisation gives the dense inverse, which goes to the
+// device once: each coarsest solve is then one kernel, x = A⁻¹ b in a fixed
+// order, with no host round trip (the device's coarsest level is kept small
+// for it, Multigrid::Options). The regularisation puts a large constant mode
+// into A⁻¹ (a pure-Neumann solve removes the mean afterwards); its rounding
+// in the product is ~1e-8 of the solution at these sizes, a preconditioner's
+// accuracy.
 class CoarseSolver {
  public:
   explicit CoarseSolver(const MGLevel& lv) : nx_(lv.nx), nz_(lv.nz) {
     auto d = Kokkos::create_mirror_view_and_copy(HostSpace(), lv.diag);
     auto cx = Kokkos::create_mirror_view_and_copy(HostSpace(), lv.cx);
     auto cz = Kokkos::create_mirror_view_and_copy(HostSpace(), lv.cz);
+    count_host_read();
     const int n = nx_ * nz_;
     std::vector<Eigen::Triplet<double>> t;
     auto id = [&](int j, int i) { return (j - 1) * nx_ + (i - 1); };
+    std::vector<char> active(n, 0);
     for (int j = 1; j <= nz_; ++j)
       for (int i = 1; i <= nx_; ++i) {
         const double s = d(j, i) + cx(j, i) + cx(j, i + 1) + cz(j, i) + cz(j + 1, i);
@@ -78,6 +89,7 @@ class CoarseSolver {
           t.emplace_back(id(j, i), id(j, i), 1.0);
           continue;
         }
+        active[id(j, i)] = 1;
         t.emplace_back(id(j, i), id(j, i), s * (1 + 1e-10));
         if (i > 1 && cx(j, i) > 0) t.emplace_back(id(j, i), id(j, i - 1), -cx(j, i));
         if (i < nx_ && cx(j, i + 1) > 0) t.emplace_back(id(j, i), id(j, i + 1), -cx(j, i + 1));
@@ -89,27 +101,56 @@ class CoarseSolver {
     ldlt_.compute(A);
     if (ldlt_.info() != Eigen::Success)
       throw std::runtime_error("multigrid: coarsest-level factorisation failed");
-    b_host_ = Kokkos::create_mirror_view(lv.b);
-    x_host_ = Kokkos::create_mirror_view(lv.x);
-    rhs_.resize(n);
+    if constexpr (kHostKernels) {
+      rhs_.resize(n);
+      return;
+    }
+    // The dense inverse; inactive cells (identity rows) keep x = 0.
+    inverse_ = Kokkos::View<Real**, Layout, MemSpace>(
+        Kokkos::view_alloc(Kokkos::WithoutInitializing, "mg_coarse_inverse"), n, n);
+    auto h = Kokkos::create_mirror_view(inverse_);
+    Eigen::VectorXd e = Eigen::VectorXd::Zero(n);
+    for (int c = 0; c < n; ++c) {
+      if (!active[c]) {
+        for (int r = 0; r < n; ++r) h(r, c) = 0;
+        continue;
+      }
+      e[c] = 1;
+      const Eigen::VectorXd col = ldlt_.solve(e);
+      e[c] = 0;
+      for (int r = 0; r < n; ++r) h(r, c) = active[r] ? Real(col[r]) : Real(0);
+    }
+    for (int r = 0; r < n; ++r)  // exactly symmetric, as the preconditioner must be
+      for (int c = r + 1; c < n; ++c) h(r, c) = h(c, r) = Real(0.5) * (h(r, c) + h(c, r));
+    Kokkos::deep_copy(inverse_, h);
   }
 
   void solve(const MGLevel& lv) {
-    Kokkos::deep_copy(b_host_, lv.b);
-    for (int j = 1; j <= nz_; ++j)
-      for (int i = 1; i <= nx_; ++i) rhs_[(j - 1) * nx_ + (i - 1)] = b_host_(j, i);
-    const Eigen::VectorXd sol = ldlt_.solve(rhs_);
-    Kokkos::deep_copy(x_host_, 0);
-    for (int j = 1; j <= nz_; ++j)
-      for (int i = 1; i <= nx_; ++i) x_host_(j, i) = sol[(j - 1) * nx_ + (i - 1)];
-    Kokkos::deep_copy(lv.x, x_host_);
+    const auto b = lv.b, x = lv.x;
+    const int nx = nx_, n = nx_ * nz_;
+    if constexpr (kHostKernels) {  // b, x are host memory
+      for (int j = 1; j <= nz_; ++j)
+        for (int i = 1; i <= nx_; ++i) rhs_[(j - 1) * nx_ + (i - 1)] = b(j, i);
+      const Eigen::VectorXd sol = ldlt_.solve(rhs_);
+      for (int j = 1; j <= nz_; ++j)
+        for (int i = 1; i <= nx_; ++i) x(j, i) = sol[(j - 1) * nx_ + (i - 1)];
+      return;
+    }
+    const auto inv = inverse_;
+    par_for_2d(
+        "mg_coarse_solve", 1, nz_, 1, nx_, KOKKOS_LAMBDA(const int j, const int i) {
+          const int row = (j - 1) * nx + (i - 1);
+          Real s = 0;
+          for (int m = 0; m < n; ++m) s += inv(row, m) * b(1 + m / nx, 1 + m % nx);
+          x(j, i) = s;
+        });
   }
 
  private:
   int nx_, nz_;
   Eigen::SimplicialLDLT<Eigen::SparseMatrix<double>> ldlt_;
-  RealArray2D::HostMirror b_host_, x_host_;
   Eigen::VectorXd rhs_;
+  Kokkos::View<Real**, Layout, MemSpace> inverse_;
 };
 
 Multigrid::Multigrid(int nx, int nz) : Multigrid(nx, nz, Options()) {}

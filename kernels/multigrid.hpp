@@ -17,13 +17,15 @@
 // red) so that the V-cycle is a symmetric preconditioner; operator-dependent
 // bilinear prolongation (weights from the fine conductances, so a correction
 // does not leak across the 1500:1 density jump) with its transpose as
-// restriction; the coarsest level is solved directly on the host with Eigen.
+// restriction; the coarsest level is solved directly (Eigen's LDLᵀ on the
+// host; its dense inverse applied by a kernel on a device).
 #pragma once
 
 #include <memory>
 #include <vector>
 
 #include "drumseg.hpp"
+#include "parallel.hpp"
 
 namespace drumseg {
 
@@ -43,7 +45,9 @@ class Multigrid {
   struct Options {
     int pre_smooth = 2;         // red–black sweeps before restriction
     int post_smooth = 2;        // and after prolongation
-    int coarsest_cells = 1024;  // solve directly at or below this many cells
+    // Solve directly at or below this many cells: on the host a sparse LDLᵀ,
+    // on a device a dense inverse (kept small).
+    int coarsest_cells = kHostKernels ? 1024 : 256;
   };
 
   Multigrid(int nx, int nz, Options opt);

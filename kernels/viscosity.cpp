@@ -60,8 +60,8 @@ ViscousSolver::ViscousSolver(const Grid& grid, const CutCells& cut, const DrumSh
     : grid_(grid),
       cut_(cut),
       link_fraction_(static_cast<Real>(link_fraction)),
-      mg_u_(grid.range.nx + 1, grid.range.nz, Multigrid::Options{smoothing, smoothing, 1024}),
-      mg_w_(grid.range.nx, grid.range.nz + 1, Multigrid::Options{smoothing, smoothing, 1024}) {
+      mg_u_(grid.range.nx + 1, grid.range.nz, Multigrid::Options{smoothing, smoothing}),
+      mg_w_(grid.range.nx, grid.range.nz + 1, Multigrid::Options{smoothing, smoothing}) {
   const IndexRange r = grid.range;
   const int cx = r.cells_x(), cz = r.cells_z();
   open_u_ = RealArray2D("visc_open_u", cz, cx + 1);
@@ -326,7 +326,8 @@ void ViscousSolver::subtract_coupling(const RealArray2D& x, const RealArray2D& r
 }
 
 PcgResult ViscousSolver::solve(const RealArray2D& u, const RealArray2D& w, double rel_tol,
-                               int max_iterations) {
+                               int max_iterations, const RealArray2D* guess_u,
+                               const RealArray2D* guess_w) {
   const IndexRange r = grid_.range;
   const auto du = du_, dw = dw_, bu = bu_, bw = bw_;
   par_for_2d(
@@ -334,6 +335,10 @@ PcgResult ViscousSolver::solve(const RealArray2D& u, const RealArray2D& w, doubl
         if (j <= r.je) bu(j, i) = du(j, i) * u(j, i);
         if (i <= r.ie) bw(j, i) = dw(j, i) * w(j, i);
       });
+  if (guess_u && guess_w) {
+    Kokkos::deep_copy(u, *guess_u);
+    Kokkos::deep_copy(w, *guess_w);
+  }
   const PcgResult res = solve_with_rhs(bu_, bw_, u, w, rel_tol, max_iterations);
   zero_outside(u, w);  // velocity points outside the drum are no-slip ghosts, not fluid
   return res;

@@ -54,8 +54,10 @@ class ViscousSolver {
   // Solve (D + ∂²E)(u, w) = D (u*, w*), D = ρ_f h²/Δt: u, w hold u* on
   // entry and the result on exit (field layout); velocity points outside the
   // drum are set to 0.
+  // guess_u, guess_w (optional): the initial guess instead of u*.
   PcgResult solve(const RealArray2D& u, const RealArray2D& w, double rel_tol = 1e-10,
-                  int max_iterations = 200);
+                  int max_iterations = 200, const RealArray2D* guess_u = nullptr,
+                  const RealArray2D* guess_w = nullptr);
   // The same with a given area-integrated right-hand side (bu, bw); u, w are
   // the initial guess.
   PcgResult solve_with_rhs(const RealArray2D& bu, const RealArray2D& bw, const RealArray2D& u,
@@ -71,6 +73,9 @@ class ViscousSolver {
   // (Lu, Lw) = (D + ∂²E)(u, w), field layout.
   void apply(const RealArray2D& u, const RealArray2D& w, const RealArray2D& lu,
              const RealArray2D& lw) const;
+
+  // The multigrid of the u–u block (for benchmarks).
+  Multigrid& multigrid_u() { return mg_u_; }
 
   // The cell viscosities the operator uses (after linking), Pa s.
   const RealArray2D& linked_viscosity() const { return eta_linked_; }

@@ -1,5 +1,6 @@
 // The executable's contract: exit status 0 / 2 / 1 and messages naming the
 // offending key, for a table of invalid configurations and arguments.
+#include <Kokkos_Macros.hpp>
 #include <gtest/gtest.h>
 #include <sys/wait.h>
 
@@ -96,7 +97,12 @@ TEST(Cli, BadArgumentsExitTwo) {
 TEST(Cli, VersionHelpAndCheckSucceed) {
   const Result v = run("--version");
   EXPECT_EQ(v.status, 0);
-  EXPECT_NE(v.output.find("Kokkos 3.4.1"), std::string::npos) << v.output;
+  // The Kokkos this build is compiled against (3.4.1 from tools/setup.sh, or
+  // the user's own through Kokkos_ROOT).
+  const std::string kokkos = "Kokkos " + std::to_string(KOKKOS_VERSION / 10000) + "." +
+                             std::to_string(KOKKOS_VERSION / 100 % 100) + "." +
+                             std::to_string(KOKKOS_VERSION % 100);
+  EXPECT_NE(v.output.find(kokkos), std::string::npos) << kokkos << " in: " << v.output;
   EXPECT_NE(v.output.find("concurrency"), std::string::npos) << v.output;
   EXPECT_EQ(run("--help").status, 0);
   const Result c =
