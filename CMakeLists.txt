@@ -72,6 +72,7 @@ add_library(drumseg_core STATIC
   kernels/materials.cpp
   kernels/multigrid.cpp
   kernels/mg_pcg.cpp
+  kernels/pcg.cpp
   kernels/projection.cpp
   kernels/simulation.cpp
   kernels/transport.cpp

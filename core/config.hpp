@@ -26,6 +26,10 @@ enum class ViscousPreconditioner { BlockJacobi, BlockGaussSeidel };
 // Initial guess of the viscous CG: u* (the explicit velocity) or the previous
 // step's viscous solution.
 enum class ViscousGuess { Explicit, Previous };
+// When the CG solves read their residual back to the host (kernels/pcg.hpp):
+// auto = every iteration where the kernels run on the host, from one before
+// the previous solve's count on a device.
+enum class SolverChecks { Auto, EveryIteration, Predicted };
 
 struct DrumConfig {
   DrumKind shape = DrumKind::Triangle;
@@ -85,6 +89,7 @@ struct NumericsConfig {
   double pressure_tolerance = 1e-12;  // relative residual of the pressure solve
   ViscousPreconditioner viscous_preconditioner = ViscousPreconditioner::BlockGaussSeidel;
   ViscousGuess viscous_initial_guess = ViscousGuess::Explicit;
+  SolverChecks solver_checks = SolverChecks::Auto;
   int viscous_smoothing = 2;  // RB-GS sweeps before/after each coarse correction
   double viscous_link_fraction = 0.5;  // smaller cut cells take the fullest neighbour's η
   TransportScheme transport_scheme = TransportScheme::SecondOrder;

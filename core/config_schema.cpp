@@ -435,6 +435,14 @@ std::vector<KeySpec> build() {
       {{"explicit", ViscousGuess::Explicit}, {"previous", ViscousGuess::Previous}},
       "initial guess of the viscous CG: the explicit velocity u*, or the previous step's "
       "viscous solution"));
+  k.push_back(choice<SolverChecks>(
+      "numerics.solver_checks", [](auto& c) -> auto& { return c.numerics.solver_checks; },
+      {{"auto", SolverChecks::Auto},
+       {"every_iteration", SolverChecks::EveryIteration},
+       {"predicted", SolverChecks::Predicted}},
+      "when the CG solves test convergence (a host read-back): every iteration, or from one "
+      "before the previous solve's count on (few host synchronisations on a device); auto: "
+      "every iteration on host backends, predicted on devices"));
   k.push_back(integer(
       "numerics.viscous_smoothing",
       [](auto& c) -> auto& { return c.numerics.viscous_smoothing; }, 1, 16,

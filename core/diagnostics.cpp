@@ -8,8 +8,32 @@
 #include "error.hpp"
 #include "files.hpp"
 #include "parallel.hpp"
+#include "segregation.hpp"
 
 namespace drumseg {
+
+namespace {
+
+// Everything check_phases() needs, in one pass and one read-back: the masses
+// add (in the fixed row order of par_sum_2d), the extremes fold.
+struct CheckSums {
+  double mass[kMaxPhases];
+  double min_phi, max_phi, max_sum_error;
+  long nonfinite;
+  KOKKOS_INLINE_FUNCTION CheckSums(int = 0) : min_phi(1e300), max_phi(-1e300), max_sum_error(0), nonfinite(0) {
+    for (int k = 0; k < kMaxPhases; ++k) mass[k] = 0;
+  }
+  KOKKOS_INLINE_FUNCTION CheckSums& operator+=(const CheckSums& o) {
+    for (int k = 0; k < kMaxPhases; ++k) mass[k] += o.mass[k];
+    min_phi = o.min_phi < min_phi ? o.min_phi : min_phi;
+    max_phi = o.max_phi > max_phi ? o.max_phi : max_phi;
+    max_sum_error = o.max_sum_error > max_sum_error ? o.max_sum_error : max_sum_error;
+    nonfinite += o.nonfinite;
+    return *this;
+  }
+};
+
+}  // namespace
 
 PhaseCheck check_phases(const Problem& p) {
   PhaseCheck c;
@@ -17,46 +41,30 @@ PhaseCheck check_phases(const Problem& p) {
   const auto phi = p.fields.phase_fraction;
   const auto kappa = p.cut.volume_fraction;
   const int n = p.fields.species + 1;
-  for (int k = 0; k < n; ++k) {
-    double m = 0;
-    par_sum_2d(
-        "phase_mass", r.js, r.je, r.is, r.ie,
-        KOKKOS_LAMBDA(int j, int i, double& acc) { acc += kappa(j, i) * phi(k, j, i); }, m);
-    c.mass.push_back(m * p.grid.cell_area());
-  }
-  par_min_2d(
-      "phase_min", r.js, r.je, r.is, r.ie,
-      KOKKOS_LAMBDA(int j, int i, double& acc) {
-        if (!(kappa(j, i) > 0)) return;
-        for (int k = 0; k < n; ++k) acc = phi(k, j, i) < acc ? phi(k, j, i) : acc;
-      },
-      c.min_phi, 1e300);
-  par_max_2d(
-      "phase_max", r.js, r.je, r.is, r.ie,
-      KOKKOS_LAMBDA(int j, int i, double& acc) {
-        if (!(kappa(j, i) > 0)) return;
-        for (int k = 0; k < n; ++k) acc = phi(k, j, i) > acc ? phi(k, j, i) : acc;
-      },
-      c.max_phi, -1e300);
-  par_max_2d(
-      "phase_sum_error", r.js, r.je, r.is, r.ie,
-      KOKKOS_LAMBDA(int j, int i, double& acc) {
-        if (!(kappa(j, i) > 0)) return;
-        double s = 0;
-        for (int k = 0; k < n; ++k) s += phi(k, j, i);
-        const double e = std::fabs(s - 1);
-        acc = e > acc ? e : acc;
-      },
-      c.max_sum_error, 0.0);
+  CheckSums sums;
   par_sum_2d(
-      "phase_nonfinite", r.js, r.je, r.is, r.ie,
-      KOKKOS_LAMBDA(int j, int i, long& acc) {
+      "phase_checks", r.js, r.je, r.is, r.ie,
+      KOKKOS_LAMBDA(int j, int i, CheckSums& acc) {
+        const double kap = kappa(j, i);
+        double s = 0;
         for (int k = 0; k < n; ++k) {
           const double v = phi(k, j, i);
-          if (v - v != 0) ++acc;  // NaN or ±inf
+          acc.mass[k] += kap * v;
+          if (v - v != 0) ++acc.nonfinite;  // NaN or ±inf
+          if (!(kap > 0)) continue;
+          acc.min_phi = v < acc.min_phi ? v : acc.min_phi;
+          acc.max_phi = v > acc.max_phi ? v : acc.max_phi;
+          s += v;
+        }
+        if (kap > 0) {
+          const double e = std::fabs(s - 1);
+          acc.max_sum_error = e > acc.max_sum_error ? e : acc.max_sum_error;
         }
       },
-      c.nonfinite);
+      sums);
+  for (int k = 0; k < n; ++k) c.mass.push_back(sums.mass[k] * p.grid.cell_area());
+  c.min_phi = sums.min_phi, c.max_phi = sums.max_phi, c.max_sum_error = sums.max_sum_error;
+  c.nonfinite = sums.nonfinite;
   return c;
 }
 

@@ -67,6 +67,22 @@ void par_for_2d(const std::string& name, int jb, int je, int ib, int ie, const F
   }
 }
 
+// Loop over k in [kb, ke] (inclusive); f(k). For work that is one thread per
+// row, line or cell group.
+template <class F>
+void par_for_1d(const std::string& name, int kb, int ke, const F& f) {
+  if (ke < kb) return;
+  count_loop();
+  if constexpr (kHostKernels) {
+    if (ke - kb + 1 <= 64) {  // a few rows: not worth a fork and join
+      for (int k = kb; k <= ke; ++k) f(k);
+      return;
+    }
+  }
+  Kokkos::parallel_for(
+      name, Kokkos::RangePolicy<ExecSpace, Kokkos::Schedule<Kokkos::Dynamic>>(kb, ke + 1), f);
+}
+
 namespace detail {
 // Scratch of the row sums, kept between calls (no allocation per reduction)
 // and released before Kokkos is finalised.
@@ -126,6 +142,44 @@ void par_sum_2d(const std::string& name, int jb, int je, int ib, int ie, const F
   for (int k = 0; k < n; ++k) result += s.host(k);
 }
 
+// The same sum left on the device: out(slot) = Σ f, in the same fixed order
+// (the rows, then a one-thread loop over the row sums), with no host
+// read-back; kernels that follow read out(slot) where they need it.
+template <class F, class T>
+void par_sum_2d_to(const std::string& name, int jb, int je, int ib, int ie, const F& f,
+                   const Kokkos::View<T*, MemSpace>& out, int slot) {
+  count_loop();
+  if constexpr (kHostKernels) {
+    if (je < jb || ie < ib || runs_serially(jb, je, ib, ie)) {
+      T result = T(0);
+      for (int j = jb; j <= je; ++j) {
+        T acc = T(0);
+        for (int i = ib; i <= ie; ++i) f(j, i, acc);
+        result += acc;
+      }
+      out(slot) = result;
+      return;
+    }
+  }
+  const int n = (je < jb || ie < ib) ? 0 : je - jb + 1;
+  auto& s = detail::RowScratch<T>::get(n > 0 ? n : 1);
+  const auto rows = s.rows;
+  if (n > 0)
+    Kokkos::parallel_for(
+        name, Kokkos::RangePolicy<ExecSpace, Kokkos::Schedule<Kokkos::Dynamic>>(0, n),
+        KOKKOS_LAMBDA(const int k) {
+          T acc = T(0);
+          for (int i = ib; i <= ie; ++i) f(jb + k, i, acc);
+          rows(k) = acc;
+        });
+  par_for_1d(
+      name + "_rows", 0, 0, KOKKOS_LAMBDA(int) {
+        T result = T(0);
+        for (int k = 0; k < n; ++k) result += rows(k);
+        out(slot) = result;
+      });
+}
+
 // Largest / smallest of f(j, i, acc) over j in [jb, je], i in [ib, ie]: f
 // folds its values into acc (acc = v > acc ? v : acc). The result does not
 // depend on the order. `result` starts at `init` (the value of an empty range).
@@ -164,22 +218,6 @@ void par_min_2d(const std::string& name, int jb, int je, int ib, int ie, const F
   T m = init;
   Kokkos::parallel_reduce(name, policy_2d(jb, je, ib, ie), f, Kokkos::Min<T>(m));
   result = m < init ? m : init;
-}
-
-// Loop over k in [kb, ke] (inclusive); f(k). For work that is one thread per
-// row, line or cell group.
-template <class F>
-void par_for_1d(const std::string& name, int kb, int ke, const F& f) {
-  if (ke < kb) return;
-  count_loop();
-  if constexpr (kHostKernels) {
-    if (ke - kb + 1 <= 64) {  // a few rows: not worth a fork and join
-      for (int k = kb; k <= ke; ++k) f(k);
-      return;
-    }
-  }
-  Kokkos::parallel_for(
-      name, Kokkos::RangePolicy<ExecSpace, Kokkos::Schedule<Kokkos::Dynamic>>(kb, ke + 1), f);
 }
 
 // Set every element of a 2-D view to v: a kernel through par_for_2d (so small

@@ -25,6 +25,7 @@ FlowSolver::FlowSolver(Problem& problem)
   w_visc_ = RealArray2D("w_viscous", r.cells_z() + 1, r.cells_x());
   Kokkos::deep_copy(u_visc_, p_.fields.velocity_x);
   Kokkos::deep_copy(w_visc_, p_.fields.velocity_z);
+  gauge_sums_ = Kokkos::View<GaugeSums*, MemSpace>("gauge_sums", 1);
   // The retry state, allocated once (no allocation inside the time loop).
   saved_u_ = RealArray2D("velocity_x_saved", r.cells_z(), r.cells_x() + 1);
   saved_uv_ = RealArray2D("u_viscous_saved", r.cells_z(), r.cells_x() + 1);
@@ -33,6 +34,13 @@ FlowSolver::FlowSolver(Problem& problem)
   saved_p_ = RealArray2D("pressure_saved", r.cells_z(), r.cells_x());
   viscous_.set_block_gauss_seidel(problem.config.numerics.viscous_preconditioner ==
                                   ViscousPreconditioner::BlockGaussSeidel);
+  const SolverChecks checks = problem.config.numerics.solver_checks;
+  if (checks != SolverChecks::Auto) {
+    const CheckSchedule s = checks == SolverChecks::Predicted ? CheckSchedule::Predicted
+                                                              : CheckSchedule::EveryIteration;
+    projection_.krylov().set_schedule(s);
+    viscous_.krylov().set_schedule(s);
+  }
   hydrostatic_pressure();
 }
 
@@ -107,39 +115,33 @@ void FlowSolver::pressure_gauge() {
   // hydrostatic ρ^a |g| Δz (~0.4 Pa, ~10 % of 𝒞ρ*|g|d̄ in the segregation law).
   // Without such cells (a packed drum), the mean over the air cells the flow
   // reaches; cut cells cut off from the flow keep no meaningful pressure and
-  // must not set the level.
+  // must not set the level. Sums and shift stay on the device.
   const IndexRange r = p_.grid.range;
   const auto p = p_.fields.pressure;
   const auto phi = p_.fields.phase_fraction;
   const auto fx = p_.cut.flow_aperture_x, fz = p_.cut.flow_aperture_z;
   const int air = p_.fields.air();
-  auto reached = KOKKOS_LAMBDA(int j, int i)->bool {
-    return fx(j, i) > 0 || fx(j, i + 1) > 0 || fz(j, i) > 0 || fz(j + 1, i) > 0;
-  };
-  auto surface = KOKKOS_LAMBDA(int j, int i)->bool {
-    return (fx(j, i) > 0 && phi(air, j, i - 1) < 0.5) || (fx(j, i + 1) > 0 && phi(air, j, i + 1) < 0.5) ||
-           (fz(j, i) > 0 && phi(air, j - 1, i) < 0.5) || (fz(j + 1, i) > 0 && phi(air, j + 1, i) < 0.5);
-  };
-  for (const bool at_surface : {true, false}) {
-    double sum = 0, count = 0;
-    par_sum_2d(
-        "gauge_sum", r.js, r.je, r.is, r.ie,
-        KOKKOS_LAMBDA(int j, int i, double& acc) {
-          if (reached(j, i) && phi(air, j, i) > 0.99 && (!at_surface || surface(j, i))) acc += p(j, i);
-        },
-        sum);
-    par_sum_2d(
-        "gauge_count", r.js, r.je, r.is, r.ie,
-        KOKKOS_LAMBDA(int j, int i, double& acc) {
-          if (reached(j, i) && phi(air, j, i) > 0.99 && (!at_surface || surface(j, i))) acc += 1;
-        },
-        count);
-    if (count == 0) continue;
-    const Real shift = sum / count;
-    par_for_2d(
-        "gauge_shift", r.js, r.je, r.is, r.ie, KOKKOS_LAMBDA(int j, int i) { p(j, i) -= shift; });
-    return;
-  }
+  const auto sums = gauge_sums_;
+  par_sum_2d_to(
+      "gauge_sums", r.js, r.je, r.is, r.ie,
+      KOKKOS_LAMBDA(int j, int i, GaugeSums& acc) {
+        const bool reached = fx(j, i) > 0 || fx(j, i + 1) > 0 || fz(j, i) > 0 || fz(j + 1, i) > 0;
+        if (!reached || !(phi(air, j, i) > 0.99)) return;
+        const bool surface = (fx(j, i) > 0 && phi(air, j, i - 1) < 0.5) ||
+                             (fx(j, i + 1) > 0 && phi(air, j, i + 1) < 0.5) ||
+                             (fz(j, i) > 0 && phi(air, j - 1, i) < 0.5) ||
+                             (fz(j + 1, i) > 0 && phi(air, j + 1, i) < 0.5);
+        acc.p_air += p(j, i), acc.n_air += 1;
+        if (surface) acc.p_surface += p(j, i), acc.n_surface += 1;
+      },
+      sums, 0);
+  par_for_2d(
+      "gauge_shift", r.js, r.je, r.is, r.ie, KOKKOS_LAMBDA(int j, int i) {
+        const GaugeSums g = sums(0);
+        const Real shift = g.n_surface > 0 ? Real(g.p_surface / g.n_surface)
+                                           : (g.n_air > 0 ? Real(g.p_air / g.n_air) : Real(0));
+        p(j, i) -= shift;
+      });
 }
 
 StepReport FlowSolver::step(double t, double dt) {

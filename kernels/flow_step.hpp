@@ -30,6 +30,17 @@ struct StepReport {
 // max over the faces of |u| (x-faces) and |w| (z-faces) in the range.
 double max_face_speed(const IndexRange& r, const RealArray2D& u, const RealArray2D& w);
 
+// The sums of the pressure gauge: p and cell counts over the air cells at the
+// free surface and over all the air cells the flow reaches.
+struct GaugeSums {
+  double p_surface, n_surface, p_air, n_air;
+  KOKKOS_INLINE_FUNCTION GaugeSums(int = 0) : p_surface(0), n_surface(0), p_air(0), n_air(0) {}
+  KOKKOS_INLINE_FUNCTION GaugeSums& operator+=(const GaugeSums& o) {
+    p_surface += o.p_surface, n_surface += o.n_surface, p_air += o.p_air, n_air += o.n_air;
+    return *this;
+  }
+};
+
 class FlowSolver {
  public:
   // Also sets the pressure to the discrete hydrostatic balance of the state
@@ -75,6 +86,7 @@ class FlowSolver {
   RealArray2D u0_, w0_;
   RealArray2D u_visc_, w_visc_;  // velocity after the viscous step, before friction
   RealArray2D saved_u_, saved_w_, saved_p_, saved_uv_, saved_wv_;
+  Kokkos::View<GaugeSums*, MemSpace> gauge_sums_;
 };
 
 }  // namespace drumseg

@@ -1,16 +1,12 @@
 // Conjugate gradients preconditioned by one multigrid V-cycle (MG-PCG) for the
-// operator of a Multigrid (SPEC §6.5).
+// operator of a Multigrid (docs/physics.md, "Pressure"): the generic Pcg
+// (pcg.hpp) with the V-cycle as preconditioner.
 #pragma once
 
 #include "multigrid.hpp"
+#include "pcg.hpp"
 
 namespace drumseg {
-
-struct PcgResult {
-  int iterations = 0;
-  double relative_residual = 0;  // ||b − A x|| / ||b|| at exit (2-norm over the level-0 cells)
-  bool converged = false;
-};
 
 class MgPcg {
  public:
@@ -21,15 +17,19 @@ class MgPcg {
   PcgResult solve(const RealArray2D& b, const RealArray2D& x, double rel_tol, int max_iterations,
                   bool singular);
 
+  Pcg& krylov() { return pcg_; }
+
   // Public only because CUDA forbids extended (KOKKOS_LAMBDA) lambdas in
   // private member functions; not part of the interface.
-  double dot(const RealArray2D& a, const RealArray2D& b) const;
+  // a −= its mean over the active cells (on the device; no host read-back).
   void remove_mean(const RealArray2D& a) const;
+  void count_active();
 
  private:
   Multigrid& mg_;
-  RealArray2D r_, z_, p_, ap_, active_;
-  double active_cells_ = 0;
+  RealArray2D active_;
+  Kokkos::View<double*, MemSpace> sums_;  // (0) active cells, (1) a sum
+  Pcg pcg_;
 };
 
 }  // namespace drumseg

@@ -37,6 +37,7 @@ class Projection {
   double max_divergence(const RealArray2D& u, const RealArray2D& w) const;
 
   Multigrid& multigrid() { return mg_; }
+  Pcg& krylov() { return pcg_.krylov(); }
 
  private:
   Grid grid_;

@@ -53,6 +53,16 @@ void from_mg(const RealArray2D& mg, const RealArray2D& field, int j0, int i0, in
       KOKKOS_LAMBDA(int j, int i) { field(j - 1 + j0, i - 1 + i0) = mg(j, i); });
 }
 
+// The unknowns of the CG: u on the faces (j in [js, je], i in [is, ie + 1]),
+// w on the faces (j in [js, je + 1], i in [is, ie]).
+KrylovLayout face_layout(const IndexRange& r) {
+  KrylovLayout l;
+  l.components = 2;
+  l.jb = r.js, l.ib = r.is;
+  l.je0 = r.je, l.ie0 = r.ie + 1, l.je1 = r.je + 1, l.ie1 = r.ie;
+  return l;
+}
+
 }  // namespace
 
 ViscousSolver::ViscousSolver(const Grid& grid, const CutCells& cut, const DrumShape& drum,
@@ -61,7 +71,11 @@ ViscousSolver::ViscousSolver(const Grid& grid, const CutCells& cut, const DrumSh
       cut_(cut),
       link_fraction_(static_cast<Real>(link_fraction)),
       mg_u_(grid.range.nx + 1, grid.range.nz, Multigrid::Options{smoothing, smoothing}),
-      mg_w_(grid.range.nx, grid.range.nz + 1, Multigrid::Options{smoothing, smoothing}) {
+      mg_w_(grid.range.nx, grid.range.nz + 1, Multigrid::Options{smoothing, smoothing}),
+      pcg_(face_layout(grid.range),
+           KrylovVector{RealArray2D("visc_like_u", grid.range.cells_z(), grid.range.cells_x() + 1),
+                        RealArray2D("visc_like_w", grid.range.cells_z() + 1, grid.range.cells_x())},
+           "viscous_pcg") {
   const IndexRange r = grid.range;
   const int cx = r.cells_x(), cz = r.cells_z();
   open_u_ = RealArray2D("visc_open_u", cz, cx + 1);
@@ -78,10 +92,8 @@ ViscousSolver::ViscousSolver(const Grid& grid, const CutCells& cut, const DrumSh
   txx_ = RealArray2D("visc_txx", cz, cx);
   tzz_ = RealArray2D("visc_tzz", cz, cx);
   txz_ = RealArray2D("visc_txz", cz + 1, cx + 1);
-  for (RealArray2D* a : {&ru_, &zu_, &pu_, &qu_, &bu_, &tu_})
-    *a = RealArray2D("visc_u_work", cz, cx + 1);
-  for (RealArray2D* a : {&rw_, &zw_, &pw_, &qw_, &bw_, &tw_})
-    *a = RealArray2D("visc_w_work", cz + 1, cx);
+  for (RealArray2D* a : {&qu_, &bu_, &tu_}) *a = RealArray2D("visc_u_work", cz, cx + 1);
+  for (RealArray2D* a : {&qw_, &bw_, &tw_}) *a = RealArray2D("visc_w_work", cz + 1, cx);
   mg_bu_ = mg_array(mg_u_.fine(), "visc_mg_bu");
   mg_xu_ = mg_array(mg_u_.fine(), "visc_mg_xu");
   mg_bw_ = mg_array(mg_w_.fine(), "visc_mg_bw");
@@ -259,20 +271,6 @@ void ViscousSolver::apply(const RealArray2D& u, const RealArray2D& w, const Real
       });
 }
 
-double ViscousSolver::dot(const RealArray2D& au, const RealArray2D& aw, const RealArray2D& bu,
-                          const RealArray2D& bw) const {
-  const IndexRange r = grid_.range;
-  double s = 0;
-  par_sum_2d(
-      "viscous_dot", r.js, r.je + 1, r.is, r.ie + 1,
-      KOKKOS_LAMBDA(int j, int i, double& acc) {
-        if (j <= r.je) acc += au(j, i) * bu(j, i);
-        if (i <= r.ie) acc += aw(j, i) * bw(j, i);
-      },
-      s);
-  return s;
-}
-
 void ViscousSolver::precondition(const RealArray2D& ru, const RealArray2D& rw,
                                  const RealArray2D& zu, const RealArray2D& zw) {
   const IndexRange r = grid_.range;
@@ -357,65 +355,12 @@ void ViscousSolver::zero_outside(const RealArray2D& u, const RealArray2D& w) con
 PcgResult ViscousSolver::solve_with_rhs(const RealArray2D& bu, const RealArray2D& bw,
                                         const RealArray2D& u, const RealArray2D& w, double rel_tol,
                                         int max_iterations) {
-  const IndexRange r = grid_.range;
-  PcgResult res;
-  const double bnorm = std::sqrt(dot(bu, bw, bu, bw));
-  if (bnorm == 0) {
-    Kokkos::deep_copy(u, 0);
-    Kokkos::deep_copy(w, 0);
-    res.converged = true;
-    return res;
-  }
-  const auto ru = ru_, rw = rw_, zu = zu_, zw = zw_, pu = pu_, pw = pw_, qu = qu_, qw = qw_;
-  apply(u, w, qu_, qw_);
-  par_for_2d(
-      "viscous_r0", r.js, r.je + 1, r.is, r.ie + 1, KOKKOS_LAMBDA(const int j, const int i) {
-        if (j <= r.je) ru(j, i) = bu(j, i) - qu(j, i);
-        if (i <= r.ie) rw(j, i) = bw(j, i) - qw(j, i);
-      });
-  res.relative_residual = std::sqrt(dot(ru_, rw_, ru_, rw_)) / bnorm;
-  if (res.relative_residual <= rel_tol) {
-    res.converged = true;
-    return res;
-  }
-  precondition(ru_, rw_, zu_, zw_);
-  Kokkos::deep_copy(pu_, zu_);
-  Kokkos::deep_copy(pw_, zw_);
-  double rz = dot(ru_, rw_, zu_, zw_);
-  for (int it = 1; it <= max_iterations; ++it) {
-    // Breakdown: r = 0 exactly (solved), or p·Ap ≤ 0 (round-off has made the
-    // direction useless): stop instead of dividing by it.
-    if (rz == 0) {
-      res.converged = true, res.relative_residual = 0;
-      break;
-    }
-    apply(pu_, pw_, qu_, qw_);
-    const double pap = dot(pu_, pw_, qu_, qw_);
-    if (!(pap > 0)) break;
-    const Real alpha = rz / pap;
-    par_for_2d(
-        "viscous_update", r.js, r.je + 1, r.is, r.ie + 1, KOKKOS_LAMBDA(const int j, const int i) {
-          if (j <= r.je) u(j, i) += alpha * pu(j, i), ru(j, i) -= alpha * qu(j, i);
-          if (i <= r.ie) w(j, i) += alpha * pw(j, i), rw(j, i) -= alpha * qw(j, i);
-        });
-    res.iterations = it;
-    res.relative_residual = std::sqrt(dot(ru_, rw_, ru_, rw_)) / bnorm;
-    if (res.relative_residual <= rel_tol) {
-      res.converged = true;
-      break;
-    }
-    precondition(ru_, rw_, zu_, zw_);
-    const double rz_new = dot(ru_, rw_, zu_, zw_);
-    const Real beta = rz_new / rz;
-    rz = rz_new;
-    par_for_2d(
-        "viscous_direction", r.js, r.je + 1, r.is, r.ie + 1,
-        KOKKOS_LAMBDA(const int j, const int i) {
-          if (j <= r.je) pu(j, i) = zu(j, i) + beta * pu(j, i);
-          if (i <= r.ie) pw(j, i) = zw(j, i) + beta * pw(j, i);
-        });
-  }
-  return res;
+  auto apply_op = [&](const KrylovVector& x, const KrylovVector& y) { apply(x.c0, x.c1, y.c0, y.c1); };
+  auto precondition_op = [&](const KrylovVector& r, const KrylovVector& z) {
+    precondition(r.c0, r.c1, z.c0, z.c1);
+  };
+  return pcg_.solve(apply_op, precondition_op, KrylovVector{bu, bw}, KrylovVector{u, w}, rel_tol,
+                    max_iterations);
 }
 
 }  // namespace drumseg

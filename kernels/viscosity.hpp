@@ -34,6 +34,7 @@
 #include "cutcell.hpp"
 #include "drum.hpp"
 #include "mg_pcg.hpp"
+#include "pcg.hpp"
 
 namespace drumseg {
 
@@ -93,8 +94,6 @@ class ViscousSolver {
                          bool from_u) const;
   void precondition(const RealArray2D& ru, const RealArray2D& rw, const RealArray2D& zu,
                     const RealArray2D& zw);
-  double dot(const RealArray2D& au, const RealArray2D& aw, const RealArray2D& bu,
-             const RealArray2D& bw) const;
 
  private:
   Grid grid_;
@@ -112,10 +111,14 @@ class ViscousSolver {
   RealArray2D du_, dw_;
   // Work arrays (field layout) and the multigrids of the two diagonal blocks.
   RealArray2D txx_, tzz_, txz_;
-  RealArray2D ru_, rw_, zu_, zw_, pu_, pw_, qu_, qw_, bu_, bw_, tu_, tw_;
+  RealArray2D qu_, qw_, bu_, bw_, tu_, tw_;
   bool symmetric_gauss_seidel_ = false;
   Multigrid mg_u_, mg_w_;
   RealArray2D mg_bu_, mg_xu_, mg_bw_, mg_xw_;
+  Pcg pcg_;
+
+ public:
+  Pcg& krylov() { return pcg_; }
 };
 
 }  // namespace drumseg

@@ -118,3 +118,39 @@ TEST(Projection, MgPcgIterationsAreGridIndependentAndDivergenceIsRoundOff) {
     EXPECT_LE(run.div_after, 1e-10 * run.umax / run.dx) << n;
   }
 }
+
+// The convergence-check schedules of the generic PCG (kernels/pcg.hpp): with
+// the checks from one before the previous solve's count on, a repeated solve
+// reads its residual back a few times instead of at every iteration, and
+// (converging at the predicted count) gives the same projected velocity.
+TEST(Projection, PredictedChecksReadBackLessAndProjectTheSame) {
+  const Config cfg = parse_config_string("", "test", {"numerics.cells_across=128"});
+  Problem a = make_problem(cfg), b = make_problem(cfg);
+  Projection pa(a), pb(b);
+  pb.krylov().set_schedule(CheckSchedule::Predicted);
+  long reads[2] = {0, 0};
+  int iterations[2] = {0, 0};
+  for (int k = 0; k < 3; ++k) {
+    fill_random_velocity(a.fields, a.cut, 0.1, 7);
+    fill_random_velocity(b.fields, b.cut, 0.1, 7);
+    long r0 = profile().host_reads;
+    iterations[0] = pa.project(a.fields.velocity_x, a.fields.velocity_z, a.fields.pressure, 1e-3,
+                               1e-10, 100).iterations;
+    reads[0] = profile().host_reads - r0;
+    r0 = profile().host_reads;
+    iterations[1] = pb.project(b.fields.velocity_x, b.fields.velocity_z, b.fields.pressure, 1e-3,
+                               1e-10, 100).iterations;
+    reads[1] = profile().host_reads - r0;
+  }
+  std::printf("third solve: %d / %d iterations, %ld / %ld host read-backs (every iteration / predicted)\n",
+              iterations[0], iterations[1], reads[0], reads[1]);
+  EXPECT_EQ(iterations[0], iterations[1]);
+  EXPECT_GE(reads[0], iterations[0]);
+  EXPECT_LE(reads[1], 4);
+  auto ua = Kokkos::create_mirror_view_and_copy(HostSpace(), a.fields.velocity_x);
+  auto ub = Kokkos::create_mirror_view_and_copy(HostSpace(), b.fields.velocity_x);
+  double d = 0;
+  for (size_t j = 0; j < ua.extent(0); ++j)
+    for (size_t i = 0; i < ua.extent(1); ++i) d = std::max(d, std::fabs(ua(j, i) - ub(j, i)));
+  EXPECT_EQ(d, 0.0);
+}

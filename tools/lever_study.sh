@@ -41,9 +41,9 @@ for entry in "${levers[@]}"; do
   [ "$name" != defaults ] && ref=(--reference "$out/defaults.state.h5")
   "$drumseg" bench --state "$state" --steps 20 "${args[@]}" --save-state "$out/$name.state.h5" \
     "${ref[@]}" > "$out/$name.bench.log" 2>&1
-  rate=$(grep -oE "overall [0-9.e+]+" "$out/$name.bench.log" | cut -d' ' -f2)
-  its=$(grep -oE "viscous [0-9.]+, pressure [0-9.]+" "$out/$name.bench.log" | tr -d ',' | awk '{print $2","$4}')
-  l2=$(grep -oE "relative L2 difference [0-9.e+-]+" "$out/$name.bench.log" | awk '{print $4}')
+  rate=$(grep -oE "overall [0-9.e+]+" "$out/$name.bench.log" | cut -d" " -f2 || true)
+  its=$(grep -oE "viscous [0-9.]+, pressure [0-9.]+" "$out/$name.bench.log" | tr -d ',' | awk '{print $2","$4}' || true)
+  l2=$(grep -oE "relative L2 difference [0-9.e+-]+" "$out/$name.bench.log" | awk '{print $4}' || true)
   [ "$name" = defaults ] && { S0=$S; l2=0; }
   change=$(/usr/bin/python3 -c "print(f'{100*($S/$S0-1):.3f}')")
   echo "$name,\"$sets\",$S,$change,${l2:-nan},$rate,$its" | tee -a "$out/levers.csv"
