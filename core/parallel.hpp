@@ -106,6 +106,32 @@ struct RowScratch {
 };
 }  // namespace detail
 
+namespace detail {
+// Σ f over the range on the calling thread: each row in i order, then the rows in j order.
+template <class F, class T>
+T serial_sum(int jb, int je, int ib, int ie, const F& f) {
+  T result = T(0);
+  for (int j = jb; j <= je; ++j) {
+    T acc = T(0);
+    for (int i = ib; i <= ie; ++i) f(j, i, acc);
+    result += acc;
+  }
+  return result;
+}
+// The row sums of f (one thread per row, i in order) into rows(0 .. je − jb).
+template <class F, class T>
+void row_sums(const std::string& name, int jb, int je, int ib, int ie, const F& f,
+              const Kokkos::View<T*, MemSpace>& rows) {
+  Kokkos::parallel_for(
+      name, Kokkos::RangePolicy<ExecSpace, Kokkos::Schedule<Kokkos::Dynamic>>(0, je - jb + 1),
+      KOKKOS_LAMBDA(const int k) {
+        T acc = T(0);
+        for (int i = ib; i <= ie; ++i) f(jb + k, i, acc);
+        rows(k) = acc;
+      });
+}
+}  // namespace detail
+
 // Sum over j in [jb, je], i in [ib, ie]; f(j, i, acc) adds into acc. The order
 // of every addition is fixed (each row summed in i order, then the rows in j
 // order), so the result is bitwise the same for any thread count or backend
@@ -119,26 +145,15 @@ void par_sum_2d(const std::string& name, int jb, int je, int ib, int ie, const F
   count_host_read();
   if constexpr (kHostKernels) {
     if (runs_serially(jb, je, ib, ie)) {
-      for (int j = jb; j <= je; ++j) {
-        T acc = T(0);
-        for (int i = ib; i <= ie; ++i) f(j, i, acc);
-        result += acc;
-      }
+      result = detail::serial_sum<F, T>(jb, je, ib, ie, f);
       return;
     }
   }
   const int n = je - jb + 1;
   auto& s = detail::RowScratch<T>::get(n);
-  const auto rows = s.rows;
-  Kokkos::parallel_for(
-      name, Kokkos::RangePolicy<ExecSpace, Kokkos::Schedule<Kokkos::Dynamic>>(0, n),
-      KOKKOS_LAMBDA(const int k) {
-        T acc = T(0);
-        for (int i = ib; i <= ie; ++i) f(jb + k, i, acc);
-        rows(k) = acc;
-      });
+  detail::row_sums(name, jb, je, ib, ie, f, s.rows);
   Kokkos::deep_copy(Kokkos::subview(s.host, std::make_pair(0, n)),
-                    Kokkos::subview(rows, std::make_pair(0, n)));
+                    Kokkos::subview(s.rows, std::make_pair(0, n)));
   for (int k = 0; k < n; ++k) result += s.host(k);
 }
 
@@ -151,27 +166,13 @@ void par_sum_2d_to(const std::string& name, int jb, int je, int ib, int ie, cons
   count_loop();
   if constexpr (kHostKernels) {
     if (je < jb || ie < ib || runs_serially(jb, je, ib, ie)) {
-      T result = T(0);
-      for (int j = jb; j <= je; ++j) {
-        T acc = T(0);
-        for (int i = ib; i <= ie; ++i) f(j, i, acc);
-        result += acc;
-      }
-      out(slot) = result;
+      out(slot) = detail::serial_sum<F, T>(jb, je, ib, ie, f);
       return;
     }
   }
   const int n = (je < jb || ie < ib) ? 0 : je - jb + 1;
-  auto& s = detail::RowScratch<T>::get(n > 0 ? n : 1);
-  const auto rows = s.rows;
-  if (n > 0)
-    Kokkos::parallel_for(
-        name, Kokkos::RangePolicy<ExecSpace, Kokkos::Schedule<Kokkos::Dynamic>>(0, n),
-        KOKKOS_LAMBDA(const int k) {
-          T acc = T(0);
-          for (int i = ib; i <= ie; ++i) f(jb + k, i, acc);
-          rows(k) = acc;
-        });
+  const auto rows = detail::RowScratch<T>::get(n > 0 ? n : 1).rows;
+  if (n > 0) detail::row_sums(name, jb, je, ib, ie, f, rows);
   par_for_1d(
       name + "_rows", 0, 0, KOKKOS_LAMBDA(int) {
         T result = T(0);
@@ -180,44 +181,43 @@ void par_sum_2d_to(const std::string& name, int jb, int je, int ib, int ie, cons
       });
 }
 
+namespace detail {
+// The extreme of f(j, i, acc) over the range: f folds its values into acc;
+// Largest picks Kokkos::Max, else Kokkos::Min. Starts at (and keeps beyond)
+// `init`, the value of an empty range.
+template <bool Largest, class F, class T>
+void par_fold_2d(const std::string& name, int jb, int je, int ib, int ie, const F& f, T& result,
+                 T init) {
+  result = init;
+  if (je < jb || ie < ib) return;
+  count_loop();
+  count_host_read();
+  if constexpr (kHostKernels) {
+    if (runs_serially(jb, je, ib, ie)) {
+      for (int j = jb; j <= je; ++j)
+        for (int i = ib; i <= ie; ++i) f(j, i, result);
+      return;
+    }
+  }
+  T m = init;
+  using Reducer = std::conditional_t<Largest, Kokkos::Max<T>, Kokkos::Min<T>>;
+  Kokkos::parallel_reduce(name, policy_2d(jb, je, ib, ie), f, Reducer(m));
+  result = Largest ? (m > init ? m : init) : (m < init ? m : init);
+}
+}  // namespace detail
+
 // Largest / smallest of f(j, i, acc) over j in [jb, je], i in [ib, ie]: f
 // folds its values into acc (acc = v > acc ? v : acc). The result does not
 // depend on the order. `result` starts at `init` (the value of an empty range).
 template <class F, class T>
 void par_max_2d(const std::string& name, int jb, int je, int ib, int ie, const F& f, T& result,
                 T init) {
-  result = init;
-  if (je < jb || ie < ib) return;
-  count_loop();
-  count_host_read();
-  if constexpr (kHostKernels) {
-    if (runs_serially(jb, je, ib, ie)) {
-      for (int j = jb; j <= je; ++j)
-        for (int i = ib; i <= ie; ++i) f(j, i, result);
-      return;
-    }
-  }
-  T m = init;
-  Kokkos::parallel_reduce(name, policy_2d(jb, je, ib, ie), f, Kokkos::Max<T>(m));
-  result = m > init ? m : init;
+  detail::par_fold_2d<true>(name, jb, je, ib, ie, f, result, init);
 }
 template <class F, class T>
 void par_min_2d(const std::string& name, int jb, int je, int ib, int ie, const F& f, T& result,
                 T init) {
-  result = init;
-  if (je < jb || ie < ib) return;
-  count_loop();
-  count_host_read();
-  if constexpr (kHostKernels) {
-    if (runs_serially(jb, je, ib, ie)) {
-      for (int j = jb; j <= je; ++j)
-        for (int i = ib; i <= ie; ++i) f(j, i, result);
-      return;
-    }
-  }
-  T m = init;
-  Kokkos::parallel_reduce(name, policy_2d(jb, je, ib, ie), f, Kokkos::Min<T>(m));
-  result = m < init ? m : init;
+  detail::par_fold_2d<false>(name, jb, je, ib, ie, f, result, init);
 }
 
 // Set every element of a 2-D view to v: a kernel through par_for_2d (so small
