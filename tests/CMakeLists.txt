@@ -22,8 +22,11 @@ target_compile_definitions(drumseg_tests PRIVATE
 add_dependencies(drumseg_tests drumseg)
 include(GoogleTest)
 # Discover at test time, so a CUDA build compiles its tests on a machine without a GPU.
+# Labels: `fast` = the unit tests (GoogleTest, under a minute on two cores),
+# `slow` = the end-to-end scripts that run the executable
+# (ctest -L fast, ctest -L slow; plain ctest runs all).
 gtest_discover_tests(drumseg_tests DISCOVERY_MODE PRE_TEST DISCOVERY_TIMEOUT 60
-                     PROPERTIES ENVIRONMENT "OMP_NUM_THREADS=2")
+                     PROPERTIES ENVIRONMENT "OMP_NUM_THREADS=2" LABELS fast)
 
 add_test(NAME run_outputs
          COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/run_outputs.sh $<TARGET_FILE:drumseg> ${CMAKE_SOURCE_DIR}
@@ -45,3 +48,4 @@ add_test(NAME movie
          COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/movie.sh $<TARGET_FILE:drumseg> ${CMAKE_SOURCE_DIR}
                  ${CMAKE_CURRENT_BINARY_DIR}/movie)
 set_tests_properties(movie PROPERTIES SKIP_RETURN_CODE 77)
+set_tests_properties(run_outputs shear_cell restart batch resolution_study movie PROPERTIES LABELS slow)

@@ -7,14 +7,37 @@
 #   tools/setup.sh --debug    Debug + Kokkos bounds checking -> build-debug/drumseg
 #
 # A second run only rebuilds what changed. Environment: DRUMSEG_DEBIAN_MIRROR
-# (default http://deb.debian.org/debian), CUDA_ROOT (default: nvcc on PATH or
-# /usr/local/cuda), JOBS (default: nproc).
+# (the archive `apt-get source` fetches trilinos from; default: the one that
+# serves bookworm main in this machine's own apt sources), CUDA_ROOT (default:
+# nvcc on PATH or /usr/local/cuda), JOBS (default: nproc).
 set -euo pipefail
 
 ROOT=$(cd "$(dirname "$0")/.." && pwd)
 DEPS="$ROOT/.deps"
 JOBS=${JOBS:-$(nproc)}
-MIRROR=${DRUMSEG_DEBIAN_MIRROR:-http://deb.debian.org/debian}
+# The archive of this machine's apt sources that serves bookworm main: one-line
+# (sources.list, *.list) or deb822 (*.sources) entries.
+apt_mirror() {
+  local f
+  for f in /etc/apt/sources.list /etc/apt/sources.list.d/*.list; do
+    [ -f "$f" ] || continue
+    awk '$1 ~ /^deb(-src)?$/ { u = ""; s = ""; for (i = 2; i <= NF; ++i) {
+           if ($i ~ /^\[/) { while ($i !~ /\]$/) ++i; continue }
+           if (u == "") u = $i; else if (s == "") { s = $i; break } }
+         if (s == "bookworm" && $0 ~ / main( |$)/) { print u; exit } }' "$f"
+  done
+  for f in /etc/apt/sources.list.d/*.sources; do
+    [ -f "$f" ] || continue
+    awk 'BEGIN { RS = ""; FS = "\n" } {
+           u = ""; ok = 0; main = 0
+           for (i = 1; i <= NF; ++i) {
+             if ($i ~ /^URIs:/) { split(substr($i, 6), a, " "); u = a[1] }
+             if ($i ~ /^Suites:/ && $i ~ /[ ]bookworm( |$)/) ok = 1
+             if ($i ~ /^Components:/ && $i ~ /[ ]main( |$)/) main = 1 }
+           if (u != "" && ok && main) { print u; exit } }' "$f"
+  done
+}
+MIRROR=${DRUMSEG_DEBIAN_MIRROR:-$(apt_mirror | head -n 1)}
 variant=openmp
 case "${1:-}" in
   "") ;;
@@ -50,7 +73,9 @@ kokkos_source() {
   local src="$DEPS/src/kokkos-3.4.1"
   SRC=$src
   if [ ! -f "$src/CMakeLists.txt" ]; then
-    say "fetching Kokkos 3.4.1 (Debian source package trilinos)"
+    [ -n "$MIRROR" ] || { echo "setup.sh: no apt source of this machine serves Debian bookworm main;" \
+      "set DRUMSEG_DEBIAN_MIRROR to a Debian archive URL" >&2; exit 1; }
+    say "fetching Kokkos 3.4.1 (Debian source package trilinos from $MIRROR)"
     local apt="$DEPS/apt"
     mkdir -p "$apt/lists/partial" "$apt/cache/archives/partial" "$DEPS/src"
     # A private deb-src list, lists and cache: /etc/apt is never touched.
