@@ -48,19 +48,20 @@ add_custom_target(drumseg_version_header
 
 # --- The library of the solver ----------------------------------------------
 add_library(drumseg_core STATIC
-  core/checkpoint.cpp
-  core/config.cpp
-  core/config_schema.cpp
-  core/cutcell.cpp
+  core/io/checkpoint.cpp
+  core/io/config.cpp
+  core/io/config_schema.cpp
+  core/mesh/cell_groups.cpp
+  core/mesh/cutcell.cpp
   core/diagnostics.cpp
-  core/drum.cpp
+  core/mesh/drum.cpp
   core/fields.cpp
-  core/files.cpp
-  core/frames.cpp
-  core/grid.cpp
-  core/image.cpp
+  core/io/files.cpp
+  core/io/frames.cpp
+  core/mesh/grid.cpp
+  core/io/image.cpp
   core/initial_state.cpp
-  core/output.cpp
+  core/io/output.cpp
   core/runtime.cpp
   core/setup.cpp
   core/sweep.cpp
@@ -82,10 +83,12 @@ add_dependencies(drumseg_core drumseg_version_header)
 # Host-only sources (toml++ does not compile under nvcc): with Kokkos' nvcc_wrapper
 # as the compiler, hand them to the host compiler alone.
 if("CUDA" IN_LIST Kokkos_DEVICES)
-  set_source_files_properties(core/config.cpp core/config_schema.cpp core/image.cpp core/sweep.cpp
+  set_source_files_properties(core/io/config.cpp core/io/config_schema.cpp core/io/image.cpp core/sweep.cpp
                               PROPERTIES COMPILE_OPTIONS --host-only)
 endif()
-target_include_directories(drumseg_core PUBLIC ${CMAKE_SOURCE_DIR}/core ${CMAKE_SOURCE_DIR}/kernels
+target_include_directories(drumseg_core PUBLIC ${CMAKE_SOURCE_DIR}/core ${CMAKE_SOURCE_DIR}/core/physics
+                                               ${CMAKE_SOURCE_DIR}/core/mesh ${CMAKE_SOURCE_DIR}/core/io
+                                               ${CMAKE_SOURCE_DIR}/kernels
                                                ${CMAKE_BINARY_DIR}/generated)
 target_link_libraries(drumseg_core PUBLIC Kokkos::kokkos Eigen3::Eigen tomlplusplus::tomlplusplus
                                           hdf5::hdf5 PkgConfig::FFTW3 ${FFTW3_OMP_LIB} PNG::PNG)

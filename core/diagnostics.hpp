@@ -1,4 +1,4 @@
-// Diagnostics of SPEC §5 and the per-step checks of SPEC §6.7.
+// Diagnostics of docs/physics.md §5 and the per-step checks of docs/physics.md §6.7.
 //
 // * check_phases(): device reductions every step: the mass (area) of every
 //   phase inside the drum, min/max of every φ, max |Σφ − 1| and the count of

@@ -15,7 +15,7 @@ struct Fields {
   RealArray2D pressure;        // Pa, cells
   // Volume fraction of "core" grains: grains that have never been in the
   // flowing layer (advected with the grains, cleared where the inertial number
-  // exceeds output.core_inertial_number; SPEC §5 core area).
+  // exceeds output.core_inertial_number; docs/physics.md §5 core area).
   RealArray2D core_marker;
 
   int air() const { return species; }

@@ -1,4 +1,4 @@
-// The state at t = 0 (SPEC §4): lab and drum frames coincide, grains fill the
+// The state at t = 0 (docs/physics.md §4): lab and drum frames coincide, grains fill the
 // drum up to the horizontal free surface that gives the requested fill exactly,
 // uniformly mixed at the configured composition, air above, u = 0.
 #pragma once

@@ -1,4 +1,4 @@
-// The shear-cell verification of SPEC §6.3 (`problem.kind = "shear_cell"`): a
+// The shear-cell verification of docs/physics.md §6.3 (`problem.kind = "shear_cell"`): a
 // gravity-free column of grains under a plate moving at V₀, at the imposed
 // pressure p₀, with sidewall friction, run to steady state with the solver's
 // own material laws (FrictionLaw, granular_viscosity, the η_max cap) and the
@@ -53,7 +53,7 @@ double ShearCellExact::velocity(double z) const {
 
 ShearCellResult run_shear_cell(const Config& cfg, const std::string& dir) {
   if (cfg.rheology.law != RheologyLaw::Jop)
-    throw InputError(cfg.source, "rheology.law", "the shear cell of SPEC 6.3 uses law = \"jop\"");
+    throw InputError(cfg.source, "rheology.law", "the shear cell of docs/physics.md §6.3 uses law = \"jop\"");
   const int n = cfg.numerics.cells_across;
   const double L = cfg.shear_cell.depth, dz = L / n;
   const double p0 = cfg.shear_cell.pressure, V0 = cfg.shear_cell.plate_speed;

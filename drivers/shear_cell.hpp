@@ -1,4 +1,4 @@
-// The shear-cell verification problem (SPEC §6.3), see shear_cell.cpp.
+// The shear-cell verification problem (docs/physics.md §6.3), see shear_cell.cpp.
 #pragma once
 
 #include <string>
@@ -7,7 +7,7 @@
 
 namespace drumseg {
 
-// The exact solution of SPEC §6.3 for a configuration.
+// The exact solution of docs/physics.md §6.3 for a configuration.
 struct ShearCellExact {
   explicit ShearCellExact(const Config& cfg);
   double velocity(double z) const;  // u(z), m/s, z ≤ 0

@@ -1,4 +1,4 @@
-// Explicit momentum advection on the MAC grid (SPEC §2): flux form
+// Explicit momentum advection on the MAC grid (docs/physics.md §2): flux form
 // ∇·(u u) over the staggered control volume of every face, with the face value
 // upwinded and corrected to second order by a van Leer limiter (bounded, no
 // new extrema for CFL ≤ 1/2). Closed faces (aperture 0) stay 0.

@@ -1,4 +1,4 @@
-// One time step of the flow (SPEC §2, §4), in the drum frame:
+// One time step of the flow (docs/physics.md §2, §4), in the drum frame:
 //   1. ρ, η from the phase fractions, p₊ and the ‖D‖ of the previous step's
 //      viscous velocity (before its friction split);
 //   2. u* = u − Δt ∇·(uu) + Δt (g(t) + Coriolis + centrifugal)   (explicit);

@@ -1,4 +1,4 @@
-// Body forces of the drum frame (SPEC §4) and the sidewall friction (SPEC §2).
+// Body forces of the drum frame (docs/physics.md §4) and the sidewall friction (docs/physics.md §2).
 #pragma once
 
 #include "cutcell.hpp"
@@ -19,7 +19,7 @@ void add_drum_frame_forces(const RealArray2D& u0, const RealArray2D& w0, const R
                            const RealArray2D& w, const CutCells& cut, const Grid& grid,
                            double gravity, double omega, double t, double dt);
 
-// Sidewall Coulomb friction as an exact split (SPEC §2): on every open face the
+// Sidewall Coulomb friction as an exact split (docs/physics.md §2): on every open face the
 // speed relative to the drum |v| (the other component averaged) becomes
 // max(|v| − 2 μ_W p₊ Δt/(ρ W), 0) along the same direction; p₊ and ρ are face
 // means. (u0, w0) hold the velocities before the split (read only, they must

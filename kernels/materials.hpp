@@ -1,5 +1,5 @@
 // Cell properties of the grain–air mixture from the phase fractions and the
-// flow (SPEC §2): density, strain-rate norm, inertial number and the capped
+// flow (docs/physics.md §2): density, strain-rate norm, inertial number and the capped
 // μ(I) viscosity of the grains, mixed with the air's.
 #pragma once
 

@@ -1,4 +1,4 @@
-// Pressure projection on the cut-cell MAC grid (SPEC §6.5): solves
+// Pressure projection on the cut-cell MAC grid (docs/physics.md §6.5): solves
 //   Σ_f a_f/ρ_f (δp_c − δp_nb) = −(h/Δt) Σ_f a_f u*_f·n_f
 // by MG-PCG for the pressure increment δp and corrects u = u* − (Δt/ρ_f) ∇δp
 // on every open face, so that the discrete divergence Σ_f a_f u_f·n_f

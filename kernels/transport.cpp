@@ -2,8 +2,8 @@
 
 #include <algorithm>
 #include <cmath>
-#include <map>
 
+#include "cell_groups.hpp"
 #include "forces.hpp"
 #include "materials.hpp"
 #include "parallel.hpp"
@@ -12,7 +12,6 @@ namespace drumseg {
 
 namespace {
 
-constexpr double kSmallCell = 0.5;      // κ below which a cut cell is merged
 constexpr double kTransportCfl = 0.9;   // of the positivity bound
 constexpr double kFlat = 1e-12;         // differences below which a phase does not limit slopes
 constexpr double kTrace = 1e-14;        // φ below which a phase may dip to −kTrace
@@ -63,14 +62,10 @@ PhaseTransport::PhaseTransport(const Problem& p)
     marker0_ = RealArray2D("core_marker_stage0", cz, cx);
   }
   content_ = RealArray3D("phase_content", phases_ + 2, cz, cx);
-  kappa_eff_ = RealArray2D("group_kappa", cz, cx);
-  grouped_ = DevArray2D<int>("grouped", cz, cx);
   loss_ = RealArray3D("phase_loss", phases_, cz, cx);
   line_face_ = Kokkos::View<int*, MemSpace>("line_face", cz + 1);
 
   // --- host set-up: widest face of each z-line, small-cell groups ----------
-  auto kappa = Kokkos::create_mirror_view_and_copy(HostSpace(), cut_.volume_fraction);
-  auto ax = Kokkos::create_mirror_view_and_copy(HostSpace(), cut_.flow_aperture_x);
   auto az = Kokkos::create_mirror_view_and_copy(HostSpace(), cut_.flow_aperture_z);
   auto line = Kokkos::create_mirror_view(line_face_);
   for (int j = 0; j <= cz; ++j) {
@@ -82,72 +77,10 @@ PhaseTransport::PhaseTransport(const Problem& p)
   }
   Kokkos::deep_copy(line_face_, line);
 
-  auto id = [cx](int j, int i) { return j * cx + i; };
-  auto small = [&](int j, int i) { return kappa(j, i) > 0 && kappa(j, i) < kSmallCell; };
-  // The neighbour across the widest-κ open face, or −1.
-  auto target = [&](int j, int i) {
-    int best = -1;
-    double bk = -1;
-    auto consider = [&](double a, int nj, int ni) {
-      if (a > 0 && kappa(nj, ni) > bk) bk = kappa(nj, ni), best = id(nj, ni);
-    };
-    consider(ax(j, i), j, i - 1);
-    consider(ax(j, i + 1), j, i + 1);
-    consider(az(j, i), j - 1, i);
-    consider(az(j + 1, i), j + 1, i);
-    return best;
-  };
-  std::map<int, std::vector<int>> members;  // root → cells (ordered: deterministic)
-  for (int j = r.js; j <= r.je; ++j)
-    for (int i = r.is; i <= r.ie; ++i) {
-      if (!small(j, i) || target(j, i) < 0) continue;
-      std::vector<int> path{id(j, i)};
-      int root = -1;
-      for (int hop = 0; hop < 64 && root < 0; ++hop) {
-        const int c = path.back(), cj = c / cx, ci = c % cx;
-        const int t = small(cj, ci) ? target(cj, ci) : -1;
-        if (t < 0) {
-          root = c;
-        } else if (std::find(path.begin(), path.end(), t) != path.end()) {
-          // A cycle of small cells: its smallest index is the root.
-          auto it = std::find(path.begin(), path.end(), t);
-          root = *std::min_element(it, path.end());
-        } else {
-          path.push_back(t);
-        }
-      }
-      if (root < 0) root = path.back();
-      if (root != id(j, i)) members[root].push_back(id(j, i));
-    }
-  auto keff = Kokkos::create_mirror_view(kappa_eff_);
-  auto grouped = Kokkos::create_mirror_view(grouped_);
-  for (int j = 0; j < cz; ++j)
-    for (int i = 0; i < cx; ++i) keff(j, i) = kappa(j, i), grouped(j, i) = 0;
-  std::vector<int> start{0}, cells;
-  for (auto& [root, list] : members) {
-    list.push_back(root);
-    std::sort(list.begin(), list.end());
-    double sum = 0;
-    for (int c : list) sum += kappa(c / cx, c % cx);
-    for (int c : list) {
-      keff(c / cx, c % cx) = sum;
-      grouped(c / cx, c % cx) = 1;
-      cells.push_back(c);
-    }
-    start.push_back(static_cast<int>(cells.size()));
-    merged_ += static_cast<int>(list.size()) - 1;
-  }
-  groups_ = static_cast<int>(members.size());
-  group_start_ = Kokkos::View<int*, MemSpace>("group_start", start.size());
-  group_cells_ = Kokkos::View<int*, MemSpace>("group_cells", std::max<size_t>(1, cells.size()));
-  auto gs = Kokkos::create_mirror_view(group_start_);
-  auto gc = Kokkos::create_mirror_view(group_cells_);
-  for (size_t k = 0; k < start.size(); ++k) gs(k) = start[k];
-  for (size_t k = 0; k < cells.size(); ++k) gc(k) = cells[k];
-  Kokkos::deep_copy(group_start_, gs);
-  Kokkos::deep_copy(group_cells_, gc);
-  Kokkos::deep_copy(kappa_eff_, keff);
-  Kokkos::deep_copy(grouped_, grouped);
+  const CellGroups groups = merge_small_cells(grid_, cut_);
+  groups_ = groups.groups, merged_ = groups.merged;
+  group_start_ = groups.start, group_cells_ = groups.cells;
+  kappa_eff_ = groups.kappa_eff, grouped_ = groups.grouped;
 }
 
 void PhaseTransport::set_fluxes(const RealArray2D& u, const RealArray2D& w) {

@@ -1,4 +1,4 @@
-// Implicit viscous step (SPEC §2, ∇·(2ηD) with D = ½(∇u + ∇uᵀ)) on the cut-cell
+// Implicit viscous step (docs/physics.md §2, ∇·(2ηD) with D = ½(∇u + ∇uᵀ)) on the cut-cell
 // MAC grid, so that Δt is not bound by η Δt/(ρ Δx²):
 //
 //   ρ_f (u − u*)/Δt h² = −∂E/∂u,   E = Σ_cells η_c [(Δu)² + (Δw)²]

@@ -114,7 +114,7 @@ TEST(Cli, VersionHelpAndCheckSucceed) {
   EXPECT_NE(k.output.find("numerics.eta_max"), std::string::npos);
 }
 
-// Every reference case of SPEC §7 / issue 5 has its configuration, and every
+// Every reference case of docs/physics.md §7 / issue 5 has its configuration, and every
 // file under configs/ passes `drumseg check`.
 TEST(Cli, EveryShippedConfigurationIsValid) {
   const fs::path dir = fs::path(DRUMSEG_SOURCE_DIR) / "configs";

@@ -1,4 +1,4 @@
-// Configuration: SPEC §3 defaults, round trip of the resolved TOML, overrides,
+// Configuration: docs/physics.md §3 defaults, round trip of the resolved TOML, overrides,
 // and rejection of bad input naming the key.
 #include <gtest/gtest.h>
 

@@ -1,4 +1,4 @@
-// The flow step (SPEC §6.6): a non-rotating, 70 %-filled triangle with a flat
+// The flow step (docs/physics.md §6.6): a non-rotating, 70 %-filled triangle with a flat
 // free surface stays at rest with hydrostatic pressure.
 #include <gtest/gtest.h>
 

@@ -1,10 +1,13 @@
-// Exactness of the cut-cell geometry (SPEC §4): covered area, closed cell
+// Exactness of the cut-cell geometry (docs/physics.md §4): covered area, closed cell
 // boundaries, wall lengths, and cells of a grid-aligned square.
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <cstdio>
+#include <vector>
 
 #include "config.hpp"
+#include "cell_groups.hpp"
 #include "cutcell.hpp"
 #include "parallel.hpp"
 
@@ -148,4 +151,51 @@ TEST(CutCells, TriangleCutCellValuesAgainstHandComputation) {
   EXPECT_NEAR(ax(j, i), 0.0, 1e-12);                         // left face touches the vertex only
   EXPECT_NEAR(ax(j, i + 1), 1.0, 1e-12);                     // right face fully open
   EXPECT_NEAR(az(j + 1, i), 1 - 1 / std::sqrt(3.0), 1e-12);  // top face cut by the 60° edge
+}
+
+// Small-cell merging (core/mesh/cell_groups.hpp) on a circle: every cut cell
+// with κ < 1/2 and an open face is in a group of at least two cells, its
+// cells' group volume is the sum of their κ, and no cell is in two groups.
+TEST(CellGroups, EverySmallCellJoinsAGroupWhoseVolumeIsItsCellsSum) {
+  const DrumShape d = make_drum_shape(circle(0.1));
+  const Grid grid = make_grid(d, 100);
+  const CutCells cut = make_cut_cells(grid, d);
+  const CellGroups g = merge_small_cells(grid, cut);
+  auto kappa = Kokkos::create_mirror_view_and_copy(HostSpace(), cut.volume_fraction);
+  auto ax = Kokkos::create_mirror_view_and_copy(HostSpace(), cut.flow_aperture_x);
+  auto az = Kokkos::create_mirror_view_and_copy(HostSpace(), cut.flow_aperture_z);
+  auto keff = Kokkos::create_mirror_view_and_copy(HostSpace(), g.kappa_eff);
+  auto grouped = Kokkos::create_mirror_view_and_copy(HostSpace(), g.grouped);
+  auto start = Kokkos::create_mirror_view_and_copy(HostSpace(), g.start);
+  auto cells = Kokkos::create_mirror_view_and_copy(HostSpace(), g.cells);
+  const int cx = grid.range.cells_x();
+  std::vector<int> seen(kappa.extent(0) * kappa.extent(1), 0);
+  int members = 0;
+  for (int k = 0; k < g.groups; ++k) {
+    double sum = 0;
+    for (int m = start(k); m < start(k + 1); ++m) {
+      const int j = cells(m) / cx, i = cells(m) % cx;
+      sum += kappa(j, i);
+      ++seen[cells(m)];
+      ++members;
+    }
+    EXPECT_GE(start(k + 1) - start(k), 2);
+    for (int m = start(k); m < start(k + 1); ++m)
+      EXPECT_NEAR(keff(cells(m) / cx, cells(m) % cx), sum, 1e-15);
+  }
+  EXPECT_EQ(members - g.groups, g.merged);
+  int small_open = 0;
+  for (int j = grid.range.js; j <= grid.range.je; ++j)
+    for (int i = grid.range.is; i <= grid.range.ie; ++i) {
+      EXPECT_LE(seen[j * cx + i], 1);
+      const bool open = ax(j, i) > 0 || ax(j, i + 1) > 0 || az(j, i) > 0 || az(j + 1, i) > 0;
+      if (kappa(j, i) > 0 && kappa(j, i) < kSmallCellFraction && open) {
+        ++small_open;
+        EXPECT_EQ(grouped(j, i), 1) << j << " " << i;
+      }
+      EXPECT_EQ(grouped(j, i) == 1, seen[j * cx + i] == 1);
+    }
+  std::printf("circle, 100 cells across: %d groups, %d cells merged, %d small cells with an open face\n",
+              g.groups, g.merged, small_open);
+  EXPECT_GT(small_open, 0);
 }

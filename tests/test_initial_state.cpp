@@ -1,4 +1,4 @@
-// The initial state (SPEC §4): fill height, grain area, boundedness, composition.
+// The initial state (docs/physics.md §4): fill height, grain area, boundedness, composition.
 #include <gtest/gtest.h>
 
 #include <cmath>

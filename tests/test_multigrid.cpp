@@ -1,4 +1,4 @@
-// Multigrid and MG-PCG (SPEC §6.5): V-cycle contraction on a constant-coefficient
+// Multigrid and MG-PCG (docs/physics.md §6.5): V-cycle contraction on a constant-coefficient
 // square, grid-independent MG-PCG iteration counts on the filled triangle with
 // the 1500:1 density jump, and a projection whose divergence is at round-off.
 #include <gtest/gtest.h>

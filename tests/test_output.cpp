@@ -1,4 +1,4 @@
-// json_field / json_object (core/output.cpp): how `drumseg run --restart` and
+// json_field / json_object (core/io/output.cpp): how `drumseg run --restart` and
 // `drumseg batch` read a run's summary.json. Only the outermost object's members
 // may match: summary.json nests the same key names ("git_hash", "backend",
 // "threads", "steps", "wall_s" in each entry of "sessions"; species names in

@@ -1,4 +1,4 @@
-// μ(I) laws, inertial number and viscosity cap (SPEC §2, §6.1).
+// μ(I) laws, inertial number and viscosity cap (docs/physics.md §2, §6.1).
 #include <gtest/gtest.h>
 
 #include <cmath>
@@ -9,7 +9,7 @@ using namespace drumseg;
 
 namespace {
 FrictionLaw law(RheologyLaw l) {
-  RheologyConfig c;  // SPEC §3 defaults
+  RheologyConfig c;  // docs/physics.md §3 defaults
   c.law = l;
   return FrictionLaw::from(c);
 }

@@ -1,7 +1,7 @@
 // The process runtime (core/runtime.cpp): every host thread flushes subnormal
 // results to zero, so decaying values never fall onto the slow subnormal path;
 // the fixed order of the sums of core/parallel.hpp; and the durable file
-// replacement of core/files.cpp.
+// replacement of core/io/files.cpp.
 #include <gtest/gtest.h>
 
 #include <cmath>
@@ -134,7 +134,7 @@ TEST(Parallel, MinMaxAndOneDimensionalLoopsCoverTheRangeAndAreCounted) {
   }
 }
 
-// commit_file (core/files.cpp): the temporary file replaces the real one whole
+// commit_file (core/io/files.cpp): the temporary file replaces the real one whole
 // and is gone; a missing temporary is an error naming it, and the real file is
 // left as it was.
 TEST(Files, CommitFileReplacesTheTargetOrFailsLeavingIt) {

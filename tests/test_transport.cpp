@@ -1,4 +1,4 @@
-// Composition transport (SPEC §2, §6.2, §6.4, §6.7): the segregation laws, the
+// Composition transport (docs/physics.md §2, §6.2, §6.4, §6.7): the segregation laws, the
 // swap fluxes, the steady segregation–diffusion column, a sharp square carried
 // across the grid, and conservation/boundedness in the drum.
 #include <gtest/gtest.h>
@@ -144,7 +144,7 @@ TEST(Segregation, SwapFluxesSumToZeroAndMatchTheContinuumFluxes) {
       for (int k = 0; k <= n; ++k) sum += flux[k], scale += std::fabs(flux[k]);
       worst_sum = std::max(worst_sum, std::fabs(sum) / scale);
       // Equal states: no diffusion, and the segregation/air fluxes are those
-      // of SPEC §2 projected on the face normal, F^k·n with F = value ĝ.
+      // of docs/physics.md §2 projected on the face normal, F^k·n with F = value ĝ.
       Real same[kMaxPhases] = {};
       net_swap_fluxes(s, a, a, f, D, gn, same);
       Real cont[kMaxPhases] = {};
@@ -193,7 +193,7 @@ struct Column {
   std::vector<double> z, c;
 };
 
-// The steady closed column of SPEC §6.4 at `cells` cells over height H:
+// The steady closed column of docs/physics.md §6.4 at `cells` cells over height H:
 // constant f and 𝒟, small grains sink; returns max |c − c_exact| over full cells.
 double column_error(int cells, double H, double f, double D, double T, const char* scheme) {
   const double w = 8 * H / cells;  // eight cells wide

@@ -1,4 +1,4 @@
-// Implicit viscous operator (SPEC §2): symmetric positive definite, second-order
+// Implicit viscous operator (docs/physics.md §2): symmetric positive definite, second-order
 // accurate against a manufactured no-slip flow in a circle, and solvable by
 // block-multigrid-preconditioned CG with the 1e5 : 1e-3 viscosity contrast.
 #include <gtest/gtest.h>

@@ -34,7 +34,7 @@ if [ ! -f "$src/.unpacked" ]; then
   tar xzf "$tarball" -C "$src" --strip-components=1
   touch "$src/.unpacked"
 fi
-version=$(grep -m1 -oE 'VERSION [0-9]+\.[0-9]+\.[0-9]+' "$src/CMakeLists.txt" | cut -d' ' -f2 || true)
+version=$(sed -nE 's/^ *set\(Kokkos_VERSION_(MAJOR|MINOR|PATCH) ([0-9]+)\).*/\2/p' "$src/CMakeLists.txt" | paste -sd. -)
 say "Kokkos ${version:-?} from $tarball"
 
 kokkos_build() {  # PREFIX cmake-options...
@@ -58,8 +58,10 @@ echo "   built in $(( $(date +%s) - start )) s (or kept from an earlier call): $
 say "2. drumseg against it"
 cmake -S "$ROOT" -B "$work/build-openmp" -DKokkos_ROOT="$work/kokkos-openmp" -DCMAKE_BUILD_TYPE=Release \
   > "$work/build-openmp.log" 2>&1 || { tail -n 30 "$work/build-openmp.log"; exit 1; }
-cmake --build "$work/build-openmp" -j "$JOBS" 2>&1 | tee -a "$work/build-openmp.log" | grep -E "warning|error" || true
-[ -x "$work/build-openmp/drumseg" ] || { echo "check_kokkos4.sh: drumseg did not build" >&2; exit 1; }
+cmake --build "$work/build-openmp" -j "$JOBS" >> "$work/build-openmp.log" 2>&1 ||
+  { tail -n 40 "$work/build-openmp.log"; echo "check_kokkos4.sh: drumseg did not build" >&2; exit 1; }
+warnings=$(grep -c "warning" "$work/build-openmp.log" || true)
+echo "   built; compiler warnings: $warnings"
 "$work/build-openmp/drumseg" --version
 
 say "3. the tests"

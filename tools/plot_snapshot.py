@@ -13,7 +13,7 @@ percent) show; the default key is the fixed 0 (green) to 1 (red).
 
 --support: instead of the composition, where the sidewalls alone can hold the
 grains against gravity: R = 2 mu_W p+ / (rho W g), the Coulomb sidewall
-friction's largest deceleration (SPEC 2) over g, from blue (R < 1: the walls
+friction's largest deceleration (docs/physics.md §2) over g, from blue (R < 1: the walls
 cannot hold the grains, they must be held by the bed below or flow) to red
 (R > 1: the walls could hold them still against their weight alone, at any
 slope; a guide, since the pressure gradient adds to the weight where p is not

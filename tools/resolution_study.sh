@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Grid convergence of the reference case (issue 5, SPEC §7): the 70 % 50:50 case
+# Grid convergence of the reference case (issue 5, docs/physics.md §7): the 70 % 50:50 case
 # at Δx ≈ 1, 0.7 and 0.5 mm, one after the other, then S(t) of all three in one
 # figure. Hours to days on a workstation: a script you run, not a test.
 #

@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# SPEC §6.3 through `drumseg run configs/verify/shear_cell.toml`: at about 50
+# docs/physics.md §6.3 through `drumseg run configs/verify/shear_cell.toml`: at about 50
 # cells across the flowing depth the steady profile is within 2 % of V0 of the
 # exact one, the error at least halves when Δz halves, and the flowing depth
 # (u < 1e-4 V0) is within 3 % of 1.1175 mm.

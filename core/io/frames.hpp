@@ -1,4 +1,4 @@
-// Lab-frame pictures of a run (SPEC §4: the drum rotated back by Ωt, gravity
+// Lab-frame pictures of a run (docs/physics.md §4: the drum rotated back by Ωt, gravity
 // down): the grains coloured by composition — bidisperse from green (all
 // large) to red (all small), tridisperse as a red/blue/green mix of small,
 // medium and large — faded to white where there is air; the drum outline, a

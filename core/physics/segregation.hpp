@@ -1,5 +1,5 @@
 // Segregation and diffusion laws of the grain species and the excess air
-// (SPEC §2, composition), as small device-callable functions, and the
+// (docs/physics.md §2, composition), as small device-callable functions, and the
 // discrete face flux the transport kernel exchanges between two cells.
 //
 // Every flux between phases is written as a *swap*: a volume of phase k moves

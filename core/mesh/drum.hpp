@@ -1,4 +1,4 @@
-// The drum as seen on the grid (drum frame, SPEC §4): a convex polygon or a
+// The drum as seen on the grid (drum frame, docs/physics.md §4): a convex polygon or a
 // circle centred on the rotation axis at the origin. Device-copyable, so cut-cell
 // kernels call its methods directly.
 #pragma once

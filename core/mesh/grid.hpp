@@ -1,4 +1,4 @@
-// The uniform Cartesian grid fixed to the drum (drum frame, SPEC §4), square
+// The uniform Cartesian grid fixed to the drum (drum frame, docs/physics.md §4), square
 // cells, the drum centred in it with at least one exterior cell all round.
 #pragma once
 

@@ -1,5 +1,5 @@
 // The table of configuration keys: one entry per key with its type, allowed
-// range, default (the member initialisers of config.hpp, i.e. SPEC §3) and
+// range, default (the member initialisers of config.hpp, i.e. docs/physics.md §3) and
 // documentation. Adding a key means adding one line here.
 #include <cmath>
 #include <limits>

@@ -274,7 +274,7 @@ std::string SnapshotWriter::write(const Problem& p, double time, long step,
     }
     dataset(fields, "phi_grains", cells, grains);
     // Relative concentrations c^ν = φ^ν/φ^g; the mean composition where there
-    // are (almost) no grains (SPEC §2).
+    // are (almost) no grains (docs/physics.md §2).
     for (int s = 0; s < n; ++s) {
       std::vector<double> c(grains.size());
       for (size_t k = 0; k < c.size(); ++k)
@@ -314,7 +314,7 @@ std::string SnapshotWriter::write(const Problem& p, double time, long step,
     attr_scalar(drum, "surface_height_t0", p.surface_height);
 
     // Angular Fourier amplitudes (m = 1..6) of the smallest species'
-    // concentration on rings about the axis (SPEC §5).
+    // concentration on rings about the axis (docs/physics.md §5).
     H5Handle fourier(H5Gcreate2(file, "fourier", H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT),
                      H5Gclose, "create group fourier");
     std::vector<double> radii;

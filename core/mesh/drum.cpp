@@ -28,7 +28,7 @@ void DrumShape::bounds(double& xmin, double& xmax, double& zmin, double& zmax) c
 namespace {
 
 // Regular n-gon of side s centred on the origin with one side horizontal at
-// the bottom (SPEC §4: the triangle stands on a side at t = 0).
+// the bottom (docs/physics.md §4: the triangle stands on a side at t = 0).
 std::vector<Vec2> regular_polygon(int n, double side) {
   const double R = side / (2 * std::sin(M_PI / n));
   std::vector<Vec2> v(n);

@@ -1,4 +1,4 @@
-// Exact planar geometry for the immersed drum (SPEC §4): clipping of convex
+// Exact planar geometry for the immersed drum (docs/physics.md §4): clipping of convex
 // polygons, areas of polygon ∩ drum and segment ∩ drum, and the part of the drum
 // wall inside a grid cell. Every function is device-callable and works on small
 // fixed-size arrays, so cut cells are computed inside Kokkos kernels.

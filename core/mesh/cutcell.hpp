@@ -1,4 +1,4 @@
-// Cut-cell description of the immersed drum (SPEC §4): the fraction κ of each
+// Cut-cell description of the immersed drum (docs/physics.md §4): the fraction κ of each
 // cell inside the drum, the open fraction (aperture) of each face, and the drum
 // wall inside each cell (its length and ∫ n ds, n the outward unit normal).
 // Computed exactly on the device from the DrumShape.

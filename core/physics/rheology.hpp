@@ -1,4 +1,4 @@
-// Material laws of the grain–air mixture (SPEC §2) as small device-callable
+// Material laws of the grain–air mixture (docs/physics.md §2) as small device-callable
 // structs: the μ(I) laws, the inertial number, the capped granular viscosity,
 // and the mixture density and viscosity. Unit-tested on the host.
 #pragma once
@@ -45,7 +45,7 @@ struct FrictionLaw {
   }
 };
 
-// Inertial number I = 2 d̄ ‖D‖ / sqrt(p₊/ρ*) (SPEC §2); infinite without pressure.
+// Inertial number I = 2 d̄ ‖D‖ / sqrt(p₊/ρ*) (docs/physics.md §2); infinite without pressure.
 KOKKOS_INLINE_FUNCTION Real inertial_number(Real mean_diameter, Real strain_norm, Real pressure,
                                             Real intrinsic_density) {
   const Real pp = pressure > 0 ? pressure : 0;
@@ -69,7 +69,7 @@ KOKKOS_INLINE_FUNCTION Real granular_viscosity(const FrictionLaw& mu, Real mean_
   return eta < eta_max ? eta : eta_max;
 }
 
-// Mixture density and viscosity from the grain fraction φ^g (SPEC §2).
+// Mixture density and viscosity from the grain fraction φ^g (docs/physics.md §2).
 struct Mixture {
   Real grain_density = 0;  // ρ^g = Φ ρ*
   Real air_density = 0, air_viscosity = 0;

@@ -1,5 +1,5 @@
 // The one configuration of a drumseg run. Every key, its unit, default (the
-// reference values of SPEC §3), allowed range and documentation is declared once
+// reference values of docs/physics.md §3), allowed range and documentation is declared once
 // in config_schema.cpp; parse_config() reads TOML plus `--set` overrides,
 // rejects unknown keys (naming the nearest valid one), wrong types and
 // out-of-range values, and cross-checks the result. All quantities are SI.
@@ -103,7 +103,7 @@ struct KinematicConfig {
   double depth = 5e-3;  // m, avalanche depth at mid-length
 };
 
-// The verification problem of SPEC §6.3: a gravity-free 1-D column of grains
+// The verification problem of docs/physics.md §6.3: a gravity-free 1-D column of grains
 // under a plate at z = 0 that moves at plate_speed, at the imposed pressure,
 // with sidewall friction; no-slip at z = −depth.
 struct ShearCellConfig {
