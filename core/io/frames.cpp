@@ -7,6 +7,7 @@
 #include <filesystem>
 
 #include "error.hpp"
+#include "segregation.hpp"
 
 namespace drumseg {
 
@@ -67,20 +68,35 @@ Image render_frame(const Problem& p, const HostPhases& phi, const HostField& kap
       const double X = (px + 0.5 - cx) / s, Z = (cy - (py + 0.5)) / s;  // lab
       const Vec2 q{ct * X + st * Z, -st * X + ct * Z};                 // drum frame
       if (!p.drum.contains(q)) continue;
-      const int i = r.is + static_cast<int>(std::floor((q.x - p.grid.x0) / p.grid.dx));
-      const int j = r.js + static_cast<int>(std::floor((q.z - p.grid.z0) / p.grid.dx));
-      if (i < 0 || j < 0 || i >= r.cells_x() || j >= r.cells_z() || !(kappa(j, i) > 0)) continue;
+      // The phase fractions at q, bilinear between the centres of the four
+      // nearest cells that hold drum (weights renormalised over those), so
+      // that the free surface and the cut walls are drawn smoothly instead
+      // of cell by cell.
+      const double fx = (q.x - p.grid.x0) / p.grid.dx - 0.5, fz = (q.z - p.grid.z0) / p.grid.dx - 0.5;
+      const int i0 = static_cast<int>(std::floor(fx)), j0 = static_cast<int>(std::floor(fz));
+      const double ax = fx - i0, az = fz - j0;
+      double v[kMaxPhases] = {}, wsum = 0;
+      for (int a = 0; a < 2; ++a)
+        for (int b = 0; b < 2; ++b) {
+          const int j = r.js + j0 + a, i = r.is + i0 + b;
+          if (i < 0 || j < 0 || i >= r.cells_x() || j >= r.cells_z() || !(kappa(j, i) > 0)) continue;
+          const double w = (a ? az : 1 - az) * (b ? ax : 1 - ax);
+          for (int k = 0; k < n; ++k) v[k] += w * phi(k, j, i);
+          wsum += w;
+        }
+      if (!(wsum > 0)) continue;
+      for (int k = 0; k < n; ++k) v[k] /= wsum;
       double g = 0;
-      for (int k = 0; k < n; ++k) g += phi(k, j, i);
+      for (int k = 0; k < n; ++k) g += v[k];
       Rgb c = white;
       if (g > 1e-9) {
         Rgb grain;
         if (n == 2) {
-          grain = bidisperse_colour(phi(0, j, i) / g);
+          grain = bidisperse_colour(v[0] / g);
         } else {
           double cr = 0, cg = 0, cb = 0;
           for (int k = 0; k < n; ++k) {
-            const double w = std::max(0.0, static_cast<double>(phi(k, j, i))) / g;
+            const double w = std::max(0.0, v[k]) / g;
             const Rgb sc = species_colour(k, n);
             cr += w * sc.r, cg += w * sc.g, cb += w * sc.b;
           }
