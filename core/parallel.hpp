@@ -83,6 +83,16 @@ void par_for_1d(const std::string& name, int kb, int ke, const F& f) {
       name, Kokkos::RangePolicy<ExecSpace, Kokkos::Schedule<Kokkos::Dynamic>>(kb, ke + 1), f);
 }
 
+// Loop over k in [0, n) in equal static chunks: for streaming kernels over
+// whole arrays (the triad of the benchmarks), where a dynamic schedule only
+// adds cost.
+template <class F>
+void par_for_stream(const std::string& name, size_t n, const F& f) {
+  if (n == 0) return;
+  count_loop();
+  Kokkos::parallel_for(name, Kokkos::RangePolicy<ExecSpace>(0, n), f);
+}
+
 namespace detail {
 // Scratch of the row sums, kept between calls (no allocation per reduction)
 // and released before Kokkos is finalised.

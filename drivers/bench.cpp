@@ -33,9 +33,8 @@ double stream_triad_gbs(size_t n, int repeat) {
   for (int r = 0; r < repeat + 1; ++r) {
     Kokkos::fence();
     const auto t0 = Clock::now();
-    Kokkos::parallel_for(
-        "triad", Kokkos::RangePolicy<ExecSpace>(0, n),
-        KOKKOS_LAMBDA(const size_t k) { a(k) = b(k) + Real(0.5) * c(k); });
+    par_for_stream(
+        "triad", n, KOKKOS_LAMBDA(const size_t k) { a(k) = b(k) + Real(0.5) * c(k); });
     Kokkos::fence();
     if (r > 0) best = std::min(best, seconds_since(t0));  // r = 0 warms up
   }
