@@ -373,9 +373,14 @@ void Multigrid::cycle(int l) {
 }
 
 void Multigrid::vcycle(const RealArray2D& b, const RealArray2D& x) {
-  Kokkos::deep_copy(levels_[0].b, b);
+  // The fine level works on the caller's arrays directly (b read, x
+  // written): no copy in or out. They must be distinct and of the level's
+  // layout.
+  MGLevel& f = levels_[0];
+  const RealArray2D own_b = f.b, own_x = f.x;
+  f.b = b, f.x = x;
   cycle(0);
-  Kokkos::deep_copy(x, levels_[0].x);
+  f.b = own_b, f.x = own_x;
 }
 
 }  // namespace drumseg

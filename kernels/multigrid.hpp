@@ -60,7 +60,8 @@ class Multigrid {
   const MGLevel& fine() const { return levels_[0]; }
   void update_coarse_levels();
 
-  // x ≈ A⁻¹ b by one V-cycle from x = 0 (the preconditioner of MG-PCG).
+  // x ≈ A⁻¹ b by one V-cycle from x = 0 (the preconditioner of MG-PCG); b and
+  // x are distinct arrays of the level-0 layout, used in place.
   void vcycle(const RealArray2D& b, const RealArray2D& x);
 
   // y = A x and r = b − A x on the fine level.
