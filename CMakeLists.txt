@@ -65,7 +65,6 @@ add_library(drumseg_core STATIC
   core/runtime.cpp
   core/setup.cpp
   core/sweep.cpp
-  core/synthetic_fields.cpp
   kernels/advection.cpp
   kernels/flow_step.cpp
   kernels/forces.cpp
@@ -100,10 +99,17 @@ if(DRUMSEG_FLAT_LOOPS)
   target_compile_definitions(drumseg_core PUBLIC DRUMSEG_FLAT_LOOPS)
 endif()
 
+# Synthetic fields for the solver tests and for `drumseg bench`'s solver
+# benchmark (random divergent velocities, a viscosity field): test support,
+# kept under tests/.
+add_library(drumseg_synthetic STATIC tests/support/synthetic_fields.cpp)
+target_include_directories(drumseg_synthetic PUBLIC ${CMAKE_SOURCE_DIR}/tests/support)
+target_link_libraries(drumseg_synthetic PUBLIC drumseg_core)
+
 # --- The executable ----------------------------------------------------------
 add_executable(drumseg drivers/main.cpp drivers/run.cpp drivers/bench.cpp drivers/bench_state.cpp drivers/shear_cell.cpp
                        drivers/batch.cpp)
-target_link_libraries(drumseg PRIVATE drumseg_core CLI11::CLI11)
+target_link_libraries(drumseg PRIVATE drumseg_core drumseg_synthetic CLI11::CLI11)
 # MPI (optional, e.g. Debian's OpenMPI): `mpirun -n R drumseg batch` hands the
 # cases out to the ranks. Only the batch driver uses it.
 find_package(MPI COMPONENTS C)

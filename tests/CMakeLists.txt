@@ -16,7 +16,7 @@ add_executable(drumseg_tests
   test_simulation.cpp
   test_output.cpp
 )
-target_link_libraries(drumseg_tests PRIVATE drumseg_core GTest::gtest)
+target_link_libraries(drumseg_tests PRIVATE drumseg_core drumseg_synthetic GTest::gtest)
 target_compile_definitions(drumseg_tests PRIVATE
   DRUMSEG_SOURCE_DIR="${CMAKE_SOURCE_DIR}" DRUMSEG_BINARY="$<TARGET_FILE:drumseg>")
 add_dependencies(drumseg_tests drumseg)
