@@ -114,9 +114,7 @@ struct RowScratch {
     return s;
   }
 };
-}  // namespace detail
 
-namespace detail {
 // Σ f over the range on the calling thread: each row in i order, then the rows in j order.
 template <class F, class T>
 T serial_sum(int jb, int je, int ib, int ie, const F& f) {

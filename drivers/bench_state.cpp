@@ -24,8 +24,6 @@
 
 namespace drumseg {
 
-double stream_triad_gbs(size_t n, int repeat);  // bench.cpp
-
 namespace {
 
 using Clock = std::chrono::steady_clock;

@@ -1,6 +1,7 @@
 // The subcommands of the drumseg executable.
 #pragma once
 
+#include <cstddef>
 #include <string>
 #include <vector>
 
@@ -40,6 +41,8 @@ int run_command(const RunOptions& opt);
 int check_command(const RunOptions& opt);
 int bench_command(const BenchOptions& opt);
 int bench_state_command(const BenchOptions& opt);  // bench --state
+// Best of `repeat` triads a = b + s c over n doubles (GB/s counting 3 arrays; bench.cpp).
+double stream_triad_gbs(size_t n, int repeat);
 // 0 when every case finished, 1 when any did not, 2 bad input, 128 + signal.
 int batch_command(const BatchOptions& opt);
 

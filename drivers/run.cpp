@@ -263,7 +263,7 @@ class TimeLoop {
       std::printf("restart from %s/checkpoint.h5: t = %.6g s, step %ld (%s of wall time so far)\n",
                   dir.c_str(), c_.t, c_.step, hms(c_.wall_s).c_str());
     } else {
-      const PhaseCheck first = check_phases(p);
+      const PhaseCheck& first = sim_->initial_check();
       c_.name = name_;
       c_.mass0 = sim_->reference_mass();
       c_.worst_min = first.min_phi, c_.worst_max = first.max_phi, c_.worst_sum = first.max_sum_error;
@@ -429,10 +429,12 @@ class TimeLoop {
     try {
       res = sim_->advance(c_.t, dt, limit, c_.step + 1);
     } catch (const StepFailure& e) {
-      if (e.kind() == StepFailure::Kind::Solver) throw RunError(e.what());
-      // The failing state is kept; round-off beyond the tolerance can be
-      // accepted on a restart, a NaN cannot.
-      const std::string kept = writer_.write(p_, e.t(), c_.step + 1, "failure");
+      if (e.kind() == StepFailure::Kind::Flow) throw RunError(e.what());
+      // The step counts (the summary gives its time and worst values) and the
+      // failing state is kept; round-off beyond the tolerance can be accepted
+      // on a restart, a NaN cannot.
+      count_step(e.dt(), e.check(), e.mass_drift());
+      const std::string kept = writer_.write(p_, c_.t, c_.step, "failure");
       std::string more;
       if (e.kind() == StepFailure::Kind::Checks && fs::exists(dir_ + "/checkpoint.h5"))
         more = "; if this much round-off is acceptable, `drumseg run --restart " +
@@ -443,17 +445,21 @@ class TimeLoop {
     rep = res.flow;
     tr = res.transport;
     limit = res.limit;
-    c_.t += res.dt;
+    count_step(res.dt, res.check, res.mass_drift);
+    std::fprintf(log_.get(), "%ld,%.9g,%.6g,%s,%.6g,%d,%d,%d\n", c_.step, c_.t, res.dt,
+                 limit.c_str(), rep.max_speed, rep.viscous.iterations, rep.pressure.iterations,
+                 tr.substeps);
+  }
+
+  // Time, step count and the worst check values after a step of dt.
+  void count_step(double dt, const PhaseCheck& check, double drift) {
+    c_.t += dt;
     ++c_.step;
-    const PhaseCheck& check = res.check;
-    drift_ = res.mass_drift;
+    drift_ = drift;
     c_.worst_min = std::min(c_.worst_min, check.min_phi);
     c_.worst_max = std::max(c_.worst_max, check.max_phi);
     c_.worst_sum = std::max(c_.worst_sum, check.max_sum_error);
     c_.worst_drift = std::max(c_.worst_drift, drift_);
-    std::fprintf(log_.get(), "%ld,%.9g,%.6g,%s,%.6g,%d,%d,%d\n", c_.step, c_.t, res.dt,
-                 limit.c_str(), rep.max_speed, rep.viscous.iterations, rep.pressure.iterations,
-                 tr.substeps);
   }
 
   // The outputs due at c_.t: scheduled ones, and at the end every kind once.

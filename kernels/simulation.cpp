@@ -20,9 +20,9 @@ Simulation::Simulation(Problem& problem)
       flow_(problem.config.problem == ProblemKind::Kinematic ? nullptr : new FlowSolver(problem)),
       kinematic_(problem.config.problem == ProblemKind::Kinematic ? new KinematicFlow(problem)
                                                                   : nullptr),
-      transport_(new PhaseTransport(problem)) {
-  mass0_ = check_phases(p_).mass;
-}
+      transport_(new PhaseTransport(problem)),
+      initial_(check_phases(problem)),
+      mass0_(initial_.mass) {}
 
 double Simulation::stable_dt(std::string& limit) const {
   return flow_ ? flow_->stable_dt(limit) : kinematic_->stable_dt(limit);
@@ -69,7 +69,7 @@ StepResult Simulation::advance(double t, double dt, const std::string& limit, lo
                               sci(dt) + " s (relative residuals: viscous " +
                               sci(res.flow.viscous.relative_residual) + ", pressure " +
                               sci(res.flow.pressure.relative_residual) + ")",
-                          StepFailure::Kind::Solver, t + dt);
+                          StepFailure::Kind::Flow, t + dt, dt);
       std::fprintf(stderr,
                    "drumseg: warning: step %ld: the %s solve stopped at a relative residual of "
                    "%.3g; retrying with dt = %.3g s\n",
@@ -85,7 +85,7 @@ StepResult Simulation::advance(double t, double dt, const std::string& limit, lo
     if (!std::isfinite(res.flow.max_speed))
       throw StepFailure("the velocity became NaN/infinite at step " + std::to_string(step) +
                             ", t = " + sci(t + dt) + " s",
-                        StepFailure::Kind::NonFinite, t + dt);
+                        StepFailure::Kind::Flow, t + dt, dt);
     StageTimer timer(Stage::Transport);
     res.transport = transport_->advance(p_.fields, t, dt);
   }
@@ -93,16 +93,17 @@ StepResult Simulation::advance(double t, double dt, const std::string& limit, lo
   StageTimer timer(Stage::Checks);
   res.check = check_phases(p_);
   res.mass_drift = mass_drift(res.check);
-  check_step(res.check, res.mass_drift, p_.config.run.check_tolerance, step, t + dt);
+  check_step(res.check, res.mass_drift, p_.config.run.check_tolerance, step, t + dt, dt);
   return res;
 }
 
-void check_step(const PhaseCheck& c, double drift, double tol, long step, double t) {
+void check_step(const PhaseCheck& c, double drift, double tol, long step, double t, double dt) {
   auto fail = [&](const std::string& what) {
     char at[96];
     std::snprintf(at, sizeof at, " at step %ld (t = %.6g s)", step, t);
     throw StepFailure(what + at,
-                      c.nonfinite > 0 ? StepFailure::Kind::NonFinite : StepFailure::Kind::Checks, t);
+                      c.nonfinite > 0 ? StepFailure::Kind::NonFinite : StepFailure::Kind::Checks, t,
+                      dt, c, drift);
   };
   if (c.nonfinite > 0) fail(std::to_string(c.nonfinite) + " phase fractions became NaN/infinite");
   char buf[200];

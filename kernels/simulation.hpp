@@ -8,6 +8,7 @@
 
 #include <memory>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "diagnostics.hpp"
@@ -18,20 +19,29 @@
 
 namespace drumseg {
 
-// A step that failed: its solves did not converge even after the retries
-// (Solver), the velocity or a phase fraction became NaN/infinite (NonFinite),
-// or it failed the checks of run.check_tolerance (Checks).
+// A step that failed. Flow: its solves did not converge even after the
+// retries, or the velocity became NaN/infinite (nothing of the step is
+// kept). NonFinite: a phase fraction became NaN/infinite; Checks: it failed
+// the checks of run.check_tolerance. Those two carry the checks of the state
+// the step left, at t() after a step of dt().
 class StepFailure : public std::runtime_error {
  public:
-  enum class Kind { Solver, NonFinite, Checks };
-  StepFailure(const std::string& what, Kind kind, double t)
-      : std::runtime_error(what), kind_(kind), t_(t) {}
+  enum class Kind { Flow, NonFinite, Checks };
+  StepFailure(const std::string& what, Kind kind, double t, double dt, PhaseCheck check = {},
+              double drift = 0)
+      : std::runtime_error(what), kind_(kind), t_(t), dt_(dt), check_(std::move(check)),
+        drift_(drift) {}
   Kind kind() const { return kind_; }
-  double t() const { return t_; }  // s, the time of the state the step left
+  double t() const { return t_; }    // s, the time of the state the step left
+  double dt() const { return dt_; }  // s, the step taken
+  const PhaseCheck& check() const { return check_; }
+  double mass_drift() const { return drift_; }
 
  private:
   Kind kind_;
-  double t_;
+  double t_, dt_;
+  PhaseCheck check_;
+  double drift_;
 };
 
 struct StepResult {
@@ -71,6 +81,8 @@ class Simulation {
   const RealArray2D& flow_state_x() const;
   const RealArray2D& flow_state_z() const;
 
+  // The checks of the state the Simulation was made with.
+  const PhaseCheck& initial_check() const { return initial_; }
   const std::vector<double>& reference_mass() const { return mass0_; }
   void set_reference_mass(const std::vector<double>& m) { mass0_ = m; }
   double mass_drift(const PhaseCheck& now) const;
@@ -83,10 +95,11 @@ class Simulation {
   std::unique_ptr<FlowSolver> flow_;
   std::unique_ptr<KinematicFlow> kinematic_;
   std::unique_ptr<PhaseTransport> transport_;
+  PhaseCheck initial_;
   std::vector<double> mass0_;
 };
 
-// The checks of one step (throws StepFailure naming what failed).
-void check_step(const PhaseCheck& c, double drift, double tol, long step, double t);
+// The checks of one step of dt to t (throws StepFailure naming what failed).
+void check_step(const PhaseCheck& c, double drift, double tol, long step, double t, double dt);
 
 }  // namespace drumseg
