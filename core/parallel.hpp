@@ -56,7 +56,15 @@ void par_for_2d(const std::string& name, int jb, int je, int ib, int ie, const F
       return;
     }
   }
-  if constexpr (kFlatLoops) {
+  if constexpr (kHostKernels && !kFlatLoops) {
+    // Host threads: whole rows, each walked in memory order by one thread
+    // (vectorisable; an MDRange tile costs more to set up than a short row).
+    Kokkos::parallel_for(
+        name, Kokkos::RangePolicy<ExecSpace, Kokkos::Schedule<Kokkos::Dynamic>>(jb, je + 1),
+        [=](const int j) {
+          for (int i = ib; i <= ie; ++i) f(j, i);
+        });
+  } else if constexpr (kFlatLoops) {
     const int ni = ie - ib + 1;
     const int n = ni * (je - jb + 1);
     Kokkos::parallel_for(
@@ -209,7 +217,16 @@ void par_fold_2d(const std::string& name, int jb, int je, int ib, int ie, const 
   }
   T m = init;
   using Reducer = std::conditional_t<Largest, Kokkos::Max<T>, Kokkos::Min<T>>;
-  Kokkos::parallel_reduce(name, policy_2d(jb, je, ib, ie), f, Reducer(m));
+  if constexpr (kHostKernels) {  // whole rows per thread, as par_for_2d
+    Kokkos::parallel_reduce(
+        name, Kokkos::RangePolicy<ExecSpace, Kokkos::Schedule<Kokkos::Dynamic>>(jb, je + 1),
+        [=](const int j, T& acc) {
+          for (int i = ib; i <= ie; ++i) f(j, i, acc);
+        },
+        Reducer(m));
+  } else {
+    Kokkos::parallel_reduce(name, policy_2d(jb, je, ib, ie), f, Reducer(m));
+  }
   result = Largest ? (m > init ? m : init) : (m < init ? m : init);
 }
 }  // namespace detail
