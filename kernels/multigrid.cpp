@@ -21,6 +21,7 @@ MGLevel make_level(int nx, int nz) {
   lv.diag = mg_array(lv, "mg_diag");
   lv.cx = mg_array(lv, "mg_cx");
   lv.cz = mg_array(lv, "mg_cz");
+  lv.inv_total = mg_array(lv, "mg_inv_total");
   lv.x = mg_array(lv, "mg_x");
   lv.b = mg_array(lv, "mg_b");
   lv.r = mg_array(lv, "mg_r");
@@ -252,6 +253,14 @@ void Multigrid::update_coarse_levels() {
           wxz(j, i) = diagonal ? fx * fz : 0;
         });
   }
+  for (const MGLevel& lv : levels_) {
+    const auto d = lv.diag, cx = lv.cx, cz = lv.cz, inv = lv.inv_total;
+    par_for_2d(
+        "mg_inverse_total", 1, lv.nz, 1, lv.nx, KOKKOS_LAMBDA(const int j, const int i) {
+          const Real den = total(d, cx, cz, j, i);
+          inv(j, i) = den > 0 ? 1 / den : Real(0);
+        });
+  }
   coarse_ = std::make_unique<CoarseSolver>(levels_.back());
 }
 
@@ -289,23 +298,33 @@ void Multigrid::residual(const RealArray2D& b, const RealArray2D& x, const RealA
   level_residual(levels_[0], b, x, r);
 }
 
-void Multigrid::smooth(int l, int sweeps, bool red_first) {
+void Multigrid::first_sweep(int l) {
   const MGLevel& lv = levels_[l];
-  const auto d = lv.diag, cx = lv.cx, cz = lv.cz, x = lv.x, b = lv.b;
+  const auto inv = lv.inv_total, x = lv.x, b = lv.b;
+  const int nx = lv.nx, nz = lv.nz;
+  par_for_2d(
+      "mg_first_sweep", 0, nz + 1, 0, nx + 1, KOKKOS_LAMBDA(const int j, const int i) {
+        // Red: i = 2k + 1 + ((j + 1) mod 2), i.e. (i + j) even (smooth()).
+        const bool red = j >= 1 && j <= nz && i >= 1 && i <= nx && ((i + j) & 1) == 0;
+        x(j, i) = red ? inv(j, i) * b(j, i) : Real(0);
+      });
+}
+
+void Multigrid::smooth(int l, int sweeps, bool red_first, bool skip_first_half) {
+  const MGLevel& lv = levels_[l];
+  const auto inv = lv.inv_total, cx = lv.cx, cz = lv.cz, x = lv.x, b = lv.b;
   const int nx = lv.nx, half_nx = (lv.nx + 1) / 2;
   for (int s = 0; s < sweeps; ++s)
     for (int half = 0; half < 2; ++half) {
+      if (s == 0 && half == 0 && skip_first_half) continue;
       const int color = (half == 0) == red_first ? 0 : 1;
       // One thread per cell of this colour: i = 2k + 1 + ((j + 1 + color) mod 2).
       par_for_2d(
           "mg_smooth", 1, lv.nz, 0, half_nx - 1, KOKKOS_LAMBDA(const int j, const int k) {
             const int i = 2 * k + 1 + ((j + 1 + color) & 1);
             if (i > nx) return;
-            const Real den = total(d, cx, cz, j, i);
-            x(j, i) = den > 0 ? (b(j, i) + cx(j, i) * x(j, i - 1) + cx(j, i + 1) * x(j, i + 1) +
-                                 cz(j, i) * x(j - 1, i) + cz(j + 1, i) * x(j + 1, i)) /
-                                    den
-                              : Real(0);
+            x(j, i) = inv(j, i) * (b(j, i) + cx(j, i) * x(j, i - 1) + cx(j, i + 1) * x(j, i + 1) +
+                                   cz(j, i) * x(j - 1, i) + cz(j + 1, i) * x(j + 1, i));
           });
     }
 }
@@ -316,8 +335,15 @@ void Multigrid::cycle(int l) {
     coarse_->solve(lv);
     return;
   }
-  fill_2d(lv.x, 0);
-  smooth(l, opt_.pre_smooth, true);
+  // From x = 0 the first red half-sweep is x = b / (D + ΣC) on the red
+  // cells (their neighbours are all black, still 0): one kernel writes it
+  // and the zeros of the black cells and of the ghost layer.
+  if (opt_.pre_smooth > 0) {
+    first_sweep(l);
+    smooth(l, opt_.pre_smooth, true, /*skip_first_half=*/true);
+  } else {
+    fill_2d(lv.x, 0);
+  }
   level_residual(lv, lv.b, lv.x, lv.r);
   MGLevel& c = levels_[l + 1];
   const int fnx = lv.nx, fnz = lv.nz, cnx = c.nx, cnz = c.nz;

@@ -32,6 +32,7 @@ namespace drumseg {
 struct MGLevel {
   int nx = 0, nz = 0;
   RealArray2D diag, cx, cz;  // operator
+  RealArray2D inv_total;     // 1 / (D + ΣC) (0 for inactive cells): the smoother's divisor
   RealArray2D x, b, r;       // solution, right-hand side, residual
   // Prolongation weights to each cell of this level from the coarse cells
   // beside its parent in x, in z and diagonally (the parent gets the rest).
@@ -73,7 +74,8 @@ class Multigrid {
   // Public only because CUDA forbids extended (KOKKOS_LAMBDA) lambdas in
   // private member functions; not part of the interface.
   void cycle(int l);
-  void smooth(int l, int sweeps, bool red_first);
+  void smooth(int l, int sweeps, bool red_first, bool skip_first_half = false);
+  void first_sweep(int l);  // x = 0, then the first red half-sweep
 
  private:
   Options opt_;
