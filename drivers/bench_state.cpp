@@ -10,7 +10,9 @@
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
+#include <map>
 #include <numeric>
+#include <string>
 
 #include "checkpoint.hpp"
 #include "commands.hpp"
@@ -35,7 +37,33 @@ struct KokkosCounts {
   double allocated_bytes = 0;
 };
 KokkosCounts g_kokkos;
-void on_kernel(const char*, const uint32_t, uint64_t*) { ++g_kokkos.kernels; }
+
+// Per-kernel wall time (--kernels): the time from a kernel's begin to its end
+// callback, summed by name. Host backends run a kernel to completion before
+// its end callback; on a device the end callback fences first, which adds a
+// synchronisation per kernel (the table then shows where the device time
+// goes, not how the step overlaps).
+struct KernelTime {
+  double seconds = 0;
+  long calls = 0;
+};
+bool g_kernel_times = false;
+std::map<std::string, KernelTime> g_kernel_table;
+std::vector<std::pair<KernelTime*, Clock::time_point>> g_open_kernels;  // by kernel id
+void on_kernel(const char* name, const uint32_t, uint64_t* id) {
+  ++g_kokkos.kernels;
+  if (!g_kernel_times) return;
+  *id = g_open_kernels.size();
+  g_open_kernels.emplace_back(&g_kernel_table[name], Clock::now());
+}
+void on_kernel_end(uint64_t id) {
+  if (!g_kernel_times || id >= g_open_kernels.size()) return;
+  if constexpr (!kHostKernels) Kokkos::fence();
+  auto& [k, t0] = g_open_kernels[id];
+  k->seconds += since(t0);
+  ++k->calls;
+  if (id + 1 == g_open_kernels.size()) g_open_kernels.pop_back();
+}
 void on_fence(const char*, const uint32_t, uint64_t*) { ++g_kokkos.fences; }
 void on_copy(Kokkos_Profiling_SpaceHandle, const char*, const void*, Kokkos_Profiling_SpaceHandle,
              const char*, const void*, uint64_t) {
@@ -51,6 +79,9 @@ void count_kokkos(bool on) {
   E::set_begin_parallel_for_callback(on ? on_kernel : nullptr);
   E::set_begin_parallel_reduce_callback(on ? on_kernel : nullptr);
   E::set_begin_parallel_scan_callback(on ? on_kernel : nullptr);
+  E::set_end_parallel_for_callback(on ? on_kernel_end : nullptr);
+  E::set_end_parallel_reduce_callback(on ? on_kernel_end : nullptr);
+  E::set_end_parallel_scan_callback(on ? on_kernel_end : nullptr);
   E::set_begin_fence_callback(on ? on_fence : nullptr);
   E::set_begin_deep_copy_callback(on ? on_copy : nullptr);
   E::set_allocate_data_callback(on ? on_alloc : nullptr);
@@ -103,12 +134,14 @@ int bench_state_command(const BenchOptions& opt) {
 
   Profile& prof = profile();
   prof.timing = true;
+  g_kernel_times = opt.kernels > 0;
   std::printf("%5s %9s %8s | %8s %8s %8s %8s %8s %8s | %5s %5s %4s | %6s %6s %6s %6s %6s %6s | %10s\n",
               "step", "t_s", "dt_ms", "mat_ms", "adv_ms", "visc_ms", "pres_ms", "trans_ms",
               "check_ms", "visc", "pres", "sub", "loops", "kernel", "fences", "copies", "reads",
               "allocs", "cell-upd/s");
   std::vector<double> rate, stage_total(kStages, 0.0);
   double loops = 0, kernels = 0, fences = 0, copies = 0, reads = 0, visc = 0, pres = 0, sub = 0;
+  double air_sub = 0;
   double allocs = 0, alloc_bytes = 0;
   double wall_total = 0;
   std::string limit;
@@ -134,6 +167,7 @@ int bench_state_command(const BenchOptions& opt) {
     allocs += g_kokkos.allocations, alloc_bytes += g_kokkos.allocated_bytes;
     visc += res.flow.viscous.iterations, pres += res.flow.pressure.iterations;
     sub += res.transport.substeps;
+    air_sub += res.transport.air_substeps;
     std::printf("%5ld %9.5f %8.4f | %8.1f %8.1f %8.1f %8.1f %8.1f %8.1f | %5d %5d %4d | %6ld %6ld "
                 "%6ld %6ld %6ld %6ld | %10.4g\n",
                 c.step, c.t, res.dt * 1e3, st[0] * 1e3, st[1] * 1e3, st[2] * 1e3, st[3] * 1e3,
@@ -149,8 +183,10 @@ int bench_state_command(const BenchOptions& opt) {
   for (int k = 0; k < kStages; ++k)
     std::printf(" %s %.1f ms (%.0f %%)%s", stage_name(Stage(k)), stage_total[k] / n * 1e3,
                 100 * stage_total[k] / wall_total, k + 1 < kStages ? "," : "\n");
-  std::printf("iterations per step: viscous %.1f, pressure %.1f; transport substeps %.1f\n",
+  std::printf("iterations per step: viscous %.1f, pressure %.1f; transport substeps %.1f",
               visc / n, pres / n, sub / n);
+  if (air_sub > 0) std::printf(" (and %.1f of the split air expulsion)", air_sub / n);
+  std::printf("\n");
   std::printf("per step: %.0f loops (kernel launches on a device), %.0f Kokkos kernels, %.0f "
               "fences, %.0f deep copies, %.0f host read-backs, %.0f allocations (%.3g MB)\n",
               loops / n, kernels / n, fences / n, copies / n, reads / n, allocs / n,
@@ -160,6 +196,23 @@ int bench_state_command(const BenchOptions& opt) {
               median(rate), *std::min_element(rate.begin(), rate.end()),
               *std::max_element(rate.begin(), rate.end()), cells * n / wall_total, cells,
               wall_total / n);
+
+  if (opt.kernels > 0) {
+    std::vector<std::pair<std::string, KernelTime>> rows(g_kernel_table.begin(), g_kernel_table.end());
+    std::sort(rows.begin(), rows.end(),
+              [](const auto& a, const auto& b) { return a.second.seconds > b.second.seconds; });
+    double total = 0;
+    for (const auto& row : rows) total += row.second.seconds;
+    std::printf("\nkernels by time per step (%zu named kernels, %.1f ms per step in kernels%s):\n",
+                rows.size(), total / n * 1e3,
+                kHostKernels ? "" : "; each fenced, so the step ran slower than above");
+    std::printf("  %-36s %9s %7s %9s %6s\n", "kernel", "ms/step", "calls", "us/call", "share");
+    for (size_t k = 0; k < rows.size() && int(k) < opt.kernels; ++k) {
+      const KernelTime& t = rows[k].second;
+      std::printf("  %-36s %9.2f %7.1f %9.1f %5.1f%%\n", rows[k].first.c_str(), t.seconds / n * 1e3,
+                  t.calls / n, t.calls ? t.seconds / t.calls * 1e6 : 0.0, 100 * t.seconds / total);
+    }
+  }
 
   // One V-cycle of each solver on this state's operators.
   auto time_vcycle = [&](Multigrid& mg, const char* what) {

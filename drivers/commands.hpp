@@ -25,6 +25,7 @@ struct BenchOptions {
   std::vector<std::string> overrides;  // --set on the checkpoint's configuration
   std::string save_state;              // write the state after the steps (checkpoint format)
   std::string reference;               // compare the velocity after the steps with this one
+  int kernels = 0;                     // print the kernels taking most time (this many)
 };
 
 struct BatchOptions {

@@ -64,6 +64,10 @@ int main(int argc, char** argv) {
                     "drum benchmark: compare the velocity after the steps with the state in this "
                     "file (from --save-state)")
       ->check(CLI::ExistingFile);
+  bench->add_option("--kernels", bench_opt.kernels,
+                    "drum benchmark: also time every kernel and print the N that take longest "
+                    "(on a device each kernel is then fenced)")
+      ->check(CLI::Range(0, 10000));
 
   BatchOptions batch_opt;
   auto* batch = app.add_subcommand(

@@ -32,8 +32,9 @@ MGLevel make_level(int nx, int nz) {
 }
 
 // Sum of face coefficients and diagonal of cell (j, i): zero for inactive cells.
-KOKKOS_INLINE_FUNCTION Real total(const RealArray2D& d, const RealArray2D& cx,
-                                  const RealArray2D& cz, int j, int i) {
+template <class V>
+KOKKOS_INLINE_FUNCTION typename V::value_type total(const V& d, const V& cx, const V& cz, int j,
+                                                   int i) {
   return d(j, i) + cx(j, i) + cx(j, i + 1) + cz(j, i) + cz(j + 1, i);
 }
 
@@ -126,15 +127,17 @@ class CoarseSolver {
     Kokkos::deep_copy(inverse_, h);
   }
 
-  void solve(const MGLevel& lv) {
-    const auto b = lv.b, x = lv.x;
+  // x = A⁻¹ b on the coarsest level, in the cycle's scalar T (the
+  // factorisation and the inverse are double).
+  template <class T>
+  void solve(const DevArray2D<T>& b, const DevArray2D<T>& x) {
     const int nx = nx_, n = nx_ * nz_;
     if constexpr (kHostKernels) {  // b, x are host memory
       for (int j = 1; j <= nz_; ++j)
         for (int i = 1; i <= nx_; ++i) rhs_[(j - 1) * nx_ + (i - 1)] = b(j, i);
       const Eigen::VectorXd sol = ldlt_.solve(rhs_);
       for (int j = 1; j <= nz_; ++j)
-        for (int i = 1; i <= nx_; ++i) x(j, i) = sol[(j - 1) * nx_ + (i - 1)];
+        for (int i = 1; i <= nx_; ++i) x(j, i) = T(sol[(j - 1) * nx_ + (i - 1)]);
       return;
     }
     const auto inv = inverse_;
@@ -143,7 +146,7 @@ class CoarseSolver {
           const int row = (j - 1) * nx + (i - 1);
           Real s = 0;
           for (int m = 0; m < n; ++m) s += inv(row, m) * b(1 + m / nx, 1 + m % nx);
-          x(j, i) = s;
+          x(j, i) = T(s);
         });
   }
 
@@ -163,6 +166,7 @@ Multigrid::Multigrid(int nx, int nz, Options opt) : opt_(opt) {
     const auto& f = levels_.back();
     levels_.push_back(make_level((f.nx + 1) / 2, (f.nz + 1) / 2));
   }
+  make_cycle_levels();
 }
 
 Multigrid::~Multigrid() = default;
@@ -262,29 +266,17 @@ void Multigrid::update_coarse_levels() {
         });
   }
   coarse_ = std::make_unique<CoarseSolver>(levels_.back());
+  convert_operators();
 }
 
-namespace {
-
 // (A x)(j, i) on one level.
-KOKKOS_INLINE_FUNCTION Real apply_at(const RealArray2D& d, const RealArray2D& cx,
-                                     const RealArray2D& cz, const RealArray2D& x, int j, int i) {
-  const Real xc = x(j, i);
+template <class V, class X>
+KOKKOS_INLINE_FUNCTION typename X::value_type apply_at(const V& d, const V& cx, const V& cz,
+                                                       const X& x, int j, int i) {
+  const auto xc = x(j, i);
   return d(j, i) * xc + cx(j, i) * (xc - x(j, i - 1)) + cx(j, i + 1) * (xc - x(j, i + 1)) +
          cz(j, i) * (xc - x(j - 1, i)) + cz(j + 1, i) * (xc - x(j + 1, i));
 }
-
-// r = b − A x on one level.
-void level_residual(const MGLevel& lv, const RealArray2D& b, const RealArray2D& x,
-                    const RealArray2D& r) {
-  const auto d = lv.diag, cx = lv.cx, cz = lv.cz;
-  par_for_2d(
-      "mg_residual", 1, lv.nz, 1, lv.nx, KOKKOS_LAMBDA(const int j, const int i) {
-        r(j, i) = b(j, i) - apply_at(d, cx, cz, x, j, i);
-      });
-}
-
-}  // namespace
 
 void Multigrid::apply(const RealArray2D& x, const RealArray2D& y) const {
   const MGLevel& lv = levels_[0];
@@ -295,23 +287,35 @@ void Multigrid::apply(const RealArray2D& x, const RealArray2D& y) const {
 }
 
 void Multigrid::residual(const RealArray2D& b, const RealArray2D& x, const RealArray2D& r) const {
-  level_residual(levels_[0], b, x, r);
+  const MGLevel& lv = levels_[0];
+  const auto d = lv.diag, cx = lv.cx, cz = lv.cz;
+  par_for_2d(
+      "mg_residual", 1, lv.nz, 1, lv.nx, KOKKOS_LAMBDA(const int j, const int i) {
+        r(j, i) = b(j, i) - apply_at(d, cx, cz, x, j, i);
+      });
 }
 
-void Multigrid::first_sweep(int l) {
-  const MGLevel& lv = levels_[l];
+// The V-cycle, once for both scalars (a named namespace: CUDA's extended
+// lambdas may not sit in function templates of an unnamed one).
+namespace mg_cycle {
+
+template <class T>
+void first_sweep(const CycleLevel<T>& lv) {
+  // From x = 0 the first red half-sweep is x = b / (D + ΣC) on the red
+  // cells (their neighbours are all black, still 0): one kernel writes it
+  // and the zeros of the black cells and of the ghost layer.
   const auto inv = lv.inv_total, x = lv.x, b = lv.b;
   const int nx = lv.nx, nz = lv.nz;
   par_for_2d(
       "mg_first_sweep", 0, nz + 1, 0, nx + 1, KOKKOS_LAMBDA(const int j, const int i) {
         // Red: i = 2k + 1 + ((j + 1) mod 2), i.e. (i + j) even (smooth()).
         const bool red = j >= 1 && j <= nz && i >= 1 && i <= nx && ((i + j) & 1) == 0;
-        x(j, i) = red ? inv(j, i) * b(j, i) : Real(0);
+        x(j, i) = red ? inv(j, i) * b(j, i) : T(0);
       });
 }
 
-void Multigrid::smooth(int l, int sweeps, bool red_first, bool skip_first_half) {
-  const MGLevel& lv = levels_[l];
+template <class T>
+void smooth(const CycleLevel<T>& lv, int sweeps, bool red_first, bool skip_first_half) {
   const auto inv = lv.inv_total, cx = lv.cx, cz = lv.cz, x = lv.x, b = lv.b;
   const int nx = lv.nx, half_nx = (lv.nx + 1) / 2;
   for (int s = 0; s < sweeps; ++s)
@@ -329,23 +333,28 @@ void Multigrid::smooth(int l, int sweeps, bool red_first, bool skip_first_half) 
     }
 }
 
-void Multigrid::cycle(int l) {
-  MGLevel& lv = levels_[l];
-  if (l + 1 == static_cast<int>(levels_.size())) {
-    coarse_->solve(lv);
+template <class T>
+void cycle(std::vector<CycleLevel<T>>& levels, int l, const Multigrid::Options& opt,
+           CoarseSolver& coarse) {
+  CycleLevel<T>& lv = levels[l];
+  if (l + 1 == static_cast<int>(levels.size())) {
+    coarse.solve(lv.b, lv.x);
     return;
   }
-  // From x = 0 the first red half-sweep is x = b / (D + ΣC) on the red
-  // cells (their neighbours are all black, still 0): one kernel writes it
-  // and the zeros of the black cells and of the ghost layer.
-  if (opt_.pre_smooth > 0) {
-    first_sweep(l);
-    smooth(l, opt_.pre_smooth, true, /*skip_first_half=*/true);
+  if (opt.pre_smooth > 0) {
+    first_sweep(lv);
+    smooth(lv, opt.pre_smooth, true, /*skip_first_half=*/true);
   } else {
     fill_2d(lv.x, 0);
   }
-  level_residual(lv, lv.b, lv.x, lv.r);
-  MGLevel& c = levels_[l + 1];
+  {
+    const auto d = lv.diag, cx = lv.cx, cz = lv.cz, b = lv.b, x = lv.x, r = lv.r;
+    par_for_2d(
+        "mg_residual", 1, lv.nz, 1, lv.nx, KOKKOS_LAMBDA(const int j, const int i) {
+          r(j, i) = b(j, i) - apply_at(d, cx, cz, x, j, i);
+        });
+  }
+  CycleLevel<T>& c = levels[l + 1];
   const int fnx = lv.nx, fnz = lv.nz, cnx = c.nx, cnz = c.nz;
   const auto cd = c.diag, ccx = c.cx, ccz = c.cz;
   const auto wx = lv.w_x, wz = lv.w_z, wxz = lv.w_xz;
@@ -353,7 +362,7 @@ void Multigrid::cycle(int l) {
     const auto r = lv.r, cb = c.b;
     par_for_2d(
         "mg_restrict", 1, cnz, 1, cnx, KOKKOS_LAMBDA(const int J, const int I) {
-          Real s = 0;
+          T s = 0;
           if (!(total(cd, ccx, ccz, J, I) > 0)) {  // inactive coarse cell: no correction
             cb(J, I) = 0;
             return;
@@ -368,15 +377,15 @@ void Multigrid::cycle(int l) {
               const int i = 2 * I - 2 + b;
               if (i < 1 || i > fnx) continue;
               const bool parent_col = b == 1 || b == 2;
-              const Real w = parent_row ? (parent_col ? 1 - wx(j, i) - wz(j, i) - wxz(j, i) : wx(j, i))
-                                        : (parent_col ? wz(j, i) : wxz(j, i));
+              const T w = parent_row ? (parent_col ? 1 - wx(j, i) - wz(j, i) - wxz(j, i) : wx(j, i))
+                                     : (parent_col ? wz(j, i) : wxz(j, i));
               s += w * r(j, i);
             }
           }
           cb(J, I) = s;
         });
   }
-  cycle(l + 1);
+  cycle(levels, l + 1, opt, coarse);
   {  // prolongation: x_f += P x_c
     const auto x = lv.x, cxv = c.x;
     par_for_2d(
@@ -384,9 +393,9 @@ void Multigrid::cycle(int l) {
           const int PJ = (j + 1) / 2, PI = (i + 1) / 2;
           const int sj = (j % 2) ? -1 : 1, si = (i % 2) ? -1 : 1;
           // Parent, x-, z- and diagonal neighbour (see above).
-          const Real w[2][2] = {{1 - wx(j, i) - wz(j, i) - wxz(j, i), wx(j, i)},
-                                {wz(j, i), wxz(j, i)}};
-          Real s = 0;
+          const T w[2][2] = {{1 - wx(j, i) - wz(j, i) - wxz(j, i), wx(j, i)},
+                             {wz(j, i), wxz(j, i)}};
+          T s = 0;
           for (int a = 0; a < 2; ++a)
             for (int b = 0; b < 2; ++b) {
               const int J = PJ + a * sj, I = PI + b * si;
@@ -395,17 +404,68 @@ void Multigrid::cycle(int l) {
           x(j, i) += s;
         });
   }
-  smooth(l, opt_.post_smooth, false);
+  smooth(lv, opt.post_smooth, false, false);
+}
+
+// out = in over the whole arrays (a scalar conversion).
+template <class A, class B>
+void convert(const A& in, const B& out) {
+  using T = typename B::value_type;
+  par_for_2d(
+      "mg_convert", 0, int(in.extent(0)) - 1, 0, int(in.extent(1)) - 1,
+      KOKKOS_LAMBDA(const int j, const int i) { out(j, i) = T(in(j, i)); });
+}
+
+}  // namespace mg_cycle
+
+void Multigrid::make_cycle_levels() {
+  for (const MGLevel& lv : levels_) {
+    CycleLevel<Real> d;
+    d.nx = lv.nx, d.nz = lv.nz;
+    d.diag = lv.diag, d.cx = lv.cx, d.cz = lv.cz, d.inv_total = lv.inv_total;
+    d.x = lv.x, d.b = lv.b, d.r = lv.r, d.w_x = lv.w_x, d.w_z = lv.w_z, d.w_xz = lv.w_xz;
+    cycle_real_.push_back(d);
+    if (opt_.precision != Precision::Float) continue;
+    CycleLevel<float> f;
+    f.nx = lv.nx, f.nz = lv.nz;
+    auto make = [&](const char* name) { return DevArray2D<float>(std::string(name), lv.nz + 2, lv.nx + 2); };
+    f.diag = make("mgf_diag"), f.cx = make("mgf_cx"), f.cz = make("mgf_cz");
+    f.inv_total = make("mgf_inv_total"), f.x = make("mgf_x"), f.b = make("mgf_b");
+    f.r = make("mgf_r"), f.w_x = make("mgf_w_x"), f.w_z = make("mgf_w_z"), f.w_xz = make("mgf_w_xz");
+    cycle_float_.push_back(f);
+  }
+}
+
+void Multigrid::convert_operators() {
+  for (size_t l = 0; l < cycle_float_.size(); ++l) {
+    const MGLevel& d = levels_[l];
+    const CycleLevel<float>& f = cycle_float_[l];
+    mg_cycle::convert(d.diag, f.diag);
+    mg_cycle::convert(d.cx, f.cx);
+    mg_cycle::convert(d.cz, f.cz);
+    mg_cycle::convert(d.inv_total, f.inv_total);
+    mg_cycle::convert(d.w_x, f.w_x);
+    mg_cycle::convert(d.w_z, f.w_z);
+    mg_cycle::convert(d.w_xz, f.w_xz);
+  }
 }
 
 void Multigrid::vcycle(const RealArray2D& b, const RealArray2D& x) {
+  if (opt_.precision == Precision::Float) {
+    // b in, the cycle in float, x out (x's ghost layer comes back 0).
+    CycleLevel<float>& f = cycle_float_[0];
+    mg_cycle::convert(b, f.b);
+    mg_cycle::cycle(cycle_float_, 0, opt_, *coarse_);
+    mg_cycle::convert(f.x, x);
+    return;
+  }
   // The fine level works on the caller's arrays directly (b read, x
   // written): no copy in or out. They must be distinct and of the level's
   // layout.
-  MGLevel& f = levels_[0];
+  CycleLevel<Real>& f = cycle_real_[0];
   const RealArray2D own_b = f.b, own_x = f.x;
   f.b = b, f.x = x;
-  cycle(0);
+  mg_cycle::cycle(cycle_real_, 0, opt_, *coarse_);
   f.b = own_b, f.x = own_x;
 }
 

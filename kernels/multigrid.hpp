@@ -24,6 +24,7 @@
 #include <memory>
 #include <vector>
 
+#include "config.hpp"
 #include "drumseg.hpp"
 #include "parallel.hpp"
 
@@ -39,6 +40,14 @@ struct MGLevel {
   RealArray2D w_x, w_z, w_xz;
 };
 
+// The arrays a V-cycle works on, in its scalar T: for Real the levels' own
+// arrays; for float copies that update_coarse_levels() converts.
+template <class T>
+struct CycleLevel {
+  int nx = 0, nz = 0;
+  DevArray2D<T> diag, cx, cz, inv_total, x, b, r, w_x, w_z, w_xz;
+};
+
 class CoarseSolver;  // Eigen factorisation of the coarsest level (multigrid.cpp)
 
 class Multigrid {
@@ -49,6 +58,9 @@ class Multigrid {
     // Solve directly at or below this many cells: on the host a sparse LDLᵀ,
     // on a device a dense inverse (kept small).
     int coarsest_cells = kHostKernels ? 1024 : 256;
+    // Arithmetic of vcycle(): Real, or float under the Krylov method's Real
+    // (half the memory traffic); apply() and residual() are always Real.
+    Precision precision = Precision::Double;
   };
 
   Multigrid(int nx, int nz, Options opt);
@@ -71,15 +83,18 @@ class Multigrid {
 
   int levels() const { return static_cast<int>(levels_.size()); }
 
+  Precision precision() const { return opt_.precision; }
+
   // Public only because CUDA forbids extended (KOKKOS_LAMBDA) lambdas in
   // private member functions; not part of the interface.
-  void cycle(int l);
-  void smooth(int l, int sweeps, bool red_first, bool skip_first_half = false);
-  void first_sweep(int l);  // x = 0, then the first red half-sweep
+  void make_cycle_levels();
+  void convert_operators();  // the float cycle's operator from the levels'
 
  private:
   Options opt_;
   std::vector<MGLevel> levels_;
+  std::vector<CycleLevel<Real>> cycle_real_;
+  std::vector<CycleLevel<float>> cycle_float_;  // only for Precision::Float
   std::unique_ptr<CoarseSolver> coarse_;
 };
 

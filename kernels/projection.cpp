@@ -5,8 +5,19 @@
 
 namespace drumseg {
 
-Projection::Projection(const Grid& grid, const CutCells& cut)
-    : grid_(grid), cut_(cut), mg_(grid.range.nx, grid.range.nz), pcg_(mg_) {
+namespace {
+Multigrid::Options pressure_multigrid(Precision precision) {
+  Multigrid::Options o;
+  o.precision = precision;
+  return o;
+}
+}  // namespace
+
+Projection::Projection(const Grid& grid, const CutCells& cut, Precision preconditioner)
+    : grid_(grid),
+      cut_(cut),
+      mg_(grid.range.nx, grid.range.nz, pressure_multigrid(preconditioner)),
+      pcg_(mg_) {
   const int cx = grid.range.cells_x(), cz = grid.range.cells_z();
   inv_rho_x_ = RealArray2D("inv_rho_x", cz, cx + 1);
   inv_rho_z_ = RealArray2D("inv_rho_z", cz + 1, cx);
@@ -14,7 +25,8 @@ Projection::Projection(const Grid& grid, const CutCells& cut)
   sol_ = mg_array(mg_.fine(), "projection_sol");
 }
 
-Projection::Projection(const Problem& p) : Projection(p.grid, p.cut) {
+Projection::Projection(const Problem& p)
+    : Projection(p.grid, p.cut, p.config.numerics.preconditioner_precision) {
   RealArray2D rho("rho", p.grid.range.cells_z(), p.grid.range.cells_x());
   compute_density(p.fields, Mixture::from(p.config.mixture), rho);
   set_density(rho);

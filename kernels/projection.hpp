@@ -15,7 +15,7 @@ namespace drumseg {
 
 class Projection {
  public:
-  Projection(const Grid& grid, const CutCells& cut);
+  Projection(const Grid& grid, const CutCells& cut, Precision preconditioner = Precision::Double);
   // For a problem, with the density of its current phase fractions set.
   explicit Projection(const Problem& p);
 

@@ -34,7 +34,8 @@ PhaseTransport::PhaseTransport(const Problem& p)
       cut_(p.cut),
       law_(SegregationLaw::from(p.config)),
       scheme_(p.config.numerics.transport_scheme),
-      limiter_(p.config.numerics.transport_limiter) {
+      limiter_(p.config.numerics.transport_limiter),
+      split_air_(p.config.numerics.air_expulsion == AirExpulsion::Split) {
   phases_ = law_.species + 1;
   omega_ = p.config.omega();
   core_threshold_ = p.config.output.core_inertial_number;
@@ -81,6 +82,48 @@ PhaseTransport::PhaseTransport(const Problem& p)
   groups_ = groups.groups, merged_ = groups.merged;
   group_start_ = groups.start, group_cells_ = groups.cells;
   kappa_eff_ = groups.kappa_eff, grouped_ = groups.grouped;
+
+  if (split_air_) {
+    // The air expulsion's a-priori bound (transport.hpp): per cell the larger
+    // open fraction of its x-faces and of its z-faces, summed over its group.
+    phi1_ = RealArray3D("phase_fraction_air_stage", phases_, cz, cx);
+    air_contact_ = DevArray2D<int>("air_contact", cz, cx);
+    air_active_ = DevArray2D<int>("air_active", cz, cx);
+    auto ax = Kokkos::create_mirror_view_and_copy(HostSpace(), cut_.flow_aperture_x);
+    auto kappa = Kokkos::create_mirror_view_and_copy(HostSpace(), cut_.volume_fraction);
+    auto keff = Kokkos::create_mirror_view_and_copy(HostSpace(), kappa_eff_);
+    auto gs = Kokkos::create_mirror_view_and_copy(HostSpace(), group_start_);
+    auto gc = Kokkos::create_mirror_view_and_copy(HostSpace(), group_cells_);
+    count_host_read();
+    std::vector<double> sx(size_t(cz) * cx, 0.0), sz(size_t(cz) * cx, 0.0);
+    for (int j = r.js; j <= r.je; ++j)
+      for (int i = r.is; i <= r.ie; ++i) {
+        sx[size_t(j) * cx + i] = std::max<double>(ax(j, i), ax(j, i + 1));
+        sz[size_t(j) * cx + i] = std::max<double>(az(j, i), az(j + 1, i));
+      }
+    for (int g = 0; g < groups_; ++g) {
+      double tx = 0, tz = 0;
+      for (int m = gs(g); m < gs(g + 1); ++m) tx += sx[gc(m)], tz += sz[gc(m)];
+      for (int m = gs(g); m < gs(g + 1); ++m) sx[gc(m)] = tx, sz[gc(m)] = tz;
+    }
+    for (int j = r.js; j <= r.je; ++j)
+      for (int i = r.is; i <= r.ie; ++i)
+        if (kappa(j, i) > 0) {
+          air_volume_.push_back(keff(j, i) * grid_.dx);
+          air_ax_.push_back(sx[size_t(j) * cx + i]);
+          air_az_.push_back(sz[size_t(j) * cx + i]);
+        }
+  }
+}
+
+double PhaseTransport::air_substep_bound(double gx, double gz) const {
+  const double f = law_.air_velocity, agx = std::fabs(gx), agz = std::fabs(gz);
+  double m = 1e300;
+  for (size_t c = 0; c < air_volume_.size(); ++c) {
+    const double rate = f * (air_ax_[c] * agx + air_az_[c] * agz);
+    if (rate > 0) m = std::min(m, air_volume_[c] / rate);
+  }
+  return m;
 }
 
 void PhaseTransport::set_fluxes(const RealArray2D& u, const RealArray2D& w) {
@@ -405,6 +448,7 @@ void PhaseTransport::face_fluxes(const Fields& f, double gx, double gz, const Fa
   const SegregationLaw s = law_;
   const int nphase = phases_;
   const bool states = scheme_ == TransportScheme::SecondOrder;
+  const bool with_air = !split_air_;
   const Real h = grid_.dx, ggx = gx, ggz = gz;
   par_for_2d(
       "transport_face_fluxes", r.js, r.je + 1, r.is, r.ie + 1, KOKKOS_LAMBDA(int j, int i) {
@@ -432,7 +476,7 @@ void PhaseTransport::face_fluxes(const Fields& f, double gx, double gz, const Fa
           mk(jo, io) = U * (U > 0 ? face(4 * nphase + sa, ja, ia) : face(4 * nphase + sb, jb, ib));
           for (int q = 0; q < s.pairs(); ++q) fq[q] = Real(0.5) * (pf(q, ja, ia) + pf(q, jb, ib));
           swap_fluxes(s, ca, cb, sa_, sb_, fq, Real(0.5) * (diff(ja, ia) + diff(jb, ib)), gn, a * h,
-                      F, B);
+                      F, B, with_air);
           for (int k = 0; k < nphase; ++k) fwd(k, jo, io) = F[k], bwd(k, jo, io) = B[k];
         };
         if (j <= r.je)
@@ -558,12 +602,150 @@ void PhaseTransport::update(const RealArray3D& phi0, const RealArray2D& marker0,
         phi(air, j, i) = a_new;
         marker(j, i) = marker0(j, i) - nets[nphase] / k;
       });
-  share_group_content(f);
+  share_group_content(f.phase_fraction, f.core_marker);
 }
 
-void PhaseTransport::share_group_content(Fields& f) {
-  const auto phi = f.phase_fraction;
-  const auto marker = f.core_marker;
+// One stage of an air-expulsion substep (split transport), Shu–Osher form:
+// out = w_base base + (1 − w_base) (src − Δt/(κh²) Σ_faces net swaps of src),
+// with the closures of update(). Each cell computes the swaps of its four
+// faces from the two cells' values; out must not be src (base may be out).
+void PhaseTransport::air_stage(const RealArray3D& src, const RealArray3D& base, double w_base,
+                               const RealArray3D& out, const RealArray2D& marker, double dt,
+                               double gx, double gz) {
+  const IndexRange r = grid_.range;
+  const auto kappa = cut_.volume_fraction;
+  const auto ax = cut_.flow_aperture_x, az = cut_.flow_aperture_z;
+  const auto content = content_;
+  const auto grouped = grouped_;
+  const auto active = air_active_;
+  const SegregationLaw s = law_;
+  const Real wb = w_base, ws = 1 - w_base, c = dt / (grid_.dx * grid_.dx), h = grid_.dx;
+  const Real ggx = gx, ggz = gz;
+  const int nphase = phases_, air = nphase - 1, gsum = nphase + 1;
+  par_for_2d(
+      "transport_air_stage", r.js, r.je, r.is, r.ie, KOKKOS_LAMBDA(int j, int i) {
+        const Real k = kappa(j, i);
+        if (!(k > 0) || !active(j, i)) return;
+        Real net[kMaxPhases] = {};
+        // Face from A to B with open fraction a: what leaves (j, i) is the
+        // A→B flux if it is A, the B→A flux if it is B.
+        auto face = [&](int ja, int ia, int jb, int ib, Real a, Real gn, bool here_is_a) {
+          if (!(a > 0)) return;
+          Real pa[kMaxPhases], pb[kMaxPhases], F[kMaxPhases] = {}, B[kMaxPhases] = {};
+          for (int q = 0; q < nphase; ++q) {
+            pa[q] = src(q, ja, ia) > kTrace ? src(q, ja, ia) : Real(0);
+            pb[q] = src(q, jb, ib) > kTrace ? src(q, jb, ib) : Real(0);
+          }
+          air_expulsion_swaps(s, pa, pb, gn, std::fabs(gn) * a * h, F, B);
+          for (int q = 0; q < nphase; ++q) net[q] += here_is_a ? F[q] - B[q] : B[q] - F[q];
+        };
+        face(j, i - 1, j, i, ax(j, i), ggx, false);
+        face(j, i, j, i + 1, ax(j, i + 1), ggx, true);
+        face(j - 1, i, j, i, az(j, i), ggz, false);
+        face(j, i, j + 1, i, az(j + 1, i), ggz, true);
+        Real g_src = 0, g_base = 0, g_net = 0;
+        for (int q = 0; q < air; ++q)
+          g_src += src(q, j, i), g_base += base(q, j, i), g_net += net[q];
+        if (grouped(j, i)) {
+          for (int q = 0; q <= air; ++q)
+            content(q, j, i) = k * (wb * base(q, j, i) + ws * src(q, j, i)) - ws * c * net[q];
+          content(gsum, j, i) = k * (wb * g_base + ws * g_src) - ws * c * g_net;
+          content(nphase, j, i) = k * marker(j, i);
+          return;
+        }
+        int big = 0;
+        for (int q = 1; q < air; ++q)
+          if (src(q, j, i) > src(big, j, i)) big = q;
+        Real a_new, g;
+        close_air_and_grains(wb * base(air, j, i) + ws * (src(air, j, i) - c * net[air] / k),
+                             wb * g_base + ws * (g_src - c * g_net / k), a_new, g);
+        Real others = 0, v[kMaxPhases];
+        for (int q = 0; q < air; ++q) {
+          if (q == big) continue;
+          v[q] = wb * base(q, j, i) + ws * (src(q, j, i) - c * net[q] / k);
+          others += v[q];
+        }
+        for (int q = 0; q < air; ++q)
+          if (q != big) out(q, j, i) = v[q];
+        out(big, j, i) = g - others;
+        out(air, j, i) = a_new;
+      });
+  share_group_content(out, marker);
+}
+
+// The cells an air-expulsion substep from φ can change: a face swaps only
+// where one side holds air and the other grains, each counted above the trace
+// level kTrace = 1e-14 (the exponentially decaying traces that advection
+// leaves, ~1e-32 and below in a quarter of the drum's cells, would otherwise
+// make the whole bed and air active; the split operator leaves such traces in
+// place, the coupled one expels them at their own tiny rate), so the
+// first stage changes the cells that touch such a face ("contact" cells),
+// the second at most one cell further. Active: a contact cell or its open
+// neighbour, or a cell of a group (groups share content). In the packed bed
+// (no air) and the air above it (no grains) nothing is active. phi1_ holds
+// φ wherever a substep is not active (it is set so here where the previous
+// substep was active), so that the second stage reads φ¹ = φ there.
+void PhaseTransport::mark_air_contacts(const RealArray3D& phi) {
+  const IndexRange r = grid_.range;
+  const auto kappa = cut_.volume_fraction;
+  const auto ax = cut_.flow_aperture_x, az = cut_.flow_aperture_z;
+  const auto contact = air_contact_, active = air_active_, grouped = grouped_;
+  const auto phi1 = phi1_;
+  const int air = phases_ - 1;
+  par_for_2d(
+      "transport_air_contacts", r.js, r.je, r.is, r.ie, KOKKOS_LAMBDA(int j, int i) {
+        if (!(kappa(j, i) > 0)) return;
+        auto grains_in = [&](int jj, int ii) {
+          bool any = false;
+          for (int q = 0; q < air; ++q) any = any || phi(q, jj, ii) > kTrace;
+          return any;
+        };
+        const bool open[4] = {ax(j, i) > 0, ax(j, i + 1) > 0, az(j, i) > 0, az(j + 1, i) > 0};
+        const int nj[4] = {j, j, j - 1, j + 1}, ni[4] = {i - 1, i + 1, i, i};
+        const bool a0 = phi(air, j, i) > kTrace, g0 = grains_in(j, i);
+        bool c = false;
+        for (int d = 0; d < 4; ++d)
+          if (open[d])
+            c = c || (a0 && grains_in(nj[d], ni[d])) || (g0 && phi(air, nj[d], ni[d]) > kTrace);
+        contact(j, i) = c ? 1 : 0;
+      });
+  const int nphase = phases_;
+  par_for_2d(
+      "transport_air_active", r.js, r.je, r.is, r.ie, KOKKOS_LAMBDA(int j, int i) {
+        if (!(kappa(j, i) > 0)) return;
+        const bool a = grouped(j, i) || contact(j, i) ||
+                       (ax(j, i) > 0 && contact(j, i - 1)) || (ax(j, i + 1) > 0 && contact(j, i + 1)) ||
+                       (az(j, i) > 0 && contact(j - 1, i)) || (az(j + 1, i) > 0 && contact(j + 1, i));
+        if (active(j, i) && !a)
+          for (int q = 0; q < nphase; ++q) phi1(q, j, i) = phi(q, j, i);
+        active(j, i) = a ? 1 : 0;
+      });
+}
+
+int PhaseTransport::advance_air(Fields& f, double t, double dt) {
+  if (!(dt > 0) || !(law_.air_velocity > 0)) return 0;
+  Real gx, gz;
+  drum_gravity(1, omega_, t, gx, gz);
+  // ĝ turns by ω dt ≲ 1e-3 rad over a flow step: the bound at its start and
+  // end, the smaller.
+  Real gx1, gz1;
+  drum_gravity(1, omega_, t + dt, gx1, gz1);
+  const double bound =
+      kTransportCfl * std::min(air_substep_bound(gx, gz), air_substep_bound(gx1, gz1));
+  const int n = int(std::max(1.0, std::ceil(dt / bound)));
+  const double hs = dt / n;
+  Kokkos::deep_copy(phi1_, f.phase_fraction);
+  fill_2d(air_active_, 0);
+  for (int k = 0; k < n; ++k) {
+    drum_gravity(1, omega_, t + (k + 0.5) * hs, gx, gz);  // one ĝ per substep
+    mark_air_contacts(f.phase_fraction);
+    air_stage(f.phase_fraction, f.phase_fraction, 0, phi1_, f.core_marker, hs, gx, gz);
+    air_stage(phi1_, f.phase_fraction, 0.5, f.phase_fraction, f.core_marker, hs, gx, gz);
+  }
+  return n;
+}
+
+void PhaseTransport::share_group_content(const RealArray3D& phi, const RealArray2D& marker) {
   const auto content = content_;
   const auto keff = kappa_eff_;
   const auto gs = group_start_, gc = group_cells_;
@@ -627,6 +809,19 @@ void PhaseTransport::evaluate(Fields& f, const RealArray2D& strain, double gx, d
 TransportReport PhaseTransport::advance_with_fluxes(Fields& f, const RealArray2D& strain, double t,
                                                     double dt) {
   TransportReport rep;
+  if (split_air_) {  // Strang: air, the rest, air
+    rep.air_substeps += advance_air(f, t, 0.5 * dt);
+    advance_coupled(f, strain, t, dt, rep);
+    rep.air_substeps += advance_air(f, t + 0.5 * dt, 0.5 * dt);
+  } else {
+    advance_coupled(f, strain, t, dt, rep);
+  }
+  clear_marker(f);
+  return rep;
+}
+
+void PhaseTransport::advance_coupled(Fields& f, const RealArray2D& strain, double t, double dt,
+                                     TransportReport& rep) {
   double done = 0;
   const bool rk2 = scheme_ == TransportScheme::SecondOrder;
   while (dt - done > 1e-12 * dt) {
@@ -663,8 +858,6 @@ TransportReport PhaseTransport::advance_with_fluxes(Fields& f, const RealArray2D
     done += hs;
     ++rep.substeps;
   }
-  clear_marker(f);
-  return rep;
 }
 
 TransportReport PhaseTransport::advance(Fields& f, double t, double dt) {

@@ -39,6 +39,19 @@
 //   larger is 1 minus it; the main species of a cell is the grain total minus
 //   the others: Σφ = 1 exactly, every phase conservative to round-off, every
 //   φ in [0, 1] (traces below 1e-14 may dip to −1e-14).
+// * Air expulsion split off (numerics.air_expulsion = "split"): the air's
+//   fast compaction of the free surface (f_ag = 5 m/s) would otherwise set the
+//   substeps of the whole transport. Strang splitting: half a flow step of air
+//   expulsion alone, the rest (advection, segregation, diffusion) under its
+//   own bound, then the second half of air expulsion. The air operator runs
+//   SSP-RK2 substeps (Shu–Osher form) under an a-priori bound: what any phase
+//   loses through the faces is at most f_ag h (A_x |ĝ_x| + A_z |ĝ_z|) times
+//   its fraction (A: the larger open fraction of the cell's two faces in x,
+//   in z, summed over a group), so Δt ≤ 0.9 κ_eff h / (f_ag (A_x|ĝ_x| +
+//   A_z|ĝ_z|)) keeps both stages non-negative for any state: no reduction
+//   and no host read-back. Each stage is one kernel that computes a cell's
+//   four face swaps itself (the two cells of a face compute it identically,
+//   so the phases stay conservative).
 // * Small cells: a cut cell with κ < 0.5 is merged with the neighbour across
 //   its widest open face (following chains to a cell with κ ≥ 0.5); after each
 //   update the members of a group share the group's content, so the group acts
@@ -54,6 +67,7 @@ namespace drumseg {
 
 struct TransportReport {
   int substeps = 0;
+  int air_substeps = 0;  // of the split air expulsion (0 when coupled)
   int rejected = 0;  // second stages that failed the bound and were redone shorter
 };
 
@@ -104,17 +118,29 @@ class PhaseTransport {
   double max_substep(const RealArray3D& phi, const RealArray3D* phi1, const FaceFluxes& fl);
   void update(const RealArray3D& phi0, const RealArray2D& marker0, Fields& f, double dt,
               const FaceFluxes& a, const FaceFluxes* b);
-  void share_group_content(Fields& f);
+  void share_group_content(const RealArray3D& phi, const RealArray2D& marker);
+  void mark_air_contacts(const RealArray3D& phi);
+  void air_stage(const RealArray3D& src, const RealArray3D& base, double w_base,
+                 const RealArray3D& out, const RealArray2D& marker, double dt, double gx,
+                 double gz);
   void clear_marker(Fields& f);
 
  private:
   void evaluate(Fields& f, const RealArray2D& strain, double gx, double gz, const FaceFluxes& out);
+  // Air expulsion alone over [t, t + dt] (split transport); returns its substeps.
+  int advance_air(Fields& f, double t, double dt);
+  // The a-priori forward-Euler bound of the air expulsion for ĝ = (gx, gz).
+  double air_substep_bound(double gx, double gz) const;
+  // The transport without the split air expulsion, or all of it (coupled).
+  void advance_coupled(Fields& f, const RealArray2D& strain, double t, double dt,
+                       TransportReport& rep);
 
   Grid grid_;
   CutCells cut_;
   SegregationLaw law_;
   TransportScheme scheme_ = TransportScheme::SecondOrder;
   SlopeLimiter limiter_ = SlopeLimiter::Koren;
+  bool split_air_ = false;
   int phases_ = 0;  // n + 1
   double omega_ = 0;           // rad/s, turns ĝ in the drum frame
   double core_threshold_ = 0;
@@ -126,6 +152,10 @@ class PhaseTransport {
   RealArray3D face_;                // face states: 4 (q) + side (W, E, S, N); q = phases, marker
   FaceFluxes stage_[2];             // the two RK stages' face fluxes
   RealArray3D phi0_;                // φ at the start of a substep
+  RealArray3D phi1_;                // first stage of an air-expulsion substep (split)
+  DevArray2D<int> air_contact_, air_active_;  // cells the air substep can change (split)
+  // Per cell inside the drum, host: κ_eff h and the group's A_x, A_z (split air).
+  std::vector<double> air_volume_, air_ax_, air_az_;
   RealArray2D marker0_;
   RealArray3D content_;             // κ φ after an update: phases, marker, grain total
   RealArray2D kappa_eff_;           // κ of a cell's group (its own κ when not merged)

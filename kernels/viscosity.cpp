@@ -63,15 +63,22 @@ KrylovLayout face_layout(const IndexRange& r) {
   return l;
 }
 
+Multigrid::Options block_multigrid(int smoothing, Precision precision) {
+  Multigrid::Options o;
+  o.pre_smooth = o.post_smooth = smoothing;
+  o.precision = precision;
+  return o;
+}
+
 }  // namespace
 
 ViscousSolver::ViscousSolver(const Grid& grid, const CutCells& cut, const DrumShape& drum,
-                             int smoothing, double link_fraction)
+                             int smoothing, double link_fraction, Precision preconditioner)
     : grid_(grid),
       cut_(cut),
       link_fraction_(static_cast<Real>(link_fraction)),
-      mg_u_(grid.range.nx + 1, grid.range.nz, Multigrid::Options{smoothing, smoothing}),
-      mg_w_(grid.range.nx, grid.range.nz + 1, Multigrid::Options{smoothing, smoothing}),
+      mg_u_(grid.range.nx + 1, grid.range.nz, block_multigrid(smoothing, preconditioner)),
+      mg_w_(grid.range.nx, grid.range.nz + 1, block_multigrid(smoothing, preconditioner)),
       pcg_(face_layout(grid.range),
            KrylovVector{RealArray2D("visc_like_u", grid.range.cells_z(), grid.range.cells_x() + 1),
                         RealArray2D("visc_like_w", grid.range.cells_z() + 1, grid.range.cells_x())},

@@ -44,8 +44,9 @@ class ViscousSolver {
   // correction of the V-cycles that precondition the CG.
   // link_fraction: cells with a smaller fluid fraction take the viscosity of
   // their fullest neighbour (0: no linking).
+  // preconditioner: the arithmetic of the V-cycles.
   ViscousSolver(const Grid& grid, const CutCells& cut, const DrumShape& drum, int smoothing = 2,
-                double link_fraction = 0);
+                double link_fraction = 0, Precision preconditioner = Precision::Double);
 
   // Coefficients for cell viscosities η (Pa s, linked as above), densities ρ
   // (kg/m^3) and Δt;

@@ -39,8 +39,10 @@ void constant_square(Multigrid& mg, Real diag) {
   mg.update_coarse_levels();
 }
 
-double one_vcycle_reduction(int n, Real diag) {
-  Multigrid mg(n, n);
+double one_vcycle_reduction(int n, Real diag, Precision precision = Precision::Double) {
+  Multigrid::Options opt;
+  opt.precision = precision;
+  Multigrid mg(n, n, opt);
   constant_square(mg, diag);
   const MGLevel& f = mg.fine();
   RealArray2D b = mg_array(f, "b"), x = mg_array(f, "x"), r = mg_array(f, "r");
@@ -69,6 +71,13 @@ TEST(Multigrid, OneVCycleCutsTheResidualTenfoldOnAConstantCoefficientSquare) {
                 helmholtz);
     EXPECT_GE(neumann, 10.0) << n;
     EXPECT_GE(helmholtz, 10.0) << n;
+    // The same V-cycle in float (numerics.preconditioner_precision): the
+    // same contraction to within its rounding.
+    const double neumann_f = one_vcycle_reduction(n, 0, Precision::Float);
+    const double helmholtz_f = one_vcycle_reduction(n, 0.01, Precision::Float);
+    std::printf("  in float: Neumann %.1f, with D = 0.01: %.1f\n", neumann_f, helmholtz_f);
+    EXPECT_NEAR(neumann_f / neumann, 1, 1e-3) << n;
+    EXPECT_NEAR(helmholtz_f / helmholtz, 1, 1e-3) << n;
   }
 }
 
@@ -79,9 +88,11 @@ struct ProjectionRun {
   double div_before, div_after, umax, dx, seconds_per_solve;
 };
 
-ProjectionRun project_random_field(int cells_across) {
-  const Config cfg =
-      parse_config_string("", "test", {"numerics.cells_across=" + std::to_string(cells_across)});
+ProjectionRun project_random_field(int cells_across, const char* precision = "double") {
+  const Config cfg = parse_config_string(
+      "", "test",
+      {"numerics.cells_across=" + std::to_string(cells_across),
+       std::string("numerics.preconditioner_precision=\"") + precision + "\""});
   Problem p = make_problem(cfg);
   Projection proj(p);  // density 1500 in the grains, 1 in the air
   const auto u = p.fields.velocity_x, w = p.fields.velocity_z, pr = p.fields.pressure;
@@ -117,6 +128,22 @@ TEST(Projection, MgPcgIterationsAreGridIndependentAndDivergenceIsRoundOff) {
     EXPECT_TRUE(run.tight.converged);
     EXPECT_LE(run.div_after, 1e-10 * run.umax / run.dx) << n;
   }
+}
+
+// A float V-cycle under the double CG: the projection still reaches 1e-13
+// and round-off divergence, in a few more iterations (drum at 256 cells,
+// the 1500:1 density jump).
+TEST(Projection, FloatPreconditionerReachesTheDoubleTolerance) {
+  const ProjectionRun d = project_random_field(256, "double");
+  const ProjectionRun f = project_random_field(256, "float");
+  std::printf("MG-PCG 256 cells across, float V-cycles: %d / %d iterations to 1e-8 / 1e-13 "
+              "(double: %d / %d); max div %.3g 1/s\n",
+              f.loose.iterations, f.tight.iterations, d.loose.iterations, d.tight.iterations,
+              f.div_after);
+  EXPECT_TRUE(f.loose.converged);
+  EXPECT_TRUE(f.tight.converged);
+  EXPECT_LE(f.tight.iterations, d.tight.iterations + 3);
+  EXPECT_LE(f.div_after, 1e-10 * f.umax / f.dx);
 }
 
 // The convergence-check schedules of the generic PCG (kernels/pcg.hpp): with

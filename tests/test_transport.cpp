@@ -66,8 +66,9 @@ void uniform_channel_flux(const Problem& p, PhaseTransport& tr, double U) {
 // The default 70 % drum at 64 cells across with a divergence-free random
 // velocity (0.3 m/s noise, projected; `salt` picks the noise) and p = 100 Pa
 // everywhere (a p₊ for the segregation velocity).
-Problem stirred_drum(const char* name, int salt) {
-  Problem p = make_problem(parse_config_string("", name, {"numerics.cells_across=64"}));
+Problem stirred_drum(const char* name, int salt, const std::string& air_expulsion = "coupled") {
+  Problem p = make_problem(parse_config_string(
+      "", name, {"numerics.cells_across=64", "numerics.air_expulsion=\"" + air_expulsion + "\""}));
   const auto& r = p.grid.range;
   fill_random_velocity(p.fields, p.cut, 0.3, salt);
   Projection proj(p.grid, p.cut);
@@ -372,7 +373,9 @@ TEST(Transport, SmoothProfileKeepsItsShapeAtSecondOrder) {
 }
 
 TEST(Transport, DrumConservesEveryPhaseAndStaysBounded) {
-  Problem p = stirred_drum("drum", 7);
+  for (const char* air : {"coupled", "split"}) {
+  SCOPED_TRACE(air);
+  Problem p = stirred_drum("drum", 7, air);
   const auto& r = p.grid.range;
   PhaseTransport tr(p);
   tr.set_fluxes(p.fields.velocity_x, p.fields.velocity_z);
@@ -405,21 +408,27 @@ TEST(Transport, DrumConservesEveryPhaseAndStaysBounded) {
   masses(m0, lo, hi, dev);
   int substeps = 0;
   const double dt = 2e-3;  // ≈ 0.6 of the advective CFL of 0.3 m/s noise at Δx = 4 mm... per step
+  int air_substeps = 0;
   for (int step = 0; step < 40; ++step) {
-    substeps += tr.advance(p.fields, step * dt, dt).substeps;
+    const TransportReport rep = tr.advance(p.fields, step * dt, dt);
+    substeps += rep.substeps, air_substeps += rep.air_substeps;
     masses(m, lo, hi, dev);
     worst_lo = std::min(worst_lo, lo);
     worst_hi = std::max(worst_hi, hi);
     worst_dev = std::max(worst_dev, dev);
     for (int k = 0; k < 3; ++k) drift = std::max(drift, std::fabs(m[k] / m0[k] - 1));
   }
-  std::printf("drum: 40 steps (%d substeps): min phi %.3g, max phi - 1 %.3g, max |sum - 1| %.3g, "
-              "mass drift %.3g\n",
-              substeps, worst_lo, worst_hi - 1, worst_dev, drift);
+  std::printf("drum, air expulsion %s: 40 steps (%d substeps, %d of the split air): min phi %.3g, "
+              "max phi - 1 %.3g, max |sum - 1| %.3g, mass drift %.3g\n",
+              air, substeps, air_substeps, worst_lo, worst_hi - 1, worst_dev, drift);
   EXPECT_GE(worst_lo, -1e-13);
   EXPECT_LE(worst_hi, 1 + 1e-13);
   EXPECT_LT(worst_dev, 1e-13);
   EXPECT_LT(drift, 1e-13);
+  if (std::string(air) == "split") {
+    EXPECT_GT(air_substeps, 0);
+  }
+  }
 }
 
 TEST(Diagnostics, SegregationIntensitySurfaceAngleAndDepthOfKnownFields) {
@@ -533,7 +542,9 @@ TEST(Transport, PackedGrainTotalStaysBoundedUnderAirRoundOff) {
 // positive part away and leaves the negative part, and over 10⁶ substeps the
 // 1 mm drum run reached air = −1.6e-12 in packed cells.
 TEST(Transport, PackedDrumKeepsExactlyNoAir) {
-  Problem p = stirred_drum("packed_drum", 11);
+  for (const char* air : {"coupled", "split"}) {
+  SCOPED_TRACE(air);
+  Problem p = stirred_drum("packed_drum", 11, air);
   const auto& r = p.grid.range;
   auto phi = Kokkos::create_mirror_view_and_copy(HostSpace(), p.fields.phase_fraction);
   for (int j = 0; j < r.cells_z(); ++j)
@@ -558,8 +569,10 @@ TEST(Transport, PackedDrumKeepsExactlyNoAir) {
         if (step == 199 && a != 0) ++nonzero;
       }
   }
-  std::printf("packed drum: 200 steps (%d substeps): air in [%.3g, %.3g], %d cells with air != 0 at the end\n",
-              substeps, lo, hi, nonzero);
+  std::printf("packed drum, air expulsion %s: 200 steps (%d substeps): air in [%.3g, %.3g], %d cells "
+              "with air != 0 at the end\n",
+              air, substeps, lo, hi, nonzero);
   EXPECT_EQ(lo, 0.0);
   EXPECT_EQ(hi, 0.0);
+  }
 }

@@ -180,10 +180,21 @@ TEST(Viscosity, BlockMultigridCgConvergesWithTheViscosityContrast) {
     Fields f = make_fields(p.grid, 2);
     fill_random_velocity(f, p.cut, 0.1, 5);
     const PcgResult res = vs.solve(f.velocity_x, f.velocity_z, 1e-10, 300);
-    std::printf("viscous solve, eta 1e5 : 1e-3, dt 1e-3, %d cells across: %d iterations\n", n,
-                res.iterations);
+    // The same with float V-cycles (numerics.preconditioner_precision).
+    ViscousSolver vf(p.grid, p.cut, p.drum, 2, 0, Precision::Float);
+    vf.set_coefficients(eta, rho, 1e-3);
+    Fields g = make_fields(p.grid, 2);
+    fill_random_velocity(g, p.cut, 0.1, 5);
+    const PcgResult rf = vf.solve(g.velocity_x, g.velocity_z, 1e-10, 300);
+    std::printf("viscous solve, eta 1e5 : 1e-3, dt 1e-3, %d cells across: %d iterations (float "
+                "V-cycles: %d)\n",
+                n, res.iterations, rf.iterations);
     EXPECT_TRUE(res.converged) << n;
     EXPECT_LE(res.iterations, 60) << n;
+    EXPECT_TRUE(rf.converged) << n;
+    // Measured 47 and 59 against 42 and 50: float rounding in the V-cycles
+    // costs iterations at this contrast and tolerance.
+    EXPECT_LE(rf.iterations, 1.25 * res.iterations) << n;
   }
 }
 

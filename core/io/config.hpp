@@ -20,6 +20,14 @@ enum class ProblemKind { Drum, ShearCell, Kinematic };
 // scheme of drumseg <= 0.9 (cell-centre swaps, one limiter for all phases, Euler).
 enum class TransportScheme { SecondOrder, FirstOrder };
 enum class SlopeLimiter { Koren, MonotonizedCentral, VanLeer };
+// A run-time choice of arithmetic for work that only has to be close
+// (numerics.preconditioner_precision: the multigrid V-cycles under the
+// double conjugate gradients).
+enum class Precision { Double, Float };
+// Air expulsion in the transport (docs/transport.md): in the same substeps as
+// advection and segregation, or split off (Strang) and substepped by itself
+// under its own a-priori bound.
+enum class AirExpulsion { Coupled, Split };
 enum class DrumKind { Triangle, Polygon, Vertices, Circle };
 enum class RheologyLaw { PartiallyRegularised, Jop };
 enum class ViscousPreconditioner { BlockJacobi, BlockGaussSeidel };
@@ -94,6 +102,8 @@ struct NumericsConfig {
   double viscous_link_fraction = 0.5;  // smaller cut cells take the fullest neighbour's η
   TransportScheme transport_scheme = TransportScheme::SecondOrder;
   SlopeLimiter transport_limiter = SlopeLimiter::Koren;
+  AirExpulsion air_expulsion = AirExpulsion::Coupled;
+  Precision preconditioner_precision = Precision::Double;  // of the multigrid V-cycles
 };
 
 // The prescribed-flow drum (problem.kind = "kinematic", docs/verification.md):

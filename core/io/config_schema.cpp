@@ -467,6 +467,19 @@ std::vector<KeySpec> build() {
        {"van_leer", SlopeLimiter::VanLeer}},
       "face states of the second-order transport: Koren's limited third-order upwind-biased "
       "reconstruction, or linear with monotonized central or van Leer slopes"));
+  k.push_back(choice<Precision>(
+      "numerics.preconditioner_precision",
+      [](auto& c) -> auto& { return c.numerics.preconditioner_precision; },
+      {{"double", Precision::Double}, {"float", Precision::Float}},
+      "arithmetic of the multigrid V-cycles that precondition the pressure and viscous "
+      "conjugate gradients (the CG itself, its operator and its tolerance stay double)"));
+  k.push_back(choice<AirExpulsion>(
+      "numerics.air_expulsion", [](auto& c) -> auto& { return c.numerics.air_expulsion; },
+      {{"coupled", AirExpulsion::Coupled}, {"split", AirExpulsion::Split}},
+      "air expulsion in the transport: in the same substeps as advection and segregation "
+      "(their bound is then the air's, near the free surface), or split off (Strang: half a "
+      "step of air expulsion, the rest, half a step) with substeps of its own under an "
+      "a-priori bound, no read-back"));
   // [run]
   k.push_back(real(
       "run.end_time", [](auto& c) -> auto& { return c.run.end_time; }, kNonNegative,

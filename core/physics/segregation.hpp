@@ -114,11 +114,31 @@ struct SegregationLaw {
 // states sA, sB (the face states of the second-order scheme, or the cell
 // values); air expulsion and diffusion the cell values cA, cB (diffusion's
 // central form is second order as it is).
+// Air expulsion alone (part of swap_fluxes; the split transport of
+// transport.hpp advances it by itself): grains along ĝ, air against it, at
+// g f_ag φ^ν_upper φ^air_lower, of the positive parts a, b of the two cells'
+// values, g = |ĝ·n| w.
+KOKKOS_INLINE_FUNCTION void air_expulsion_swaps(const SegregationLaw& s, const Real* a,
+                                                const Real* b, Real g_n, Real g, Real* fwd,
+                                                Real* bwd) {
+  const int n = s.species, air = n;
+  for (int v = 0; v < n; ++v) {
+    if (g_n > 0) {
+      const Real e = g * s.air_velocity * a[v] * b[air];
+      fwd[v] += e, bwd[air] += e;
+    } else if (g_n < 0) {
+      const Real e = g * s.air_velocity * b[v] * a[air];
+      bwd[v] += e, fwd[air] += e;
+    }
+  }
+}
+
+// with_air = false leaves out the air expulsion (the split transport).
 KOKKOS_INLINE_FUNCTION void swap_fluxes(const SegregationLaw& s, const Real* cA, const Real* cB,
                                         const Real* sA, const Real* sB, const Real* f,
                                         Real diff_over_dx, Real g_n, Real w, Real* fwd,
-                                        Real* bwd) {
-  const int n = s.species, air = n;
+                                        Real* bwd, bool with_air = true) {
+  const int n = s.species;
   // Only positive amounts swap: round-off traces below zero (air = 1 − Σ
   // grains carries ±1e-16) must not drive a flux, or they would collect.
   Real a[kMaxPhases], b[kMaxPhases], sa[kMaxPhases], sb[kMaxPhases];
@@ -149,15 +169,7 @@ KOKKOS_INLINE_FUNCTION void swap_fluxes(const SegregationLaw& s, const Real* cA,
         bwd[l] += D * b[l] * a[v];
       }
   }
-  for (int v = 0; v < n; ++v) {
-    if (g_n > 0) {
-      const Real e = g * s.air_velocity * a[v] * b[air];
-      fwd[v] += e, bwd[air] += e;
-    } else if (g_n < 0) {
-      const Real e = g * s.air_velocity * b[v] * a[air];
-      bwd[v] += e, fwd[air] += e;
-    }
-  }
+  if (with_air) air_expulsion_swaps(s, a, b, g_n, g, fwd, bwd);
 }
 
 }  // namespace drumseg
