@@ -31,15 +31,16 @@ inline bool runs_serially(int jb, int je, int ib, int ie) {
 }
 
 // The 2-D policy over j in [jb, je], i in [ib, ie] (inclusive) for kernels
-// and reductions. Host threads take its tiles dynamically:
-// the rows hold very different numbers of cells inside the drum, and kernels
-// skip the others (a triangle standing on a side has 3/4 of its cells in the
-// lower half of the rows, which a static split gives to one of two threads).
-// The schedule changes no result: every cell's work is independent of it, and
-// min/max reductions do not depend on the order.
-// Iterate::Right over (j, i) for the LayoutRight views: consecutive threads of
-// a device take consecutive i (coalesced); on the host, rows are walked in
-// memory order (the host default already).
+// and reductions on a device: Iterate::Right over (j, i) for the LayoutRight
+// views, so consecutive threads take consecutive i (coalesced). Host backends
+// do not use it: there a 2-D loop is a range over the rows, taken
+// dynamically by the threads, each row walked in memory order by one thread
+// (an MDRange tile costs more to set up than a row; the rows hold very
+// different numbers of cells inside the drum, and kernels skip the others: a
+// triangle standing on a side has 3/4 of its cells in the lower half of the
+// rows, which a static split gives to one of two threads). The schedule
+// changes no result: every cell's work is independent of it, and min/max
+// reductions do not depend on the order.
 using Policy2D = Kokkos::MDRangePolicy<ExecSpace, Kokkos::Schedule<Kokkos::Dynamic>,
                                        Kokkos::Rank<2, Kokkos::Iterate::Right, Kokkos::Iterate::Right>>;
 inline Policy2D policy_2d(int jb, int je, int ib, int ie) { return Policy2D({jb, ib}, {je + 1, ie + 1}); }
@@ -217,7 +218,7 @@ void par_fold_2d(const std::string& name, int jb, int je, int ib, int ie, const 
   }
   T m = init;
   using Reducer = std::conditional_t<Largest, Kokkos::Max<T>, Kokkos::Min<T>>;
-  if constexpr (kHostKernels) {  // whole rows per thread, as par_for_2d
+  if constexpr (kHostKernels && !kFlatLoops) {  // whole rows per thread, as par_for_2d
     Kokkos::parallel_reduce(
         name, Kokkos::RangePolicy<ExecSpace, Kokkos::Schedule<Kokkos::Dynamic>>(jb, je + 1),
         [=](const int j, T& acc) {

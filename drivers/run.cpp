@@ -552,6 +552,10 @@ Config restart_config(const RunOptions& opt, const std::string& checkpoint) {
     std::printf("restart: %s predates numerics.transport_scheme; continuing with the "
                 "first-order transport, as it was run\n",
                 checkpoint.c_str());
+  if (notes.predates_air_expulsion && NumericsConfig().air_expulsion != AirExpulsion::Coupled)
+    std::printf("restart: %s predates numerics.air_expulsion; continuing with the air "
+                "expulsion coupled to the transport, as it was run\n",
+                checkpoint.c_str());
   if (notes.predates_check_tolerance)
     std::printf("restart: %s predates run.check_tolerance; continuing with the checks at "
                 "1e-10, as it was run (--set run.check_tolerance=1e-12 for the new default)\n",

@@ -85,12 +85,10 @@ class Multigrid {
 
   Precision precision() const { return opt_.precision; }
 
-  // Public only because CUDA forbids extended (KOKKOS_LAMBDA) lambdas in
-  // private member functions; not part of the interface.
-  void make_cycle_levels();
+ private:
+  void make_cycle_levels();  // once, by the constructor
   void convert_operators();  // the float cycle's operator from the levels'
 
- private:
   Options opt_;
   std::vector<MGLevel> levels_;
   std::vector<CycleLevel<Real>> cycle_real_;

@@ -89,6 +89,7 @@ PhaseTransport::PhaseTransport(const Problem& p)
     phi1_ = RealArray3D("phase_fraction_air_stage", phases_, cz, cx);
     air_contact_ = DevArray2D<int>("air_contact", cz, cx);
     air_active_ = DevArray2D<int>("air_active", cz, cx);
+    group_flag_ = Kokkos::View<int*, MemSpace>("group_unequal", std::max(1, groups_));
     auto ax = Kokkos::create_mirror_view_and_copy(HostSpace(), cut_.flow_aperture_x);
     auto kappa = Kokkos::create_mirror_view_and_copy(HostSpace(), cut_.volume_fraction);
     auto keff = Kokkos::create_mirror_view_and_copy(HostSpace(), kappa_eff_);
@@ -680,8 +681,10 @@ void PhaseTransport::air_stage(const RealArray3D& src, const RealArray3D& base, 
 // make the whole bed and air active; the split operator leaves such traces in
 // place, the coupled one expels them at their own tiny rate), so the
 // first stage changes the cells that touch such a face ("contact" cells),
-// the second at most one cell further. Active: a contact cell or its open
-// neighbour, or a cell of a group (groups share content). In the packed bed
+// the second at most one cell further. The cells of small-cell groups count
+// as contact cells (sharing spreads any change over the group). Active: a
+// contact cell or its open neighbour. A face that swaps in either stage then
+// has both its cells active, so each side counts it. In the packed bed
 // (no air) and the air above it (no grains) nothing is active. phi1_ holds
 // φ wherever a substep is not active (it is set so here where the previous
 // substep was active), so that the second stage reads φ¹ = φ there.
@@ -691,6 +694,7 @@ void PhaseTransport::mark_air_contacts(const RealArray3D& phi) {
   const auto ax = cut_.flow_aperture_x, az = cut_.flow_aperture_z;
   const auto contact = air_contact_, active = air_active_, grouped = grouped_;
   const auto phi1 = phi1_;
+  (void)grouped;
   const int air = phases_ - 1;
   par_for_2d(
       "transport_air_contacts", r.js, r.je, r.is, r.ie, KOKKOS_LAMBDA(int j, int i) {
@@ -707,13 +711,16 @@ void PhaseTransport::mark_air_contacts(const RealArray3D& phi) {
         for (int d = 0; d < 4; ++d)
           if (open[d])
             c = c || (a0 && grains_in(nj[d], ni[d])) || (g0 && phi(air, nj[d], ni[d]) > kTrace);
-        contact(j, i) = c ? 1 : 0;
+        // A group's cells share their content, so every one of them changes
+        // when one does: they count as contact cells, and their open
+        // neighbours become active too.
+        contact(j, i) = (c || grouped(j, i)) ? 1 : 0;
       });
   const int nphase = phases_;
   par_for_2d(
       "transport_air_active", r.js, r.je, r.is, r.ie, KOKKOS_LAMBDA(int j, int i) {
         if (!(kappa(j, i) > 0)) return;
-        const bool a = grouped(j, i) || contact(j, i) ||
+        const bool a = contact(j, i) ||
                        (ax(j, i) > 0 && contact(j, i - 1)) || (ax(j, i + 1) > 0 && contact(j, i + 1)) ||
                        (az(j, i) > 0 && contact(j - 1, i)) || (az(j + 1, i) > 0 && contact(j + 1, i));
         if (active(j, i) && !a)
@@ -724,14 +731,19 @@ void PhaseTransport::mark_air_contacts(const RealArray3D& phi) {
 
 int PhaseTransport::advance_air(Fields& f, double t, double dt) {
   if (!(dt > 0) || !(law_.air_velocity > 0)) return 0;
-  Real gx, gz;
+  // The bound holds for the group's shared fractions: make the cells of a
+  // group equal where they are not (a state set from outside; after any
+  // update of this class they are, and this changes nothing).
+  equalise_groups(f);
+  // ĝ turns by ω dt (≲ 1e-3 rad over a flow step): |ĝ_x| and |ĝ_z| over the
+  // interval are at most their larger end value plus ω dt.
+  Real gx, gz, gx1, gz1;
   drum_gravity(1, omega_, t, gx, gz);
-  // ĝ turns by ω dt ≲ 1e-3 rad over a flow step: the bound at its start and
-  // end, the smaller.
-  Real gx1, gz1;
   drum_gravity(1, omega_, t + dt, gx1, gz1);
-  const double bound =
-      kTransportCfl * std::min(air_substep_bound(gx, gz), air_substep_bound(gx1, gz1));
+  const double turn = std::fabs(omega_) * dt;
+  const double agx = std::min(1.0, std::max(std::fabs(gx), std::fabs(gx1)) + turn);
+  const double agz = std::min(1.0, std::max(std::fabs(gz), std::fabs(gz1)) + turn);
+  const double bound = kTransportCfl * air_substep_bound(agx, agz);
   const int n = int(std::max(1.0, std::ceil(dt / bound)));
   const double hs = dt / n;
   Kokkos::deep_copy(phi1_, f.phase_fraction);
@@ -745,13 +757,55 @@ int PhaseTransport::advance_air(Fields& f, double t, double dt) {
   return n;
 }
 
-void PhaseTransport::share_group_content(const RealArray3D& phi, const RealArray2D& marker) {
+void PhaseTransport::equalise_groups(Fields& f) {
+  if (groups_ == 0) return;
+  const auto phi = f.phase_fraction;
+  const auto marker = f.core_marker;
+  const auto kappa = cut_.volume_fraction;
+  const auto content = content_;
+  const auto gs = group_start_, gc = group_cells_;
+  const auto unequal = group_flag_;
+  const int cx = grid_.range.cells_x(), nphase = phases_, air = nphase - 1;
+  // Flag the groups whose cells differ, give their cells' contents to
+  // share_group_content (which then averages those groups only).
+  par_for_1d(
+      "transport_groups_equal", 0, groups_ - 1, KOKKOS_LAMBDA(int g) {
+        const int first = gc(gs(g));
+        const int j0 = first / cx, i0 = first % cx;
+        bool differ = false;
+        for (int m = gs(g) + 1; m < gs(g + 1); ++m) {
+          const int jj = gc(m) / cx, ii = gc(m) % cx;
+          for (int q = 0; q < nphase; ++q) differ = differ || phi(q, jj, ii) != phi(q, j0, i0);
+          differ = differ || marker(jj, ii) != marker(j0, i0);
+        }
+        unequal(g) = differ ? 1 : 0;
+        if (!differ) return;
+        for (int m = gs(g); m < gs(g + 1); ++m) {
+          const int jj = gc(m) / cx, ii = gc(m) % cx;
+          const Real k = kappa(jj, ii);
+          Real grains = 0;
+          for (int q = 0; q <= air; ++q) {
+            content(q, jj, ii) = k * phi(q, jj, ii);
+            if (q < air) grains += phi(q, jj, ii);
+          }
+          content(nphase, jj, ii) = k * marker(jj, ii);
+          content(nphase + 1, jj, ii) = k * grains;
+        }
+      });
+  share_group_content(f.phase_fraction, f.core_marker, &group_flag_);
+}
+
+void PhaseTransport::share_group_content(const RealArray3D& phi, const RealArray2D& marker,
+                                         const Kokkos::View<int*, MemSpace>* only) {
   const auto content = content_;
   const auto keff = kappa_eff_;
   const auto gs = group_start_, gc = group_cells_;
   const int cx = grid_.range.cells_x(), nphase = phases_;
+  const bool filtered = only != nullptr;
+  const Kokkos::View<int*, MemSpace> flags = filtered ? *only : Kokkos::View<int*, MemSpace>();
   par_for_1d(
       "transport_groups", 0, groups_ - 1, KOKKOS_LAMBDA(int g) {
+        if (filtered && !flags(g)) return;
         const int first = gc(gs(g));
         const Real vol = keff(first / cx, first % cx);
         const int air = nphase - 1;

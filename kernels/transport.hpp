@@ -48,10 +48,12 @@
 //   loses through the faces is at most f_ag h (A_x |ĝ_x| + A_z |ĝ_z|) times
 //   its fraction (A: the larger open fraction of the cell's two faces in x,
 //   in z, summed over a group), so Δt ≤ 0.9 κ_eff h / (f_ag (A_x|ĝ_x| +
-//   A_z|ĝ_z|)) keeps both stages non-negative for any state: no reduction
-//   and no host read-back. Each stage is one kernel that computes a cell's
-//   four face swaps itself (the two cells of a face compute it identically,
-//   so the phases stay conservative).
+//   A_z|ĝ_z|)), with |ĝ_x|, |ĝ_z| their largest over the step, keeps both
+//   stages non-negative for any state whose small-cell groups hold one
+//   content each (made so first where they do not): no reduction and no
+//   host read-back. Each stage is one kernel that computes a cell's four face
+//   swaps itself (the two cells of a face compute it identically, so the
+//   phases stay conservative), on the cells a substep can change.
 // * Small cells: a cut cell with κ < 0.5 is merged with the neighbour across
 //   its widest open face (following chains to a cell with κ ≥ 0.5); after each
 //   update the members of a group share the group's content, so the group acts
@@ -118,7 +120,11 @@ class PhaseTransport {
   double max_substep(const RealArray3D& phi, const RealArray3D* phi1, const FaceFluxes& fl);
   void update(const RealArray3D& phi0, const RealArray2D& marker0, Fields& f, double dt,
               const FaceFluxes& a, const FaceFluxes* b);
-  void share_group_content(const RealArray3D& phi, const RealArray2D& marker);
+  // Average the content_ of every group (or of those flagged in *only) over
+  // its cells into phi and marker.
+  void share_group_content(const RealArray3D& phi, const RealArray2D& marker,
+                           const Kokkos::View<int*, MemSpace>* only = nullptr);
+  void equalise_groups(Fields& f);  // groups whose cells differ take their mean
   void mark_air_contacts(const RealArray3D& phi);
   void air_stage(const RealArray3D& src, const RealArray3D& base, double w_base,
                  const RealArray3D& out, const RealArray2D& marker, double dt, double gx,
@@ -154,6 +160,7 @@ class PhaseTransport {
   RealArray3D phi0_;                // φ at the start of a substep
   RealArray3D phi1_;                // first stage of an air-expulsion substep (split)
   DevArray2D<int> air_contact_, air_active_;  // cells the air substep can change (split)
+  Kokkos::View<int*, MemSpace> group_flag_;    // per group: its cells differed (split)
   // Per cell inside the drum, host: κ_eff h and the group's A_x, A_z (split air).
   std::vector<double> air_volume_, air_ax_, air_az_;
   RealArray2D marker0_;

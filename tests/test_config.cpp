@@ -140,6 +140,8 @@ TEST(Config, DifferencesNameExactlyTheChangedKeys) {
   RunConfigNotes notes;
   const Config old = run_config_from_text("[drum]\nfill = 0.5\n", "old", {}, &notes);
   EXPECT_TRUE(notes.predates_linking && notes.predates_check_tolerance);
+  EXPECT_TRUE(notes.predates_air_expulsion);
+  EXPECT_EQ(old.numerics.air_expulsion, AirExpulsion::Coupled);
   EXPECT_EQ(old.numerics.viscous_link_fraction, 0);
   EXPECT_EQ(old.run.check_tolerance, 1e-10);
   const Config given =
@@ -153,8 +155,12 @@ TEST(Config, DifferencesNameExactlyTheChangedKeys) {
   EXPECT_FALSE(notes.predates_linking);
   EXPECT_EQ(linked.numerics.viscous_link_fraction, 0.5);
   const Config current = run_config_from_text(to_toml(b), "new", {}, &notes);
-  EXPECT_FALSE(notes.predates_linking || notes.predates_check_tolerance);
+  EXPECT_FALSE(notes.predates_linking || notes.predates_check_tolerance ||
+               notes.predates_air_expulsion);
   EXPECT_TRUE(config_differences(b, current).empty());
+  const Config split = run_config_from_text("[numerics]\nair_expulsion = \"split\"\n", "split", {}, &notes);
+  EXPECT_FALSE(notes.predates_air_expulsion);
+  EXPECT_EQ(split.numerics.air_expulsion, AirExpulsion::Split);
   // A comment naming a key is not the key.
   EXPECT_FALSE(text_sets_key("# viscous_link_fraction = 0\n[numerics]\n", "numerics.viscous_link_fraction"));
   EXPECT_TRUE(text_sets_key("[numerics]\nviscous_link_fraction = 0\n", "numerics.viscous_link_fraction"));

@@ -6,6 +6,7 @@
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <type_traits>
 
 #include "config.hpp"
 #include "parallel.hpp"
@@ -56,6 +57,7 @@ double one_vcycle_reduction(int n, Real diag, Precision precision = Precision::D
     par_for_2d(
         "zero_mean", 1, n, 1, n, KOKKOS_LAMBDA(int j, int i) { b(j, i) -= mean; });
   }
+  EXPECT_EQ(mg.precision(), precision);
   mg.vcycle(b, x);
   mg.residual(b, x, r);
   return norm(b, n, n) / norm(r, n, n);
@@ -78,6 +80,9 @@ TEST(Multigrid, OneVCycleCutsTheResidualTenfoldOnAConstantCoefficientSquare) {
     std::printf("  in float: Neumann %.1f, with D = 0.01: %.1f\n", neumann_f, helmholtz_f);
     EXPECT_NEAR(neumann_f / neumann, 1, 1e-3) << n;
     EXPECT_NEAR(helmholtz_f / helmholtz, 1, 1e-3) << n;
+    if constexpr (!std::is_same_v<Real, float>) {
+      EXPECT_NE(neumann_f, neumann) << n;  // the float cycle did run
+    }
   }
 }
 
@@ -86,6 +91,7 @@ namespace {
 struct ProjectionRun {
   PcgResult loose, tight;
   double div_before, div_after, umax, dx, seconds_per_solve;
+  Precision precision = Precision::Double;  // of the projection's V-cycles
 };
 
 ProjectionRun project_random_field(int cells_across, const char* precision = "double") {
@@ -110,6 +116,7 @@ ProjectionRun project_random_field(int cells_across, const char* precision = "do
   fill();
   out.tight = proj.project(u, w, pr, 1e-3, 1e-13, 100);
   out.div_after = proj.max_divergence(u, w);
+  out.precision = proj.multigrid().precision();
   return out;
 }
 
@@ -140,6 +147,8 @@ TEST(Projection, FloatPreconditionerReachesTheDoubleTolerance) {
               "(double: %d / %d); max div %.3g 1/s\n",
               f.loose.iterations, f.tight.iterations, d.loose.iterations, d.tight.iterations,
               f.div_after);
+  EXPECT_EQ(f.precision, Precision::Float);
+  EXPECT_EQ(d.precision, Precision::Double);
   EXPECT_TRUE(f.loose.converged);
   EXPECT_TRUE(f.tight.converged);
   EXPECT_LE(f.tight.iterations, d.tight.iterations + 3);

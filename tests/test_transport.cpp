@@ -10,6 +10,7 @@
 #include <string>
 #include <vector>
 
+#include "cell_groups.hpp"
 #include "config.hpp"
 #include "diagnostics.hpp"
 #include "projection.hpp"
@@ -575,4 +576,54 @@ TEST(Transport, PackedDrumKeepsExactlyNoAir) {
   EXPECT_EQ(lo, 0.0);
   EXPECT_EQ(hi, 0.0);
   }
+}
+
+// The split air expulsion next to small-cell groups: a packed drum whose only
+// air sits in the cell below one cell of each small-cell group.
+// The first stage moves air into that group cell, the group's sharing spreads
+// it to the group's other cells, and the second stage then swaps across their
+// faces with packed neighbours that touch no air themselves: those faces must
+// be counted on both sides (every group cell's open neighbours are active),
+// or grains and air leak.
+TEST(Transport, SplitAirExpulsionConservesNextToSmallCellGroups) {
+  Problem p = stirred_drum("groups", 3, "split");
+  const auto& r = p.grid.range;
+  const int cx = r.cells_x();
+  const CellGroups groups = merge_small_cells(p.grid, p.cut);
+  auto start = Kokkos::create_mirror_view_and_copy(HostSpace(), groups.start);
+  auto cells = Kokkos::create_mirror_view_and_copy(HostSpace(), groups.cells);
+  auto grouped = Kokkos::create_mirror_view_and_copy(HostSpace(), groups.grouped);
+  auto az = Kokkos::create_mirror_view_and_copy(HostSpace(), p.cut.flow_aperture_z);
+  auto phi = Kokkos::create_mirror_view_and_copy(HostSpace(), p.fields.phase_fraction);
+  for (int j = 0; j < r.cells_z(); ++j)
+    for (int i = 0; i < r.cells_x(); ++i) phi(0, j, i) = 0.5, phi(1, j, i) = 0.5, phi(2, j, i) = 0;
+  int seeded = 0;
+  for (int g = 0; g < groups.groups; ++g) {
+    if (start(g + 1) - start(g) < 2) continue;
+    for (int m = start(g); m < start(g + 1); ++m) {
+      const int j = cells(m) / cx, i = cells(m) % cx;
+      if (az(j, i) > 0 && !grouped(j - 1, i)) {  // air below it (ĝ points down at t = 0)
+        phi(0, j - 1, i) = phi(1, j - 1, i) = 0.25, phi(2, j - 1, i) = 0.5;
+        ++seeded;
+        break;
+      }
+    }
+  }
+  std::printf("split air next to groups: %d groups seeded\n", seeded);
+  ASSERT_GT(seeded, 0);
+  Kokkos::deep_copy(p.fields.phase_fraction, phi);
+  PhaseTransport tr(p);
+  const PhaseCheck c0 = check_phases(p);
+  double drift = 0, lo = 0, dev = 0;
+  for (int step = 0; step < 5; ++step) {
+    tr.advance(p.fields, step * 2e-3, 2e-3);
+    const PhaseCheck c = check_phases(p);
+    for (size_t k = 0; k < c.mass.size(); ++k)
+      drift = std::max(drift, std::fabs(c.mass[k] / c0.mass[k] - 1));
+    lo = std::min(lo, c.min_phi), dev = std::max(dev, c.max_sum_error);
+  }
+  std::printf("  5 steps: mass drift %.3g, min phi %.3g, max |sum - 1| %.3g\n", drift, lo, dev);
+  EXPECT_LT(drift, 1e-13);
+  EXPECT_GE(lo, -1e-13);
+  EXPECT_LT(dev, 1e-13);
 }

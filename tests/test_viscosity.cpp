@@ -185,6 +185,7 @@ TEST(Viscosity, BlockMultigridCgConvergesWithTheViscosityContrast) {
     vf.set_coefficients(eta, rho, 1e-3);
     Fields g = make_fields(p.grid, 2);
     fill_random_velocity(g, p.cut, 0.1, 5);
+    EXPECT_EQ(vf.multigrid_u().precision(), Precision::Float);
     const PcgResult rf = vf.solve(g.velocity_x, g.velocity_z, 1e-10, 300);
     std::printf("viscous solve, eta 1e5 : 1e-3, dt 1e-3, %d cells across: %d iterations (float "
                 "V-cycles: %d)\n",

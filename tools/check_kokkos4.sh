@@ -73,10 +73,13 @@ if [ $cuda = 1 ]; then
   CUDA_ROOT=${CUDA_ROOT:-$(dirname "$(dirname "$(command -v nvcc || echo /usr/local/cuda/bin/nvcc)")")}
   export PATH="$CUDA_ROOT/bin:$PATH"
   nvcc --version | tail -n 2
+  # nvcc_wrapper's default architecture (sm_70) is gone from CUDA 13's nvcc,
+  # and CMake's compiler check runs before Kokkos adds its own: give it.
   if kokkos_build "$work/kokkos-cuda" -DKokkos_ENABLE_CUDA=ON -DKokkos_ARCH_HOPPER90=ON \
-       -DCMAKE_CXX_COMPILER="$src/bin/nvcc_wrapper"; then
+       -DCMAKE_CXX_COMPILER="$src/bin/nvcc_wrapper" -DCMAKE_CXX_FLAGS=-arch=sm_90; then
     cmake -S "$ROOT" -B "$work/build-cuda" -DKokkos_ROOT="$work/kokkos-cuda" -DCMAKE_BUILD_TYPE=Release \
-      -DCMAKE_CXX_COMPILER="$src/bin/nvcc_wrapper" > "$work/build-cuda.log" 2>&1 &&
+      -DCMAKE_CXX_COMPILER="$src/bin/nvcc_wrapper" -DCMAKE_CXX_FLAGS=-arch=sm_90 \
+      > "$work/build-cuda.log" 2>&1 &&
       cmake --build "$work/build-cuda" -j "$JOBS" >> "$work/build-cuda.log" 2>&1 &&
       echo "   drumseg builds with Kokkos ${version:-?} + CUDA (HOPPER90): $work/build-cuda/drumseg" ||
       { tail -n 30 "$work/build-cuda.log"; echo "   drumseg did not build with CUDA"; status=1; }

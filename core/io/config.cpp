@@ -347,6 +347,9 @@ Config run_config_from_text(const std::string& text, const std::string& source,
   n.predates_transport_scheme = !text_sets_key(text, "numerics.transport_scheme") &&
                                 !overridden("numerics.transport_scheme");
   if (n.predates_transport_scheme) cfg.numerics.transport_scheme = TransportScheme::FirstOrder;
+  n.predates_air_expulsion =
+      !text_sets_key(text, "numerics.air_expulsion") && !overridden("numerics.air_expulsion");
+  if (n.predates_air_expulsion) cfg.numerics.air_expulsion = AirExpulsion::Coupled;
   if (notes) *notes = n;
   return cfg;
 }

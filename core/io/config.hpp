@@ -178,12 +178,14 @@ bool text_sets_key(const std::string& text, const std::string& key);
 // for keys that text predates, whose default is not how it ran: without
 // numerics.viscous_link_fraction it ran without cell linking; without
 // numerics.transport_scheme with the first-order transport; without
+// numerics.air_expulsion with the air expulsion coupled; without
 // run.check_tolerance it ran under the fixed 1e-10 of those versions (unless
 // an override gives it: then the override's value). `notes`, when given, lists
 // what applied.
 struct RunConfigNotes {
   bool predates_linking = false, predates_check_tolerance = false;
   bool predates_transport_scheme = false;  // ran the first-order transport
+  bool predates_air_expulsion = false;     // ran with the air expulsion coupled
 };
 Config run_config_from_text(const std::string& text, const std::string& source,
                             const std::vector<std::string>& overrides = {},
