@@ -102,7 +102,7 @@ struct NumericsConfig {
   double viscous_link_fraction = 0.5;  // smaller cut cells take the fullest neighbour's η
   TransportScheme transport_scheme = TransportScheme::SecondOrder;
   SlopeLimiter transport_limiter = SlopeLimiter::Koren;
-  AirExpulsion air_expulsion = AirExpulsion::Coupled;
+  AirExpulsion air_expulsion = AirExpulsion::Split;
   Precision preconditioner_precision = Precision::Double;  // of the multigrid V-cycles
 };
 
