@@ -120,7 +120,10 @@ int bench_state_command(const BenchOptions& opt) {
               git_hash().c_str(), kokkos_version().c_str(), backend().c_str(), concurrency());
   const double triad = stream_triad_gbs(size_t(1) << 25, 5);
   std::printf("STREAM-like triad (3 x 2^25 doubles): %.2f GB/s\n", triad);
-  const Config cfg = run_config_from_text(read_checkpoint_config(opt.state), opt.state, opt.overrides);
+  // The state's configuration with this version's defaults for the keys it
+  // predates (not how its run went on, as a restart would): the benchmark
+  // measures this version's step from that state.
+  const Config cfg = parse_config_string(read_checkpoint_config(opt.state), opt.state, opt.overrides);
   if (cfg.problem != ProblemKind::Drum)
     throw InputError("--state", opt.state, "the drum benchmark needs a drum run's checkpoint");
   Problem p = make_problem(cfg);
