@@ -39,7 +39,8 @@
 //   larger is 1 minus it; the main species of a cell is the grain total minus
 //   the others: Σφ = 1 exactly, every phase conservative to round-off, every
 //   φ in [0, 1] (traces below 1e-14 may dip to −1e-14).
-// * Air expulsion split off (numerics.air_expulsion = "split"): the air's
+// * Air expulsion split off (numerics.air_expulsion = "split", the default;
+//   "coupled" keeps it in the substeps above): the air's
 //   fast compaction of the free surface (f_ag = 5 m/s) would otherwise set the
 //   substeps of the whole transport. Strang splitting: half a flow step of air
 //   expulsion alone, the rest (advection, segregation, diffusion) under its
