@@ -556,6 +556,10 @@ Config restart_config(const RunOptions& opt, const std::string& checkpoint) {
     std::printf("restart: %s predates numerics.air_expulsion; continuing with the air "
                 "expulsion coupled to the transport, as it was run\n",
                 checkpoint.c_str());
+  if (notes.predates_solver_levers)
+    std::printf("restart: %s predates numerics.viscous_initial_guess; continuing from u* "
+                "with the tolerances it ran with, as it was run\n",
+                checkpoint.c_str());
   if (notes.predates_check_tolerance)
     std::printf("restart: %s predates run.check_tolerance; continuing with the checks at "
                 "1e-10, as it was run (--set run.check_tolerance=1e-12 for the new default)\n",

@@ -350,6 +350,13 @@ Config run_config_from_text(const std::string& text, const std::string& source,
   n.predates_air_expulsion =
       !text_sets_key(text, "numerics.air_expulsion") && !overridden("numerics.air_expulsion");
   if (n.predates_air_expulsion) cfg.numerics.air_expulsion = AirExpulsion::Coupled;
+  // The solver defaults of 0.10 (previous-step guess, tolerances 1e-8 and
+  // 1e-9): a run whose text has no guess key began before them.
+  n.predates_solver_levers = !text_sets_key(text, "numerics.viscous_initial_guess") &&
+                             !overridden("numerics.viscous_initial_guess");
+  if (n.predates_solver_levers) cfg.numerics.viscous_initial_guess = ViscousGuess::Explicit;
+  if (!text_sets_key(text, "numerics.pressure_tolerance") && !overridden("numerics.pressure_tolerance"))
+    cfg.numerics.pressure_tolerance = 1e-12;
   if (notes) *notes = n;
   return cfg;
 }

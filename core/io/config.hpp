@@ -93,10 +93,10 @@ struct NumericsConfig {
   double cfl = 0.5;
   double eta_max = 1e5;  // viscosity cap, Pa s (README: what doubling it does)
   double max_dt = 1e-2;  // s
-  double viscous_tolerance = 1e-10;  // relative residual of the implicit viscous solve
-  double pressure_tolerance = 1e-12;  // relative residual of the pressure solve
+  double viscous_tolerance = 1e-8;  // relative residual of the implicit viscous solve
+  double pressure_tolerance = 1e-9;  // relative residual of the pressure solve
   ViscousPreconditioner viscous_preconditioner = ViscousPreconditioner::BlockGaussSeidel;
-  ViscousGuess viscous_initial_guess = ViscousGuess::Explicit;
+  ViscousGuess viscous_initial_guess = ViscousGuess::Previous;
   SolverChecks solver_checks = SolverChecks::Auto;
   int viscous_smoothing = 2;  // RB-GS sweeps before/after each coarse correction
   double viscous_link_fraction = 0.5;  // smaller cut cells take the fullest neighbour's η
@@ -179,6 +179,8 @@ bool text_sets_key(const std::string& text, const std::string& key);
 // numerics.viscous_link_fraction it ran without cell linking; without
 // numerics.transport_scheme with the first-order transport; without
 // numerics.air_expulsion with the air expulsion coupled; without
+// numerics.viscous_initial_guess from u* (and, without
+// numerics.pressure_tolerance, at 1e-12); without
 // run.check_tolerance it ran under the fixed 1e-10 of those versions (unless
 // an override gives it: then the override's value). `notes`, when given, lists
 // what applied.
@@ -186,6 +188,7 @@ struct RunConfigNotes {
   bool predates_linking = false, predates_check_tolerance = false;
   bool predates_transport_scheme = false;  // ran the first-order transport
   bool predates_air_expulsion = false;     // ran with the air expulsion coupled
+  bool predates_solver_levers = false;     // ran from u* at a pressure tolerance of 1e-12
 };
 Config run_config_from_text(const std::string& text, const std::string& source,
                             const std::vector<std::string>& overrides = {},
