@@ -166,7 +166,7 @@ Multigrid::Multigrid(int nx, int nz, Options opt) : opt_(opt) {
     const auto& f = levels_.back();
     levels_.push_back(make_level((f.nx + 1) / 2, (f.nz + 1) / 2));
   }
-  make_cycle_levels();
+  make_float_levels();
 }
 
 Multigrid::~Multigrid() = default;
@@ -278,6 +278,23 @@ KOKKOS_INLINE_FUNCTION typename X::value_type apply_at(const V& d, const V& cx, 
          cz(j, i) * (xc - x(j - 1, i)) + cz(j + 1, i) * (xc - x(j + 1, i));
 }
 
+// The V-cycle, once for both scalars (a named namespace: CUDA's extended
+// lambdas may not sit in function templates of an unnamed one).
+namespace mg_cycle {
+
+// r = b − A x on one level (b, x, r of that level's layout).
+template <class T>
+void residual(const LevelArrays<T>& lv, const DevArray2D<T>& b, const DevArray2D<T>& x,
+              const DevArray2D<T>& r) {
+  const auto d = lv.diag, cx = lv.cx, cz = lv.cz;
+  par_for_2d(
+      "mg_residual", 1, lv.nz, 1, lv.nx, KOKKOS_LAMBDA(const int j, const int i) {
+        r(j, i) = b(j, i) - apply_at(d, cx, cz, x, j, i);
+      });
+}
+
+}  // namespace mg_cycle
+
 void Multigrid::apply(const RealArray2D& x, const RealArray2D& y) const {
   const MGLevel& lv = levels_[0];
   const auto d = lv.diag, cx = lv.cx, cz = lv.cz;
@@ -287,20 +304,13 @@ void Multigrid::apply(const RealArray2D& x, const RealArray2D& y) const {
 }
 
 void Multigrid::residual(const RealArray2D& b, const RealArray2D& x, const RealArray2D& r) const {
-  const MGLevel& lv = levels_[0];
-  const auto d = lv.diag, cx = lv.cx, cz = lv.cz;
-  par_for_2d(
-      "mg_residual", 1, lv.nz, 1, lv.nx, KOKKOS_LAMBDA(const int j, const int i) {
-        r(j, i) = b(j, i) - apply_at(d, cx, cz, x, j, i);
-      });
+  mg_cycle::residual(levels_[0], b, x, r);
 }
 
-// The V-cycle, once for both scalars (a named namespace: CUDA's extended
-// lambdas may not sit in function templates of an unnamed one).
 namespace mg_cycle {
 
 template <class T>
-void first_sweep(const CycleLevel<T>& lv) {
+void first_sweep(const LevelArrays<T>& lv) {
   // From x = 0 the first red half-sweep is x = b / (D + ΣC) on the red
   // cells (their neighbours are all black, still 0): one kernel writes it
   // and the zeros of the black cells and of the ghost layer.
@@ -315,7 +325,7 @@ void first_sweep(const CycleLevel<T>& lv) {
 }
 
 template <class T>
-void smooth(const CycleLevel<T>& lv, int sweeps, bool red_first, bool skip_first_half) {
+void smooth(const LevelArrays<T>& lv, int sweeps, bool red_first, bool skip_first_half) {
   const auto inv = lv.inv_total, cx = lv.cx, cz = lv.cz, x = lv.x, b = lv.b;
   const int nx = lv.nx, half_nx = (lv.nx + 1) / 2;
   for (int s = 0; s < sweeps; ++s)
@@ -334,9 +344,9 @@ void smooth(const CycleLevel<T>& lv, int sweeps, bool red_first, bool skip_first
 }
 
 template <class T>
-void cycle(std::vector<CycleLevel<T>>& levels, int l, const Multigrid::Options& opt,
+void cycle(std::vector<LevelArrays<T>>& levels, int l, const Multigrid::Options& opt,
            CoarseSolver& coarse) {
-  CycleLevel<T>& lv = levels[l];
+  LevelArrays<T>& lv = levels[l];
   if (l + 1 == static_cast<int>(levels.size())) {
     coarse.solve(lv.b, lv.x);
     return;
@@ -347,14 +357,8 @@ void cycle(std::vector<CycleLevel<T>>& levels, int l, const Multigrid::Options& 
   } else {
     fill_2d(lv.x, 0);
   }
-  {
-    const auto d = lv.diag, cx = lv.cx, cz = lv.cz, b = lv.b, x = lv.x, r = lv.r;
-    par_for_2d(
-        "mg_residual", 1, lv.nz, 1, lv.nx, KOKKOS_LAMBDA(const int j, const int i) {
-          r(j, i) = b(j, i) - apply_at(d, cx, cz, x, j, i);
-        });
-  }
-  CycleLevel<T>& c = levels[l + 1];
+  residual(lv, lv.b, lv.x, lv.r);
+  LevelArrays<T>& c = levels[l + 1];
   const int fnx = lv.nx, fnz = lv.nz, cnx = c.nx, cnz = c.nz;
   const auto cd = c.diag, ccx = c.cx, ccz = c.cz;
   const auto wx = lv.w_x, wz = lv.w_z, wxz = lv.w_xz;
@@ -418,28 +422,23 @@ void convert(const A& in, const B& out) {
 
 }  // namespace mg_cycle
 
-void Multigrid::make_cycle_levels() {
+void Multigrid::make_float_levels() {
+  if (opt_.precision != Precision::Float) return;
   for (const MGLevel& lv : levels_) {
-    CycleLevel<Real> d;
-    d.nx = lv.nx, d.nz = lv.nz;
-    d.diag = lv.diag, d.cx = lv.cx, d.cz = lv.cz, d.inv_total = lv.inv_total;
-    d.x = lv.x, d.b = lv.b, d.r = lv.r, d.w_x = lv.w_x, d.w_z = lv.w_z, d.w_xz = lv.w_xz;
-    cycle_real_.push_back(d);
-    if (opt_.precision != Precision::Float) continue;
-    CycleLevel<float> f;
+    LevelArrays<float> f;
     f.nx = lv.nx, f.nz = lv.nz;
     auto make = [&](const char* name) { return DevArray2D<float>(std::string(name), lv.nz + 2, lv.nx + 2); };
     f.diag = make("mgf_diag"), f.cx = make("mgf_cx"), f.cz = make("mgf_cz");
     f.inv_total = make("mgf_inv_total"), f.x = make("mgf_x"), f.b = make("mgf_b");
     f.r = make("mgf_r"), f.w_x = make("mgf_w_x"), f.w_z = make("mgf_w_z"), f.w_xz = make("mgf_w_xz");
-    cycle_float_.push_back(f);
+    float_levels_.push_back(f);
   }
 }
 
 void Multigrid::convert_operators() {
-  for (size_t l = 0; l < cycle_float_.size(); ++l) {
+  for (size_t l = 0; l < float_levels_.size(); ++l) {
     const MGLevel& d = levels_[l];
-    const CycleLevel<float>& f = cycle_float_[l];
+    const LevelArrays<float>& f = float_levels_[l];
     mg_cycle::convert(d.diag, f.diag);
     mg_cycle::convert(d.cx, f.cx);
     mg_cycle::convert(d.cz, f.cz);
@@ -453,19 +452,19 @@ void Multigrid::convert_operators() {
 void Multigrid::vcycle(const RealArray2D& b, const RealArray2D& x) {
   if (opt_.precision == Precision::Float) {
     // b in, the cycle in float, x out (x's ghost layer comes back 0).
-    CycleLevel<float>& f = cycle_float_[0];
+    LevelArrays<float>& f = float_levels_[0];
     mg_cycle::convert(b, f.b);
-    mg_cycle::cycle(cycle_float_, 0, opt_, *coarse_);
+    mg_cycle::cycle(float_levels_, 0, opt_, *coarse_);
     mg_cycle::convert(f.x, x);
     return;
   }
   // The fine level works on the caller's arrays directly (b read, x
   // written): no copy in or out. They must be distinct and of the level's
   // layout.
-  CycleLevel<Real>& f = cycle_real_[0];
+  MGLevel& f = levels_[0];
   const RealArray2D own_b = f.b, own_x = f.x;
   f.b = b, f.x = x;
-  mg_cycle::cycle(cycle_real_, 0, opt_, *coarse_);
+  mg_cycle::cycle(levels_, 0, opt_, *coarse_);
   f.b = own_b, f.x = own_x;
 }
 

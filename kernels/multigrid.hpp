@@ -30,23 +30,20 @@
 
 namespace drumseg {
 
-struct MGLevel {
+// One level of the hierarchy, in the scalar T of a V-cycle: MGLevel (Real)
+// holds the operator and the cycle's arrays; a float cycle works on float
+// copies that update_coarse_levels() converts.
+template <class T>
+struct LevelArrays {
   int nx = 0, nz = 0;
-  RealArray2D diag, cx, cz;  // operator
-  RealArray2D inv_total;     // 1 / (D + ΣC) (0 for inactive cells): the smoother's divisor
-  RealArray2D x, b, r;       // solution, right-hand side, residual
+  DevArray2D<T> diag, cx, cz;  // operator
+  DevArray2D<T> inv_total;     // 1 / (D + ΣC) (0 for inactive cells): the smoother's divisor
+  DevArray2D<T> x, b, r;       // solution, right-hand side, residual
   // Prolongation weights to each cell of this level from the coarse cells
   // beside its parent in x, in z and diagonally (the parent gets the rest).
-  RealArray2D w_x, w_z, w_xz;
+  DevArray2D<T> w_x, w_z, w_xz;
 };
-
-// The arrays a V-cycle works on, in its scalar T: for Real the levels' own
-// arrays; for float copies that update_coarse_levels() converts.
-template <class T>
-struct CycleLevel {
-  int nx = 0, nz = 0;
-  DevArray2D<T> diag, cx, cz, inv_total, x, b, r, w_x, w_z, w_xz;
-};
+using MGLevel = LevelArrays<Real>;
 
 class CoarseSolver;  // Eigen factorisation of the coarsest level (multigrid.cpp)
 
@@ -86,13 +83,12 @@ class Multigrid {
   Precision precision() const { return opt_.precision; }
 
  private:
-  void make_cycle_levels();  // once, by the constructor
+  void make_float_levels();  // once, by the constructor
   void convert_operators();  // the float cycle's operator from the levels'
 
   Options opt_;
   std::vector<MGLevel> levels_;
-  std::vector<CycleLevel<Real>> cycle_real_;
-  std::vector<CycleLevel<float>> cycle_float_;  // only for Precision::Float
+  std::vector<LevelArrays<float>> float_levels_;  // only for Precision::Float
   std::unique_ptr<CoarseSolver> coarse_;
 };
 
