@@ -27,6 +27,20 @@ KOKKOS_INLINE_FUNCTION void close_air_and_grains(Real a, Real g, Real& air, Real
   grains = a <= g ? 1 - a : g;
 }
 
+// The closures of an update (update(), air_stage(), share_group_content()):
+// v[0 .. n−1] hold the n grain species' own updates, a and g those of the
+// excess air and the grain total. The smaller of air and grains is kept and
+// the larger is 1 minus it; species `big` becomes the grain total minus the
+// others (v[big] on entry is not used), and v[n] the air.
+KOKKOS_INLINE_FUNCTION void close_phases(int n, int big, Real a, Real g, Real* v) {
+  Real grains;
+  close_air_and_grains(a, g, v[n], grains);
+  Real others = 0;
+  for (int q = 0; q < n; ++q)
+    if (q != big) others += v[q];
+  v[big] = grains - others;
+}
+
 }  // namespace
 
 PhaseTransport::PhaseTransport(const Problem& p)
@@ -590,17 +604,10 @@ void PhaseTransport::update(const RealArray3D& phi0, const RealArray2D& marker0,
         int big = 0;
         for (int q = 1; q < air; ++q)
           if (phi0(q, j, i) > phi0(big, j, i)) big = q;
-        Real a_new, g;
-        close_air_and_grains(a_old - nets[air] / k, g_old - nets[gsum] / k, a_new, g);
-        Real others = 0;
-        for (int q = 0; q < air; ++q) {
-          if (q == big) continue;
-          const Real v = phi0(q, j, i) - nets[q] / k;
-          phi(q, j, i) = v;
-          others += v;
-        }
-        phi(big, j, i) = g - others;
-        phi(air, j, i) = a_new;
+        Real v[kMaxPhases];
+        for (int q = 0; q < air; ++q) v[q] = phi0(q, j, i) - nets[q] / k;
+        close_phases(air, big, a_old - nets[air] / k, g_old - nets[gsum] / k, v);
+        for (int q = 0; q <= air; ++q) phi(q, j, i) = v[q];
         marker(j, i) = marker0(j, i) - nets[nphase] / k;
       });
   share_group_content(f.phase_fraction, f.core_marker);
@@ -657,19 +664,11 @@ void PhaseTransport::air_stage(const RealArray3D& src, const RealArray3D& base, 
         int big = 0;
         for (int q = 1; q < air; ++q)
           if (src(q, j, i) > src(big, j, i)) big = q;
-        Real a_new, g;
-        close_air_and_grains(wb * base(air, j, i) + ws * (src(air, j, i) - c * net[air] / k),
-                             wb * g_base + ws * (g_src - c * g_net / k), a_new, g);
-        Real others = 0, v[kMaxPhases];
-        for (int q = 0; q < air; ++q) {
-          if (q == big) continue;
-          v[q] = wb * base(q, j, i) + ws * (src(q, j, i) - c * net[q] / k);
-          others += v[q];
-        }
-        for (int q = 0; q < air; ++q)
-          if (q != big) out(q, j, i) = v[q];
-        out(big, j, i) = g - others;
-        out(air, j, i) = a_new;
+        Real v[kMaxPhases];
+        for (int q = 0; q < air; ++q) v[q] = wb * base(q, j, i) + ws * (src(q, j, i) - c * net[q] / k);
+        close_phases(air, big, wb * base(air, j, i) + ws * (src(air, j, i) - c * net[air] / k),
+                     wb * g_base + ws * (g_src - c * g_net / k), v);
+        for (int q = 0; q <= air; ++q) out(q, j, i) = v[q];
       });
   share_group_content(out, marker);
 }
@@ -694,7 +693,6 @@ void PhaseTransport::mark_air_contacts(const RealArray3D& phi) {
   const auto ax = cut_.flow_aperture_x, az = cut_.flow_aperture_z;
   const auto contact = air_contact_, active = air_active_, grouped = grouped_;
   const auto phi1 = phi1_;
-  (void)grouped;
   const int air = phases_ - 1;
   par_for_2d(
       "transport_air_contacts", r.js, r.je, r.is, r.ie, KOKKOS_LAMBDA(int j, int i) {
@@ -815,17 +813,13 @@ void PhaseTransport::share_group_content(const RealArray3D& phi, const RealArray
           return sum / vol;
         };
         const Real core = mean(nphase);
-        Real v[kMaxPhases], grains;
-        close_air_and_grains(mean(air), mean(nphase + 1), v[air], grains);
+        Real v[kMaxPhases];
         int big = 0;
         for (int q = 0; q < air; ++q) {
           v[q] = mean(q);
           if (v[q] > v[big]) big = q;
         }
-        Real others = 0;
-        for (int q = 0; q < air; ++q)
-          if (q != big) others += v[q];
-        v[big] = grains - others;
+        close_phases(air, big, mean(air), mean(nphase + 1), v);
         for (int m = gs(g); m < gs(g + 1); ++m) {
           const int jj = gc(m) / cx, ii = gc(m) % cx;
           for (int q = 0; q <= air; ++q) phi(q, jj, ii) = v[q];
