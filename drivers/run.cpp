@@ -552,7 +552,7 @@ Config restart_config(const RunOptions& opt, const std::string& checkpoint) {
     std::printf("restart: %s predates numerics.transport_scheme; continuing with the "
                 "first-order transport, as it was run\n",
                 checkpoint.c_str());
-  if (notes.predates_air_expulsion && NumericsConfig().air_expulsion != AirExpulsion::Coupled)
+  if (notes.predates_air_expulsion)
     std::printf("restart: %s predates numerics.air_expulsion; continuing with the air "
                 "expulsion coupled to the transport, as it was run\n",
                 checkpoint.c_str());
