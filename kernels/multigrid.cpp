@@ -363,22 +363,43 @@ void cycle(std::vector<LevelArrays<T>>& levels, int l, const Multigrid::Options&
   const auto cd = c.diag, ccx = c.cx, ccz = c.cz;
   const auto wx = lv.w_x, wz = lv.w_z, wxz = lv.w_xz;
   {  // restriction: transpose of the prolongation (a gather, deterministic)
-    const auto r = lv.r, cb = c.b;
+    const auto r = lv.r, cb = c.b, cinv = c.inv_total;
     par_for_2d(
         "mg_restrict", 1, cnz, 1, cnx, KOKKOS_LAMBDA(const int J, const int I) {
-          T s = 0;
-          if (!(total(cd, ccx, ccz, J, I) > 0)) {  // inactive coarse cell: no correction
+          if (!(cinv(J, I) > 0)) {  // inactive coarse cell: no correction
             cb(J, I) = 0;
             return;
           }
           // Fine rows 2J−1, 2J (columns 2I−1, 2I) have J (I) as parent; rows
           // 2J−2 and 2J+1 have it as the neighbour they interpolate from.
+          const int j0 = 2 * J - 2, i0 = 2 * I - 2;
+          T s = 0;
+          if (J > 1 && J < cnz && I > 1 && I < cnx) {
+            // Away from the level's edges every one of the 4 × 4 fine cells
+            // exists: the same sum, in the same order, without the tests.
+            for (int a = 0; a < 4; ++a) {
+              const int j = j0 + a;
+              if (a == 1 || a == 2) {
+                s += wx(j, i0) * r(j, i0);
+                s += (1 - wx(j, i0 + 1) - wz(j, i0 + 1) - wxz(j, i0 + 1)) * r(j, i0 + 1);
+                s += (1 - wx(j, i0 + 2) - wz(j, i0 + 2) - wxz(j, i0 + 2)) * r(j, i0 + 2);
+                s += wx(j, i0 + 3) * r(j, i0 + 3);
+              } else {
+                s += wxz(j, i0) * r(j, i0);
+                s += wz(j, i0 + 1) * r(j, i0 + 1);
+                s += wz(j, i0 + 2) * r(j, i0 + 2);
+                s += wxz(j, i0 + 3) * r(j, i0 + 3);
+              }
+            }
+            cb(J, I) = s;
+            return;
+          }
           for (int a = 0; a < 4; ++a) {
-            const int j = 2 * J - 2 + a;
+            const int j = j0 + a;
             if (j < 1 || j > fnz) continue;
             const bool parent_row = a == 1 || a == 2;
             for (int b = 0; b < 4; ++b) {
-              const int i = 2 * I - 2 + b;
+              const int i = i0 + b;
               if (i < 1 || i > fnx) continue;
               const bool parent_col = b == 1 || b == 2;
               const T w = parent_row ? (parent_col ? 1 - wx(j, i) - wz(j, i) - wxz(j, i) : wx(j, i))
@@ -396,15 +417,13 @@ void cycle(std::vector<LevelArrays<T>>& levels, int l, const Multigrid::Options&
         "mg_prolong", 1, fnz, 1, fnx, KOKKOS_LAMBDA(const int j, const int i) {
           const int PJ = (j + 1) / 2, PI = (i + 1) / 2;
           const int sj = (j % 2) ? -1 : 1, si = (i % 2) ? -1 : 1;
-          // Parent, x-, z- and diagonal neighbour (see above).
-          const T w[2][2] = {{1 - wx(j, i) - wz(j, i) - wxz(j, i), wx(j, i)},
-                             {wz(j, i), wxz(j, i)}};
-          T s = 0;
-          for (int a = 0; a < 2; ++a)
-            for (int b = 0; b < 2; ++b) {
-              const int J = PJ + a * sj, I = PI + b * si;
-              if (J >= 1 && J <= cnz && I >= 1 && I <= cnx) s += w[a][b] * cxv(J, I);
-            }
+          // Parent, x-, z- and diagonal neighbour (see above). A neighbour
+          // beyond the coarse level is its ghost layer, which is 0 (and so
+          // is the weight towards it).
+          T s = (1 - wx(j, i) - wz(j, i) - wxz(j, i)) * cxv(PJ, PI);
+          s += wx(j, i) * cxv(PJ, PI + si);
+          s += wz(j, i) * cxv(PJ + sj, PI);
+          s += wxz(j, i) * cxv(PJ + sj, PI + si);
           x(j, i) += s;
         });
   }
