@@ -237,7 +237,33 @@ int bench_state_command(const BenchOptions& opt) {
                 "the triad\n",
                 what, s * 1e3, mg.levels(), bytes / 1e6, bytes / s / 1e9, bytes / s / 1e9 / triad);
   };
-  time_vcycle(sim.flow()->viscous().multigrid_u(), "viscous u-block");
+  if (ViscousMultigrid* vmg = sim.flow()->viscous().coupled_multigrid()) {
+    const ViscousLevel& f = vmg->level(0);
+    RealArray2D bu("bench_bu", f.open_u.extent(0), f.open_u.extent(1)),
+        bw("bench_bw", f.open_w.extent(0), f.open_w.extent(1));
+    RealArray2D xu("bench_xu", bu.extent(0), bu.extent(1)), xw("bench_xw", bw.extent(0), bw.extent(1));
+    Kokkos::deep_copy(bu, 1.0);
+    Kokkos::deep_copy(bw, 1.0);
+    vmg->vcycle(bu, bw, xu, xw);
+    const int repeat = 10;
+    Kokkos::fence();
+    const auto t0 = Clock::now();
+    for (int k = 0; k < repeat; ++k) vmg->vcycle(bu, bw, xu, xw);
+    Kokkos::fence();
+    const double s = since(t0) / repeat;
+    const double fine = double(f.grid.range.nx) * f.grid.range.nz;
+    // Traffic model, fine level, per component: a sweep reads the 10-point
+    // stencil, the right-hand side and the solution once and writes it (13
+    // array passes); 2ν sweeps, the residual (13), restriction and
+    // prolongation (2 each); ×4/3 for the coarser levels.
+    const int nu = sim.problem().config.numerics.viscous_smoothing;
+    const double bytes = 2 * (13.0 * 2 * nu + 17) * 4.0 / 3.0 * sizeof(Real) * fine;
+    std::printf("V-cycle, viscous coupled (u, w): %.3f ms, %d levels, %.3g MB modelled traffic = "
+                "%.2f GB/s = %.2f of the triad\n",
+                s * 1e3, vmg->levels(), bytes / 1e6, bytes / s / 1e9, bytes / s / 1e9 / triad);
+  } else {
+    time_vcycle(sim.flow()->viscous().multigrid_u(), "viscous u-block");
+  }
   time_vcycle(sim.flow()->projection().multigrid(), "pressure");
 
   if (!opt.save_state.empty()) {

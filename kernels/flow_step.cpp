@@ -33,8 +33,7 @@ FlowSolver::FlowSolver(Problem& problem)
   saved_w_ = RealArray2D("velocity_z_saved", r.cells_z() + 1, r.cells_x());
   saved_wv_ = RealArray2D("w_viscous_saved", r.cells_z() + 1, r.cells_x());
   saved_p_ = RealArray2D("pressure_saved", r.cells_z(), r.cells_x());
-  viscous_.set_block_gauss_seidel(problem.config.numerics.viscous_preconditioner ==
-                                  ViscousPreconditioner::BlockGaussSeidel);
+  viscous_.set_preconditioner(problem.config.numerics.viscous_preconditioner);
   const SolverChecks checks = problem.config.numerics.solver_checks;
   if (checks != SolverChecks::Auto) {
     const CheckSchedule s = checks == SolverChecks::Predicted ? CheckSchedule::Predicted

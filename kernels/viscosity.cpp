@@ -8,39 +8,6 @@ namespace drumseg {
 
 namespace {
 
-// Largest ghost ratio: an inside point closer than h/100 to the wall is held
-// as if it were h/100 away.
-constexpr Real kMaxGhostRatio = 99;
-
-// Weights (a_lo, a_hi) of a difference a_hi x_hi − a_lo x_lo between two
-// points p_lo < p_hi on a grid line whose part inside the drum is [lo, hi].
-// Both open: (1, 1). One closed: it acts as the ghost value −g x_open, with g
-// from the wall position, so that the difference is the exact one-sided
-// gradient to a no-slip wall.
-// θ is the fluid fraction of the segment between the points (1/a of the open
-// point when one is a ghost): the term's weight, which makes the diagonal
-// W (1 + g) of Gibou et al. rather than W (1 + g)².
-KOKKOS_INLINE_FUNCTION void difference_weights(bool open_lo, bool open_hi, double p_lo, double p_hi,
-                                               double lo, double hi, Real& a_lo, Real& a_hi,
-                                               Real& theta) {
-  auto ratio = [](double a, double b) -> Real {
-    if (!(b > 0)) return kMaxGhostRatio;
-    const double g = a / b;
-    return g < 0 ? Real(0) : (g > kMaxGhostRatio ? kMaxGhostRatio : Real(g));
-  };
-  a_lo = a_hi = 0;
-  theta = 1;
-  if (open_lo && open_hi) {
-    a_lo = a_hi = 1;
-  } else if (open_hi) {  // wall at the low end of the fluid interval
-    a_hi = 1 + (hi > lo ? ratio(lo - p_lo, p_hi - lo) : kMaxGhostRatio);
-    theta = 1 / a_hi;
-  } else if (open_lo) {
-    a_lo = 1 + (hi > lo ? ratio(p_hi - hi, hi - p_lo) : kMaxGhostRatio);
-    theta = 1 / a_lo;
-  }
-}
-
 // Copy between field layout (offset j0, i0) and multigrid layout (offset 1).
 void to_mg(const RealArray2D& field, const RealArray2D& mg, int j0, int i0, int nz, int nx) {
   par_for_2d(
@@ -76,6 +43,8 @@ ViscousSolver::ViscousSolver(const Grid& grid, const CutCells& cut, const DrumSh
                              int smoothing, double link_fraction, Precision preconditioner)
     : grid_(grid),
       cut_(cut),
+      drum_(drum),
+      smoothing_(smoothing),
       link_fraction_(static_cast<Real>(link_fraction)),
       mg_u_(grid.range.nx + 1, grid.range.nz, block_multigrid(smoothing, preconditioner)),
       mg_w_(grid.range.nx, grid.range.nz + 1, block_multigrid(smoothing, preconditioner)),
@@ -109,6 +78,17 @@ ViscousSolver::ViscousSolver(const Grid& grid, const CutCells& cut, const DrumSh
   setup_geometry(drum);
 }
 
+void ViscousSolver::set_preconditioner(ViscousPreconditioner p) {
+  symmetric_gauss_seidel_ = p == ViscousPreconditioner::BlockGaussSeidel;
+  if (p == ViscousPreconditioner::CoupledMultigrid) {
+    if (!coupled_)
+      coupled_ = std::make_unique<ViscousMultigrid>(grid_, drum_, open_u_, open_w_, nx_w_, nz_w_,
+                                                    uz_w_, wx_w_, smoothing_);
+  } else {
+    coupled_.reset();
+  }
+}
+
 void ViscousSolver::setup_geometry(const DrumShape& drum) {
   const IndexRange r = grid_.range;
   const CutCells& cut = cut_;
@@ -116,46 +96,12 @@ void ViscousSolver::setup_geometry(const DrumShape& drum) {
   const DrumShape d = drum;
   const auto ou = open_u_, ow = open_w_;
   const auto fx = cut.flow_aperture_x, fz = cut.flow_aperture_z;
-  const auto nxw = nx_w_, nzw = nz_w_, uzw = uz_w_, wxw = wx_w_;
   par_for_2d(
       "viscous_points", r.js, r.je + 1, r.is, r.ie + 1, KOKKOS_LAMBDA(const int j, const int i) {
         if (j <= r.je) ou(j, i) = fx(j, i) > 0 ? 1 : 0;
         if (i <= r.ie) ow(j, i) = fz(j, i) > 0 ? 1 : 0;
       });
-  // Over corners (j, i) = lower-left corner of cell (j, i); the cell terms of
-  // that index are set where the cell is in the interior.
-  par_for_2d(
-      "viscous_geometry", r.js, r.je + 1, r.is, r.ie + 1, KOKKOS_LAMBDA(const int j, const int i) {
-        double lo, hi;
-        Real a_lo, a_hi, th, th2;
-        if (j <= r.je && i <= r.ie) {  // cell (j, i): normal terms
-          d.line_inside<1>(g.z_centre(j), lo, hi);
-          difference_weights(ou(j, i) > 0, ou(j, i + 1) > 0, g.x_face(i), g.x_face(i + 1), lo, hi,
-                             a_lo, a_hi, th);
-          nxw(0, j, i) = a_lo;
-          nxw(1, j, i) = a_hi;
-          nxw(2, j, i) = th;
-          d.line_inside<0>(g.x_centre(i), lo, hi);
-          difference_weights(ow(j, i) > 0, ow(j + 1, i) > 0, g.z_face(j), g.z_face(j + 1), lo, hi,
-                             a_lo, a_hi, th);
-          nzw(0, j, i) = a_lo;
-          nzw(1, j, i) = a_hi;
-          nzw(2, j, i) = th;
-        }
-        // Corner (j, i): shear terms ∂u/∂z (u-points (j−1, i), (j, i)) and ∂w/∂x
-        // (w-points (j, i−1), (j, i)); one weight, the smaller fluid fraction.
-        d.line_inside<0>(g.x_face(i), lo, hi);
-        difference_weights(ou(j - 1, i) > 0, ou(j, i) > 0, g.z_centre(j - 1), g.z_centre(j), lo, hi,
-                           a_lo, a_hi, th);
-        uzw(0, j, i) = a_lo;
-        uzw(1, j, i) = a_hi;
-        d.line_inside<1>(g.z_face(j), lo, hi);
-        difference_weights(ow(j, i - 1) > 0, ow(j, i) > 0, g.x_centre(i - 1), g.x_centre(i), lo, hi,
-                           a_lo, a_hi, th2);
-        wxw(0, j, i) = a_lo;
-        wxw(1, j, i) = a_hi;
-        uzw(2, j, i) = wxw(2, j, i) = th < th2 ? th : th2;
-      });
+  viscous_difference_weights(g, d, ou, ow, nx_w_, nz_w_, uz_w_, wx_w_);
   Kokkos::fence();
 }
 
@@ -197,6 +143,10 @@ void ViscousSolver::set_coefficients(const RealArray2D& eta_cells, const RealArr
         if (i <= r.ie)
           dw(j, i) = ow(j, i) > 0 ? Real(0.5) * (rho(j - 1, i) + rho(j, i)) * h2_dt : 0;
       });
+  if (coupled_) {  // the coupled multigrid replaces the two block hierarchies
+    coupled_->set_coefficients(wc_, wk_, du_, dw_);
+    return;
+  }
   // Diagonal blocks in multigrid form D x + Σ C (x − x_nb): a term
   // ½W(a_hi x_hi − a_lo x_lo)² couples with C = W a_hi a_lo and adds
   // W a_hi (a_hi − a_lo) to D_hi, W a_lo (a_lo − a_hi) to D_lo.
@@ -291,6 +241,10 @@ void ViscousSolver::precondition(const RealArray2D& ru, const RealArray2D& rw,
     mg_w_.vcycle(mg_bw_, mg_xw_);
     from_mg(mg_xw_, x, r.js, r.is, r.nz + 1, r.nx);
   };
+  if (coupled_) {
+    coupled_->vcycle(ru, rw, zu, zw);
+    return;
+  }
   if (!symmetric_gauss_seidel_) {
     vcycle_u(ru, zu);
     vcycle_w(rw, zw);

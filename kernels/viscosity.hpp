@@ -35,6 +35,9 @@
 #include "drum.hpp"
 #include "mg_pcg.hpp"
 #include "pcg.hpp"
+#include "viscous_multigrid.hpp"
+
+#include <memory>
 
 namespace drumseg {
 
@@ -68,6 +71,10 @@ class ViscousSolver {
   // Preconditioner: one V-cycle per velocity component (block Jacobi,
   // default) or block symmetric Gauss–Seidel over the two components.
   void set_block_gauss_seidel(bool on) { symmetric_gauss_seidel_ = on; }
+  // Either block preconditioner, or one V-cycle of the coupled multigrid of
+  // viscous_multigrid.hpp (both components on every level). Call before
+  // set_coefficients().
+  void set_preconditioner(ViscousPreconditioner p);
 
   // Set the velocity points outside the drum (the no-slip ghosts) to 0.
   void zero_outside(const RealArray2D& u, const RealArray2D& w) const;
@@ -76,8 +83,11 @@ class ViscousSolver {
   void apply(const RealArray2D& u, const RealArray2D& w, const RealArray2D& lu,
              const RealArray2D& lw) const;
 
-  // The multigrid of the u–u block (for benchmarks).
+  // The multigrid of the u–u block (for benchmarks; its operator is set only
+  // with a block preconditioner).
   Multigrid& multigrid_u() { return mg_u_; }
+  // The coupled multigrid, or null with a block preconditioner.
+  ViscousMultigrid* coupled_multigrid() { return coupled_.get(); }
 
   // The cell viscosities the operator uses (after linking), Pa s.
   const RealArray2D& linked_viscosity() const { return eta_linked_; }
@@ -99,6 +109,8 @@ class ViscousSolver {
  private:
   Grid grid_;
   CutCells cut_;
+  DrumShape drum_;
+  int smoothing_ = 2;
   // Geometry (static): which velocity points are unknowns (inside the drum),
   // and the difference weights (a_lo, a_hi) of each term: normal terms per
   // cell (x: u, z: w), shear terms per corner (z-difference of u, x-difference
@@ -117,6 +129,7 @@ class ViscousSolver {
   Multigrid mg_u_, mg_w_;
   RealArray2D mg_bu_, mg_xu_, mg_bw_, mg_xw_;
   Pcg pcg_;
+  std::unique_ptr<ViscousMultigrid> coupled_;  // only for the coupled preconditioner
 
  public:
   Pcg& krylov() { return pcg_; }

@@ -30,7 +30,7 @@ enum class Precision { Double, Float };
 enum class AirExpulsion { Coupled, Split };
 enum class DrumKind { Triangle, Polygon, Vertices, Circle };
 enum class RheologyLaw { PartiallyRegularised, Jop };
-enum class ViscousPreconditioner { BlockJacobi, BlockGaussSeidel };
+enum class ViscousPreconditioner { BlockJacobi, BlockGaussSeidel, CoupledMultigrid };
 // Initial guess of the viscous CG: u* (the explicit velocity) or the previous
 // step's viscous solution.
 enum class ViscousGuess { Explicit, Previous };

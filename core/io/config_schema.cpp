@@ -426,9 +426,11 @@ std::vector<KeySpec> build() {
       "numerics.viscous_preconditioner",
       [](auto& c) -> auto& { return c.numerics.viscous_preconditioner; },
       {{"block_jacobi", ViscousPreconditioner::BlockJacobi},
-       {"block_gauss_seidel", ViscousPreconditioner::BlockGaussSeidel}},
-      "preconditioner of the viscous CG: one V-cycle per velocity component, or block "
-      "symmetric Gauss-Seidel over the components (3 V-cycles, couples u and w)"));
+       {"block_gauss_seidel", ViscousPreconditioner::BlockGaussSeidel},
+       {"coupled_multigrid", ViscousPreconditioner::CoupledMultigrid}},
+      "preconditioner of the viscous CG: one V-cycle per velocity component, block "
+      "symmetric Gauss-Seidel over the components (3 V-cycles, couples u and w on the fine "
+      "grid), or one V-cycle of a multigrid of both components (couples them on every level)"));
   k.push_back(choice<ViscousGuess>(
       "numerics.viscous_initial_guess",
       [](auto& c) -> auto& { return c.numerics.viscous_initial_guess; },

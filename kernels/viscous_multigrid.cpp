@@ -1,0 +1,627 @@
+#include "viscous_multigrid.hpp"
+
+#include <Eigen/SparseCholesky>
+#include <Eigen/SparseCore>
+#include <cmath>
+#include <stdexcept>
+
+namespace drumseg {
+
+namespace {
+
+// Largest ghost ratio: an inside point closer than h/100 to the wall is held
+// as if it were h/100 away.
+constexpr Real kMaxGhostRatio = 99;
+
+// Weights (a_lo, a_hi) of a difference a_hi x_hi − a_lo x_lo between two
+// points p_lo < p_hi on a grid line whose part inside the drum is [lo, hi].
+// Both open: (1, 1). One closed: it acts as the ghost value −g x_open, with g
+// from the wall position, so that the difference is the exact one-sided
+// gradient to a no-slip wall.
+// θ is the fluid fraction of the segment between the points (1/a of the open
+// point when one is a ghost): the term's weight, which makes the diagonal
+// W (1 + g) of Gibou et al. rather than W (1 + g)².
+KOKKOS_INLINE_FUNCTION void difference_weights(bool open_lo, bool open_hi, double p_lo, double p_hi,
+                                               double lo, double hi, Real& a_lo, Real& a_hi,
+                                               Real& theta) {
+  auto ratio = [](double a, double b) -> Real {
+    if (!(b > 0)) return kMaxGhostRatio;
+    const double g = a / b;
+    return g < 0 ? Real(0) : (g > kMaxGhostRatio ? kMaxGhostRatio : Real(g));
+  };
+  a_lo = a_hi = 0;
+  theta = 1;
+  if (open_lo && open_hi) {
+    a_lo = a_hi = 1;
+  } else if (open_hi) {  // wall at the low end of the fluid interval
+    a_hi = 1 + (hi > lo ? ratio(lo - p_lo, p_hi - lo) : kMaxGhostRatio);
+    theta = 1 / a_hi;
+  } else if (open_lo) {
+    a_lo = 1 + (hi > lo ? ratio(p_hi - hi, hi - p_lo) : kMaxGhostRatio);
+    theta = 1 / a_lo;
+  }
+}
+
+RealArray2D like(const RealArray2D& a, const char* name) {
+  return RealArray2D(std::string(name), a.extent(0), a.extent(1));
+}
+
+}  // namespace
+
+void viscous_difference_weights(const Grid& g, const DrumShape& drum, const RealArray2D& open_u,
+                                const RealArray2D& open_w, const RealArray3D& nxw,
+                                const RealArray3D& nzw, const RealArray3D& uzw,
+                                const RealArray3D& wxw) {
+  const IndexRange r = g.range;
+  const DrumShape d = drum;
+  const auto ou = open_u, ow = open_w;
+  // Over corners (j, i) = lower-left corner of cell (j, i); the cell terms of
+  // that index are set where the cell is in the interior.
+  par_for_2d(
+      "viscous_geometry", r.js, r.je + 1, r.is, r.ie + 1, KOKKOS_LAMBDA(const int j, const int i) {
+        double lo, hi;
+        Real a_lo, a_hi, th, th2;
+        if (j <= r.je && i <= r.ie) {  // cell (j, i): normal terms
+          d.line_inside<1>(g.z_centre(j), lo, hi);
+          difference_weights(ou(j, i) > 0, ou(j, i + 1) > 0, g.x_face(i), g.x_face(i + 1), lo, hi,
+                             a_lo, a_hi, th);
+          nxw(0, j, i) = a_lo;
+          nxw(1, j, i) = a_hi;
+          nxw(2, j, i) = th;
+          d.line_inside<0>(g.x_centre(i), lo, hi);
+          difference_weights(ow(j, i) > 0, ow(j + 1, i) > 0, g.z_face(j), g.z_face(j + 1), lo, hi,
+                             a_lo, a_hi, th);
+          nzw(0, j, i) = a_lo;
+          nzw(1, j, i) = a_hi;
+          nzw(2, j, i) = th;
+        }
+        // Corner (j, i): shear terms ∂u/∂z (u-points (j−1, i), (j, i)) and ∂w/∂x
+        // (w-points (j, i−1), (j, i)); one weight, the smaller fluid fraction.
+        d.line_inside<0>(g.x_face(i), lo, hi);
+        difference_weights(ou(j - 1, i) > 0, ou(j, i) > 0, g.z_centre(j - 1), g.z_centre(j), lo, hi,
+                           a_lo, a_hi, th);
+        uzw(0, j, i) = a_lo;
+        uzw(1, j, i) = a_hi;
+        d.line_inside<1>(g.z_face(j), lo, hi);
+        difference_weights(ow(j, i - 1) > 0, ow(j, i) > 0, g.x_centre(i - 1), g.x_centre(i), lo, hi,
+                           a_lo, a_hi, th2);
+        wxw(0, j, i) = a_lo;
+        wxw(1, j, i) = a_hi;
+        uzw(2, j, i) = wxw(2, j, i) = th < th2 ? th : th2;
+      });
+}
+
+// The level kernels (a named namespace: CUDA's extended lambdas may not sit
+// in functions of an unnamed one that templates use).
+namespace vmg {
+
+// Explicit stencils of both rows from the level's weights (the energy of the
+// header, differentiated).
+void stencils(const ViscousLevel& L) {
+  const IndexRange r = L.grid.range;
+  const auto ou = L.open_u, ow = L.open_w, du = L.du, dw = L.dw;
+  const auto nxw = L.nxw, nzw = L.nzw, uzw = L.uzw, wxw = L.wxw;
+  const auto wc = L.wc, wk = L.wk;
+  const auto su = L.su, sw = L.sw;
+  par_for_2d(
+      "vmg_stencils", r.js, r.je + 1, r.is, r.ie + 1, KOKKOS_LAMBDA(const int j, const int i) {
+        if (j <= r.je) {  // u-row at face (j, i)
+          if (!(ou(j, i) > 0)) {
+            for (int k = 0; k < ViscousLevel::kStencil; ++k) su(k, j, i) = 0;
+          } else {
+            const Real wl = wc(j, i - 1) * nxw(2, j, i - 1), a0l = nxw(0, j, i - 1), a1l = nxw(1, j, i - 1);
+            const Real wr = wc(j, i) * nxw(2, j, i), a0r = nxw(0, j, i), a1r = nxw(1, j, i);
+            const Real kb = wk(j, i) * uzw(2, j, i), b0b = uzw(0, j, i), b1b = uzw(1, j, i);
+            const Real kt = wk(j + 1, i) * uzw(2, j + 1, i), b0t = uzw(0, j + 1, i), b1t = uzw(1, j + 1, i);
+            const Real c0b = wxw(0, j, i), c1b = wxw(1, j, i), c0t = wxw(0, j + 1, i), c1t = wxw(1, j + 1, i);
+            const Real diag = du(j, i) + a1l * a1l * wl + a0r * a0r * wr + kb * b1b * b1b + kt * b0t * b0t;
+            su(0, j, i) = diag;
+            su(1, j, i) = -a1l * a0l * wl;
+            su(2, j, i) = -a0r * a1r * wr;
+            su(3, j, i) = -kb * b1b * b0b;
+            su(4, j, i) = -kt * b0t * b1t;
+            su(5, j, i) = kb * b1b * c1b;
+            su(6, j, i) = -kb * b1b * c0b;
+            su(7, j, i) = -kt * b0t * c1t;
+            su(8, j, i) = kt * b0t * c0t;
+            su(9, j, i) = diag > 0 ? 1 / diag : Real(0);
+          }
+        }
+        if (i <= r.ie) {  // w-row at face (j, i)
+          if (!(ow(j, i) > 0)) {
+            for (int k = 0; k < ViscousLevel::kStencil; ++k) sw(k, j, i) = 0;
+          } else {
+            const Real wb = wc(j - 1, i) * nzw(2, j - 1, i), a0b = nzw(0, j - 1, i), a1b = nzw(1, j - 1, i);
+            const Real wt = wc(j, i) * nzw(2, j, i), a0t = nzw(0, j, i), a1t = nzw(1, j, i);
+            const Real kl = wk(j, i) * wxw(2, j, i), c0l = wxw(0, j, i), c1l = wxw(1, j, i);
+            const Real kr = wk(j, i + 1) * wxw(2, j, i + 1), c0r = wxw(0, j, i + 1), c1r = wxw(1, j, i + 1);
+            const Real b0l = uzw(0, j, i), b1l = uzw(1, j, i), b0r = uzw(0, j, i + 1), b1r = uzw(1, j, i + 1);
+            const Real diag = dw(j, i) + a1b * a1b * wb + a0t * a0t * wt + kl * c1l * c1l + kr * c0r * c0r;
+            sw(0, j, i) = diag;
+            sw(1, j, i) = -a1b * a0b * wb;
+            sw(2, j, i) = -a0t * a1t * wt;
+            sw(3, j, i) = -kl * c1l * c0l;
+            sw(4, j, i) = -kr * c0r * c1r;
+            sw(5, j, i) = kl * c1l * b1l;
+            sw(6, j, i) = -kl * c1l * b0l;
+            sw(7, j, i) = -kr * c0r * b1r;
+            sw(8, j, i) = kr * c0r * b0r;
+            sw(9, j, i) = diag > 0 ? 1 / diag : Real(0);
+          }
+        }
+      });
+}
+
+// Σ of the off-diagonal terms of the u- and w-rows at (j, i).
+template <class S, class X>
+KOKKOS_INLINE_FUNCTION Real off_u(const S& s, const X& u, const X& w, int j, int i) {
+  return s(1, j, i) * u(j, i - 1) + s(2, j, i) * u(j, i + 1) + s(3, j, i) * u(j - 1, i) +
+         s(4, j, i) * u(j + 1, i) + s(5, j, i) * w(j, i) + s(6, j, i) * w(j, i - 1) +
+         s(7, j, i) * w(j + 1, i) + s(8, j, i) * w(j + 1, i - 1);
+}
+template <class S, class X>
+KOKKOS_INLINE_FUNCTION Real off_w(const S& s, const X& u, const X& w, int j, int i) {
+  return s(1, j, i) * w(j - 1, i) + s(2, j, i) * w(j + 1, i) + s(3, j, i) * w(j, i - 1) +
+         s(4, j, i) * w(j, i + 1) + s(5, j, i) * u(j, i) + s(6, j, i) * u(j - 1, i) +
+         s(7, j, i) * u(j, i + 1) + s(8, j, i) * u(j - 1, i + 1);
+}
+
+// One colour class of one component: the points with (i + j) mod 2 = colour.
+void smooth(const ViscousLevel& L, bool u_component, int colour) {
+  const IndexRange r = L.grid.range;
+  const auto u = L.xu, w = L.xw, bu = L.bu, bw = L.bw;
+  const auto su = L.su, sw = L.sw;
+  const int jb = r.js, is = r.is;
+  if (u_component) {
+    const int ie = r.ie + 1;  // u-faces is..ie+1 in each row
+    par_for_2d(
+        "vmg_smooth_u", jb, r.je, 0, (r.nx + 2) / 2 - 1, KOKKOS_LAMBDA(const int j, const int k) {
+          const int i = is + 2 * k + ((is + j + colour) & 1);
+          if (i > ie) return;
+          u(j, i) = su(9, j, i) * (bu(j, i) - off_u(su, u, w, j, i));
+        });
+  } else {
+    const int ie = r.ie;  // w-faces in rows js..je+1
+    par_for_2d(
+        "vmg_smooth_w", jb, r.je + 1, 0, (r.nx + 1) / 2 - 1, KOKKOS_LAMBDA(const int j, const int k) {
+          const int i = is + 2 * k + ((is + j + colour) & 1);
+          if (i > ie) return;
+          w(j, i) = sw(9, j, i) * (bw(j, i) - off_w(sw, u, w, j, i));
+        });
+  }
+}
+
+// From x = 0 the first colour class (u, colour 0) is x = b / diagonal (its
+// neighbours, of the other colour or of w, are still 0): one kernel writes it
+// and the zeros of everything else, ghost layers included.
+void first_sweep(const ViscousLevel& L) {
+  const auto u = L.xu, w = L.xw, bu = L.bu;
+  const auto su = L.su;
+  const int cz = int(w.extent(0)), cx = int(u.extent(1));
+  const IndexRange r = L.grid.range;
+  par_for_2d(
+      "vmg_first_sweep", 0, cz - 1, 0, cx - 1, KOKKOS_LAMBDA(const int j, const int i) {
+        if (j < int(u.extent(0))) {
+          const bool first = j >= r.js && j <= r.je && i >= r.is && i <= r.ie + 1 && ((i + j) & 1) == 0;
+          u(j, i) = first ? su(9, j, i) * bu(j, i) : Real(0);
+        }
+        if (i < int(w.extent(1))) w(j, i) = 0;
+      });
+}
+
+// (ru, rw) = (bu, bw) − A (xu, xw), 0 where closed.
+void residual(const ViscousLevel& L) {
+  const IndexRange r = L.grid.range;
+  const auto u = L.xu, w = L.xw, bu = L.bu, bw = L.bw, ru = L.ru, rw = L.rw;
+  const auto su = L.su, sw = L.sw;
+  const auto ou = L.open_u, ow = L.open_w;
+  par_for_2d(
+      "vmg_residual", r.js, r.je + 1, r.is, r.ie + 1, KOKKOS_LAMBDA(const int j, const int i) {
+        if (j <= r.je)
+          ru(j, i) = ou(j, i) > 0 ? bu(j, i) - su(0, j, i) * u(j, i) - off_u(su, u, w, j, i) : Real(0);
+        if (i <= r.ie)
+          rw(j, i) = ow(j, i) > 0 ? bw(j, i) - sw(0, j, i) * w(j, i) - off_w(sw, u, w, j, i) : Real(0);
+      });
+}
+
+// Index maps between a level (range rf) and the next coarser one (rc): the
+// fine cell (or face) at the lower-left of coarse cell (or face) J, I.
+KOKKOS_INLINE_FUNCTION int fine_of(int fine_start, int coarse_start, int c) {
+  return fine_start + 2 * (c - coarse_start);
+}
+
+// Coarse (cu, cw) = Pᵀ (fu, fw) at the coarse level's open points (0 elsewhere).
+void restrict_to(const ViscousLevel& F, const RealArray2D& fu, const RealArray2D& fw,
+                 const ViscousLevel& C, const RealArray2D& cu, const RealArray2D& cw) {
+  const IndexRange rf = F.grid.range, rc = C.grid.range;
+  const auto ou = C.open_u, ow = C.open_w;
+  par_for_2d(
+      "vmg_restrict", rc.js, rc.je + 1, rc.is, rc.ie + 1, KOKKOS_LAMBDA(const int J, const int I) {
+        const int j0 = fine_of(rf.js, rc.js, J), i0 = fine_of(rf.is, rc.is, I);
+        // Across a coarse face's rows: ¼ ¾ ¾ ¼; along from face to face: ½ 1 ½.
+        const Real across[4] = {0.25, 0.75, 0.75, 0.25}, along[3] = {0.5, 1, 0.5};
+        if (J <= rc.je) {  // u at coarse face (J, I): fine faces i0 − 1 .. i0 + 1, rows j0 − 1 .. j0 + 2
+          Real s = 0;
+          if (ou(J, I) > 0)
+            for (int a = 0; a < 4; ++a)
+              for (int b = 0; b < 3; ++b) s += across[a] * along[b] * fu(j0 - 1 + a, i0 - 1 + b);
+          cu(J, I) = s;
+        }
+        if (I <= rc.ie) {  // w at coarse face (J, I): fine faces j0 − 1 .. j0 + 1, columns i0 − 1 .. i0 + 2
+          Real s = 0;
+          if (ow(J, I) > 0)
+            for (int a = 0; a < 3; ++a)
+              for (int b = 0; b < 4; ++b) s += along[a] * across[b] * fw(j0 - 1 + a, i0 - 1 + b);
+          cw(J, I) = s;
+        }
+      });
+}
+
+// Fine x += P (coarse x) at the fine level's open points.
+void prolong(const ViscousLevel& C, const ViscousLevel& F) {
+  const IndexRange rf = F.grid.range, rc = C.grid.range;
+  const auto cu = C.xu, cw = C.xw, u = F.xu, w = F.xw, ou = F.open_u, ow = F.open_w;
+  par_for_2d(
+      "vmg_prolong", rf.js, rf.je + 1, rf.is, rf.ie + 1, KOKKOS_LAMBDA(const int j, const int i) {
+        if (j <= rf.je && ou(j, i) > 0) {
+          // Coarse row of this fine row and the one beside it; coarse face
+          // on or left of this fine face.
+          const int lj = j - rf.js, li = i - rf.is;
+          const int J = rc.js + lj / 2, Jn = (lj & 1) ? J + 1 : J - 1, I = rc.is + li / 2;
+          const Real left = Real(0.75) * cu(J, I) + Real(0.25) * cu(Jn, I);
+          if (li & 1) {
+            const Real right = Real(0.75) * cu(J, I + 1) + Real(0.25) * cu(Jn, I + 1);
+            u(j, i) += Real(0.5) * (left + right);
+          } else {
+            u(j, i) += left;
+          }
+        }
+        if (i <= rf.ie && ow(j, i) > 0) {
+          const int lj = j - rf.js, li = i - rf.is;
+          const int I = rc.is + li / 2, In = (li & 1) ? I + 1 : I - 1, J = rc.js + lj / 2;
+          const Real low = Real(0.75) * cw(J, I) + Real(0.25) * cw(J, In);
+          if (lj & 1) {
+            const Real high = Real(0.75) * cw(J + 1, I) + Real(0.25) * cw(J + 1, In);
+            w(j, i) += Real(0.5) * (low + high);
+          } else {
+            w(j, i) += low;
+          }
+        }
+      });
+}
+
+// The coarse level's open points: a coarse face is open where one of the
+// fine faces on it is.
+void coarse_open(const ViscousLevel& F, const ViscousLevel& C) {
+  const IndexRange rf = F.grid.range, rc = C.grid.range;
+  const auto fu = F.open_u, fw = F.open_w, cu = C.open_u, cw = C.open_w;
+  par_for_2d(
+      "vmg_coarse_open", rc.js, rc.je + 1, rc.is, rc.ie + 1, KOKKOS_LAMBDA(const int J, const int I) {
+        const int j0 = fine_of(rf.js, rc.js, J), i0 = fine_of(rf.is, rc.is, I);
+        if (J <= rc.je) cu(J, I) = (fu(j0, i0) > 0 || fu(j0 + 1, i0) > 0) ? 1 : 0;
+        if (I <= rc.ie) cw(J, I) = (fw(j0, i0) > 0 || fw(j0, i0 + 1) > 0) ? 1 : 0;
+      });
+}
+
+// Coarse weights from the finer level's: per coarse cell the mean of its
+// children's 2η, per coarse corner the bilinear-weighted mean (¼ ½ ¼ in
+// each direction) of the nine fine corners around it; cells and corners
+// without fluid (weight 0) are left out of the means. (Harmonic, "series"
+// means along each difference keep a thin weak layer weak on coarse grids,
+// but with this prolongation they make the coarse operator softer than
+// Pᵀ A P: the preconditioned spectrum reached 2.8 instead of 1.0,
+// docs/performance.md.)
+void coarse_weights(const ViscousLevel& F, const ViscousLevel& C) {
+  const IndexRange rf = F.grid.range, rc = C.grid.range;
+  const auto fc = F.wc, fk = F.wk, cc = C.wc, ck = C.wk;
+  par_for_2d(
+      "vmg_coarse_weights", rc.js, rc.je + 1, rc.is, rc.ie + 1,
+      KOKKOS_LAMBDA(const int J, const int I) {
+        const int j0 = fine_of(rf.js, rc.js, J), i0 = fine_of(rf.is, rc.is, I);
+        if (J <= rc.je && I <= rc.ie) {
+          Real s = 0, n = 0;
+          for (int a = 0; a < 2; ++a)
+            for (int b = 0; b < 2; ++b) {
+              const Real v = fc(j0 + a, i0 + b);
+              if (v > 0) s += v, n += 1;
+            }
+          cc(J, I) = n > 0 ? s / n : Real(0);
+        }
+        // Corner (J, I) is the fine corner (j0, i0).
+        const Real wt[3] = {0.25, 0.5, 0.25};
+        Real s = 0, n = 0;
+        for (int a = 0; a < 3; ++a)
+          for (int b = 0; b < 3; ++b) {
+            const Real v = fk(j0 - 1 + a, i0 - 1 + b);
+            if (v > 0) s += wt[a] * wt[b] * v, n += wt[a] * wt[b];
+          }
+        ck(J, I) = n > 0 ? s / n : Real(0);
+      });
+}
+
+}  // namespace vmg
+
+// Direct solve of the coarsest level: Eigen's sparse LDLᵀ of its stencils on
+// the host (the pattern analysed once, the factorisation redone per
+// operator). On host backends each solve is the LDLᵀ solve in place; on a
+// device the dense inverse goes to the device once per operator and each
+// solve is one kernel (x = A⁻¹ b in a fixed order), with no host round trip.
+// Everything is allocated once: the unknowns (the open points) do not change.
+class ViscousCoarseSolver {
+ public:
+  explicit ViscousCoarseSolver(const ViscousLevel& L)
+      : r_(L.grid.range),
+        su_(Kokkos::create_mirror_view(L.su)),
+        sw_(Kokkos::create_mirror_view(L.sw)) {
+    auto ou = Kokkos::create_mirror_view_and_copy(HostSpace(), L.open_u);
+    auto ow = Kokkos::create_mirror_view_and_copy(HostSpace(), L.open_w);
+    // Unknown numbers: the open u-faces, then the open w-faces; −1 elsewhere.
+    id_u_ = Kokkos::View<int**, HostSpace>("vmg_id_u", ou.extent(0), ou.extent(1));
+    id_w_ = Kokkos::View<int**, HostSpace>("vmg_id_w", ow.extent(0), ow.extent(1));
+    Kokkos::deep_copy(id_u_, -1);
+    Kokkos::deep_copy(id_w_, -1);
+    int n = 0;
+    for (int j = r_.js; j <= r_.je; ++j)
+      for (int i = r_.is; i <= r_.ie + 1; ++i)
+        if (ou(j, i) > 0) id_u_(j, i) = n++;
+    for (int j = r_.js; j <= r_.je + 1; ++j)
+      for (int i = r_.is; i <= r_.ie; ++i)
+        if (ow(j, i) > 0) id_w_(j, i) = n++;
+    n_ = n;
+    rhs_.resize(n);
+    if constexpr (kHostKernels) return;
+    inverse_ = Kokkos::View<Real**, Layout, MemSpace>(
+        Kokkos::view_alloc(Kokkos::WithoutInitializing, "vmg_coarse_inverse"), n, n);
+    inverse_h_ = Kokkos::create_mirror_view(inverse_);
+    where_ = Kokkos::View<int**, Layout, MemSpace>("vmg_coarse_where", n, 3);
+    auto wh = Kokkos::create_mirror_view(where_);
+    for (int j = 0; j < int(id_u_.extent(0)); ++j)
+      for (int i = 0; i < int(id_u_.extent(1)); ++i)
+        if (id_u_(j, i) >= 0) wh(id_u_(j, i), 0) = 0, wh(id_u_(j, i), 1) = j, wh(id_u_(j, i), 2) = i;
+    for (int j = 0; j < int(id_w_.extent(0)); ++j)
+      for (int i = 0; i < int(id_w_.extent(1)); ++i)
+        if (id_w_(j, i) >= 0) wh(id_w_(j, i), 0) = 1, wh(id_w_(j, i), 1) = j, wh(id_w_(j, i), 2) = i;
+    Kokkos::deep_copy(where_, wh);
+  }
+
+  // Factorise the level's current stencils.
+  void factorise(const ViscousLevel& L) {
+    Kokkos::deep_copy(su_, L.su);
+    Kokkos::deep_copy(sw_, L.sw);
+    count_host_read();
+    const auto su = su_, sw = sw_;
+    std::vector<Eigen::Triplet<double>>& t = triplets_;
+    t.clear();
+    auto add = [&](int row, int col, double v) {
+      if (col >= 0 && col <= row) t.emplace_back(row, col, v);  // the lower triangle
+    };
+    for (int j = r_.js; j <= r_.je; ++j)
+      for (int i = r_.is; i <= r_.ie + 1; ++i) {
+        const int row = id_u_(j, i);
+        if (row < 0) continue;
+        add(row, row, su(0, j, i));
+        add(row, id_u_(j, i - 1), su(1, j, i));
+        add(row, id_u_(j, i + 1), su(2, j, i));
+        add(row, id_u_(j - 1, i), su(3, j, i));
+        add(row, id_u_(j + 1, i), su(4, j, i));
+      }
+    for (int j = r_.js; j <= r_.je + 1; ++j)
+      for (int i = r_.is; i <= r_.ie; ++i) {
+        const int row = id_w_(j, i);
+        if (row < 0) continue;
+        add(row, row, sw(0, j, i));
+        add(row, id_w_(j - 1, i), sw(1, j, i));
+        add(row, id_w_(j + 1, i), sw(2, j, i));
+        add(row, id_w_(j, i - 1), sw(3, j, i));
+        add(row, id_w_(j, i + 1), sw(4, j, i));
+        add(row, id_u_(j, i), sw(5, j, i));
+        add(row, id_u_(j - 1, i), sw(6, j, i));
+        add(row, id_u_(j, i + 1), sw(7, j, i));
+        add(row, id_u_(j - 1, i + 1), sw(8, j, i));
+      }
+    Eigen::SparseMatrix<double> A(n_, n_);
+    A.setFromTriplets(t.begin(), t.end());
+    if (!analysed_) ldlt_.analyzePattern(A), analysed_ = true;  // the same pattern every time
+    ldlt_.factorize(A);                                          // reads the lower triangle
+    if (ldlt_.info() != Eigen::Success)
+      throw std::runtime_error("viscous multigrid: coarsest-level factorisation failed");
+    if constexpr (kHostKernels) return;
+    auto h = inverse_h_;
+    Eigen::VectorXd e = Eigen::VectorXd::Zero(n_);
+    for (int c = 0; c < n_; ++c) {
+      e[c] = 1;
+      const Eigen::VectorXd col = ldlt_.solve(e);
+      e[c] = 0;
+      for (int q = 0; q < n_; ++q) h(q, c) = Real(col[q]);
+    }
+    for (int q = 0; q < n_; ++q)  // exactly symmetric, as the preconditioner must be
+      for (int c = q + 1; c < n_; ++c) h(q, c) = h(c, q) = Real(0.5) * (h(q, c) + h(c, q));
+    Kokkos::deep_copy(inverse_, h);
+  }
+
+  void solve(const ViscousLevel& L) {
+    fill_2d(L.xu, 0);
+    fill_2d(L.xw, 0);
+    if constexpr (kHostKernels) {  // the level's arrays are host memory
+      for (int j = r_.js; j <= r_.je; ++j)
+        for (int i = r_.is; i <= r_.ie + 1; ++i)
+          if (id_u_(j, i) >= 0) rhs_[id_u_(j, i)] = L.bu(j, i);
+      for (int j = r_.js; j <= r_.je + 1; ++j)
+        for (int i = r_.is; i <= r_.ie; ++i)
+          if (id_w_(j, i) >= 0) rhs_[id_w_(j, i)] = L.bw(j, i);
+      const Eigen::VectorXd x = ldlt_.solve(rhs_);
+      for (int j = r_.js; j <= r_.je; ++j)
+        for (int i = r_.is; i <= r_.ie + 1; ++i)
+          if (id_u_(j, i) >= 0) L.xu(j, i) = Real(x[id_u_(j, i)]);
+      for (int j = r_.js; j <= r_.je + 1; ++j)
+        for (int i = r_.is; i <= r_.ie; ++i)
+          if (id_w_(j, i) >= 0) L.xw(j, i) = Real(x[id_w_(j, i)]);
+      return;
+    }
+    const auto inv = inverse_;
+    const auto wh = where_;
+    const auto bu = L.bu, bw = L.bw, xu = L.xu, xw = L.xw;
+    const int n = n_;
+    par_for_1d(
+        "vmg_coarse_solve", 0, n - 1, KOKKOS_LAMBDA(const int q) {
+          Real s = 0;
+          for (int m = 0; m < n; ++m)
+            s += inv(q, m) * (wh(m, 0) == 0 ? bu(wh(m, 1), wh(m, 2)) : bw(wh(m, 1), wh(m, 2)));
+          if (wh(q, 0) == 0)
+            xu(wh(q, 1), wh(q, 2)) = s;
+          else
+            xw(wh(q, 1), wh(q, 2)) = s;
+        });
+  }
+
+ private:
+  IndexRange r_;
+  int n_ = 0;
+  RealArray3D::HostMirror su_, sw_;
+  Kokkos::View<int**, HostSpace> id_u_, id_w_;
+  std::vector<Eigen::Triplet<double>> triplets_;
+  Eigen::SimplicialLDLT<Eigen::SparseMatrix<double>> ldlt_;
+  bool analysed_ = false;
+  Eigen::VectorXd rhs_;
+  Kokkos::View<Real**, Layout, MemSpace> inverse_;
+  Kokkos::View<Real**, Layout, MemSpace>::HostMirror inverse_h_;
+  Kokkos::View<int**, Layout, MemSpace> where_;
+};
+
+namespace {
+
+// A level's own arrays on grid g (geometry, weights, stencils, work).
+ViscousLevel make_level(const Grid& g) {
+  const IndexRange r = g.range;
+  const int cx = r.cells_x(), cz = r.cells_z();
+  ViscousLevel L;
+  L.grid = g;
+  L.open_u = RealArray2D("vmg_open_u", cz, cx + 1);
+  L.open_w = RealArray2D("vmg_open_w", cz + 1, cx);
+  L.nxw = RealArray3D("vmg_nxw", 3, cz, cx);
+  L.nzw = RealArray3D("vmg_nzw", 3, cz, cx);
+  L.uzw = RealArray3D("vmg_uzw", 3, cz + 1, cx + 1);
+  L.wxw = RealArray3D("vmg_wxw", 3, cz + 1, cx + 1);
+  L.wc = RealArray2D("vmg_wc", cz, cx);
+  L.wk = RealArray2D("vmg_wk", cz + 1, cx + 1);
+  L.du = like(L.open_u, "vmg_du");
+  L.dw = like(L.open_w, "vmg_dw");
+  L.xu = like(L.open_u, "vmg_xu");
+  L.xw = like(L.open_w, "vmg_xw");
+  L.bu = like(L.open_u, "vmg_bu");
+  L.bw = like(L.open_w, "vmg_bw");
+  return L;
+}
+
+}  // namespace
+
+ViscousMultigrid::ViscousMultigrid(const Grid& fine, const DrumShape& drum,
+                                   const RealArray2D& open_u, const RealArray2D& open_w,
+                                   const RealArray3D& nxw, const RealArray3D& nzw,
+                                   const RealArray3D& uzw, const RealArray3D& wxw, int smoothing,
+                                   int coarsest_cells)
+    : smoothing_(smoothing > 0 ? smoothing : 1), drum_(drum) {
+  const IndexRange r = fine.range;
+  const int cx = r.cells_x(), cz = r.cells_z();
+  ViscousLevel f;
+  f.grid = fine;
+  f.open_u = open_u, f.open_w = open_w;
+  f.nxw = nxw, f.nzw = nzw, f.uzw = uzw, f.wxw = wxw;
+  f.su = RealArray3D("vmg_su", ViscousLevel::kStencil, cz, cx + 1);
+  f.sw = RealArray3D("vmg_sw", ViscousLevel::kStencil, cz + 1, cx);
+  f.ru = like(open_u, "vmg_ru");
+  f.rw = like(open_w, "vmg_rw");
+  levels_.push_back(f);
+  while (long(levels_.back().grid.range.nx) * levels_.back().grid.range.nz > coarsest_cells &&
+         levels_.back().grid.range.nx > 2 && levels_.back().grid.range.nz > 2) {
+    const Grid& gf = levels_.back().grid;
+    Grid gc;
+    gc.range = IndexRange((gf.range.nx + 1) / 2, (gf.range.nz + 1) / 2, gf.range.ng);
+    gc.dx = 2 * gf.dx;
+    gc.x0 = gf.x0, gc.z0 = gf.z0;
+    ViscousLevel c = make_level(gc);
+    const int ccx = gc.range.cells_x(), ccz = gc.range.cells_z();
+    c.su = RealArray3D("vmg_su", ViscousLevel::kStencil, ccz, ccx + 1);
+    c.sw = RealArray3D("vmg_sw", ViscousLevel::kStencil, ccz + 1, ccx);
+    c.ru = like(c.open_u, "vmg_ru");
+    c.rw = like(c.open_w, "vmg_rw");
+    vmg::coarse_open(levels_.back(), c);
+    viscous_difference_weights(gc, drum, c.open_u, c.open_w, c.nxw, c.nzw, c.uzw, c.wxw);
+    levels_.push_back(c);
+  }
+  coarse_ = std::make_unique<ViscousCoarseSolver>(levels_.back());
+  Kokkos::fence();
+}
+
+ViscousMultigrid::~ViscousMultigrid() = default;
+
+void ViscousMultigrid::set_coefficients(const RealArray2D& wc, const RealArray2D& wk,
+                                        const RealArray2D& du, const RealArray2D& dw) {
+  ViscousLevel& f = levels_[0];
+  f.wc = wc, f.wk = wk;
+  f.du = du, f.dw = dw;
+  vmg::stencils(f);
+  for (size_t l = 1; l < levels_.size(); ++l) {
+    const ViscousLevel& F = levels_[l - 1];
+    const ViscousLevel& C = levels_[l];
+    vmg::coarse_weights(F, C);
+    vmg::restrict_to(F, F.du, F.dw, C, C.du, C.dw);
+    vmg::stencils(C);
+  }
+  coarse_->factorise(levels_.back());
+}
+
+void ViscousMultigrid::cycle(int l) {
+  const ViscousLevel& L = levels_[l];
+  if (l + 1 == levels()) {
+    coarse_->solve(L);
+    return;
+  }
+  vmg::first_sweep(L);  // = x = 0 and the first colour class of the first sweep
+  for (int s = 0; s < smoothing_; ++s) {
+    if (s > 0) vmg::smooth(L, true, 0);
+    vmg::smooth(L, true, 1);
+    vmg::smooth(L, false, 0);
+    vmg::smooth(L, false, 1);
+  }
+  vmg::residual(L);
+  const ViscousLevel& C = levels_[l + 1];
+  vmg::restrict_to(L, L.ru, L.rw, C, C.bu, C.bw);
+  cycle(l + 1);
+  vmg::prolong(C, L);
+  for (int s = 0; s < smoothing_; ++s) {
+    vmg::smooth(L, false, 1);
+    vmg::smooth(L, false, 0);
+    vmg::smooth(L, true, 1);
+    vmg::smooth(L, true, 0);
+  }
+}
+
+void ViscousMultigrid::vcycle(const RealArray2D& bu, const RealArray2D& bw, const RealArray2D& xu,
+                              const RealArray2D& xw) {
+  ViscousLevel& f = levels_[0];
+  f.bu = bu, f.bw = bw, f.xu = xu, f.xw = xw;
+  cycle(0);
+  f.bu = f.bw = f.xu = f.xw = RealArray2D();
+}
+
+void ViscousMultigrid::apply(const RealArray2D& u, const RealArray2D& w, const RealArray2D& lu,
+                             const RealArray2D& lw) {
+  ViscousLevel& f = levels_[0];
+  // r = 0 − A x, negated.
+  const RealArray2D zu = like(u, "vmg_zero_u"), zw = like(w, "vmg_zero_w");
+  f.bu = zu, f.bw = zw, f.xu = u, f.xw = w;
+  const RealArray2D ru = f.ru, rw = f.rw;
+  f.ru = lu, f.rw = lw;
+  vmg::residual(f);
+  f.ru = ru, f.rw = rw;
+  f.bu = f.bw = f.xu = f.xw = RealArray2D();
+  const IndexRange r = f.grid.range;
+  par_for_2d(
+      "vmg_negate", r.js, r.je + 1, r.is, r.ie + 1, KOKKOS_LAMBDA(const int j, const int i) {
+        if (j <= r.je) lu(j, i) = -lu(j, i);
+        if (i <= r.ie) lw(j, i) = -lw(j, i);
+      });
+}
+
+}  // namespace drumseg

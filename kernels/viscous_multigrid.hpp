@@ -1,0 +1,116 @@
+// Coupled geometric multigrid for the implicit viscous operator of
+// viscosity.hpp: one V-cycle on both velocity components at once, with the
+// u–w coupling of the shear terms on every level (docs/physics.md,
+// "Discretisation"; docs/performance.md gives the measurements).
+//
+// Why: the block preconditioners (one V-cycle per component) miss the u–w
+// coupling at the jumps of η (10⁵ between the bed at η_max and the flowing
+// layer), and that coupling is smooth: only a coarse operator of both
+// components corrects it.
+//
+// Levels: the MAC grid itself, then grids of 2×2 cells (odd sizes: the last
+// coarse cell reaches past the domain, where nothing is open), down to a
+// coarsest level that is solved directly. Every level carries the same
+// discretisation as the fine operator, written as an energy (so every level
+// is symmetric positive definite, and so is the V-cycle):
+//
+//   E = Σ_cells ½ Wu θ (a_hi u_E − a_lo u_W)² + ½ Ww θ (a_hi w_N − a_lo w_S)²
+//     + Σ_corners ½ θ (√Ku (a_hi u_N − a_lo u_S) + √Kw (a_hi w_E − a_lo w_W))²
+//     + ½ Σ D (u² or w²),
+//
+// with the wall weights (a_lo, a_hi, θ) of the level's own grid against the
+// drum (no-slip ghosts as on the fine grid). On the fine level Wu = Ww = 2η
+// and Ku = Kw = η at the corners; a coarse level takes them from the finer
+// one as conductances: along the direction of the difference in series
+// (half cell, cell, half cell), across it in parallel. So a thin layer of
+// low η (the flowing layer, a few cells deep) stays a weak link on coarse
+// grids instead of being averaged away; Ku and Kw differ where η is
+// anisotropic at the coarse scale. D: the fine inertia restricted (the
+// row sums of Pᵀ D P).
+//
+// Transfers: MAC bilinear prolongation (u: linear across the coarse face's
+// rows, ½–½ between coarse faces; w likewise) and its transpose as
+// restriction (area-integrated residuals add up). Smoother: Gauss–Seidel
+// over the four colour classes u red, u black, w red, w black (each update
+// with the current other component), in reverse order after the coarse
+// correction. Coarsest level: sparse LDLᵀ (Eigen) on the host; on a device
+// its dense inverse, applied by one kernel.
+#pragma once
+
+#include <memory>
+#include <vector>
+
+#include "drum.hpp"
+#include "grid.hpp"
+#include "parallel.hpp"
+
+namespace drumseg {
+
+// The wall weights (a_lo, a_hi, θ) of the viscous operator's differences on
+// grid g (viscosity.hpp): per cell the x-difference of u (nxw) and the
+// z-difference of w (nzw), per corner the z-difference of u (uzw) and the
+// x-difference of w (wxw), for the open velocity points given.
+void viscous_difference_weights(const Grid& g, const DrumShape& drum, const RealArray2D& open_u,
+                                const RealArray2D& open_w, const RealArray3D& nxw,
+                                const RealArray3D& nzw, const RealArray3D& uzw,
+                                const RealArray3D& wxw);
+
+// One level: its grid (two ghost layers), geometry, weights, explicit
+// stencils and the cycle's arrays (u on x-faces, w on z-faces, field layout).
+struct ViscousLevel {
+  // Stencil slots: 0 the diagonal, 1–4 the same component's neighbours,
+  // 5–8 the other component's, 9 the inverse diagonal (0 where closed).
+  // u-row (j, i): 1 u(j,i−1), 2 u(j,i+1), 3 u(j−1,i), 4 u(j+1,i),
+  //               5 w(j,i), 6 w(j,i−1), 7 w(j+1,i), 8 w(j+1,i−1).
+  // w-row (j, i): 1 w(j−1,i), 2 w(j+1,i), 3 w(j,i−1), 4 w(j,i+1),
+  //               5 u(j,i), 6 u(j−1,i), 7 u(j,i+1), 8 u(j−1,i+1).
+  static constexpr int kStencil = 10;
+  Grid grid;
+  RealArray2D open_u, open_w;
+  RealArray3D nxw, nzw, uzw, wxw;
+  RealArray2D wc, wk;              // 2η per cell, η per corner (viscosity.cpp)
+  RealArray2D du, dw;              // inertia
+  RealArray3D su, sw;              // stencils of the u- and w-rows
+  RealArray2D xu, xw, bu, bw, ru, rw;
+};
+
+class ViscousCoarseSolver;  // viscous_multigrid.cpp
+
+class ViscousMultigrid {
+ public:
+  // The fine level is the viscous solver's own grid and geometry (aliased,
+  // not copied); coarse levels are built from the drum shape.
+  // smoothing: Gauss–Seidel sweeps (of all four colour classes) before and
+  // after each coarse correction. coarsest_cells: solve directly at or below.
+  ViscousMultigrid(const Grid& fine, const DrumShape& drum, const RealArray2D& open_u,
+                   const RealArray2D& open_w, const RealArray3D& nxw, const RealArray3D& nzw,
+                   const RealArray3D& uzw, const RealArray3D& wxw, int smoothing,
+                   int coarsest_cells = kHostKernels ? 1024 : 256);
+  ~ViscousMultigrid();
+
+  // The fine operator's weights (2η per cell, η per corner, viscosity.cpp)
+  // and inertia; builds every level and factorises the coarsest.
+  void set_coefficients(const RealArray2D& wc, const RealArray2D& wk, const RealArray2D& du,
+                        const RealArray2D& dw);
+
+  // (xu, xw) ≈ A⁻¹ (bu, bw) by one V-cycle from 0 (field layout; xu, xw are
+  // written everywhere, 0 at the points that are not unknowns).
+  void vcycle(const RealArray2D& bu, const RealArray2D& bw, const RealArray2D& xu,
+              const RealArray2D& xw);
+
+  // (lu, lw) = A (u, w) with the fine level's stencils (for tests).
+  void apply(const RealArray2D& u, const RealArray2D& w, const RealArray2D& lu,
+             const RealArray2D& lw);
+
+  int levels() const { return static_cast<int>(levels_.size()); }
+  const ViscousLevel& level(int l) const { return levels_[l]; }
+
+ private:
+  void cycle(int l);
+  int smoothing_;
+  DrumShape drum_;
+  std::vector<ViscousLevel> levels_;
+  std::unique_ptr<ViscousCoarseSolver> coarse_;
+};
+
+}  // namespace drumseg
