@@ -121,9 +121,23 @@ int bench_state_command(const BenchOptions& opt) {
   const double triad = stream_triad_gbs(size_t(1) << 25, 5);
   std::printf("STREAM-like triad (3 x 2^25 doubles): %.2f GB/s\n", triad);
   // The state's configuration with this version's defaults for the keys it
-  // predates (not how its run went on, as a restart would): the benchmark
-  // measures this version's step from that state.
-  const Config cfg = parse_config_string(read_checkpoint_config(opt.state), opt.state, opt.overrides);
+  // predates (not how its run went on, as a restart would) and for the
+  // solvers' settings, unless --set gives them: the state fixes the case,
+  // the grid and the time, and the benchmark measures this version's step
+  // from there.
+  std::vector<std::string> overrides;
+  const Config defaults;
+  for (const char* key : {"numerics.viscous_preconditioner", "numerics.viscous_initial_guess",
+                          "numerics.viscous_tolerance", "numerics.pressure_tolerance",
+                          "numerics.viscous_smoothing", "numerics.solver_checks",
+                          "numerics.preconditioner_precision"}) {
+    const std::string k = std::string(key) + "=";
+    if (std::none_of(opt.overrides.begin(), opt.overrides.end(),
+                     [&](const std::string& o) { return o.rfind(k, 0) == 0; }))
+      overrides.push_back(k + config_value(defaults, key));
+  }
+  overrides.insert(overrides.end(), opt.overrides.begin(), opt.overrides.end());
+  const Config cfg = parse_config_string(read_checkpoint_config(opt.state), opt.state, overrides);
   if (cfg.problem != ProblemKind::Drum)
     throw InputError("--state", opt.state, "the drum benchmark needs a drum run's checkpoint");
   Problem p = make_problem(cfg);

@@ -95,82 +95,73 @@ void viscous_difference_weights(const Grid& g, const DrumShape& drum, const Real
 // in functions of an unnamed one that templates use).
 namespace vmg {
 
-// Explicit stencils of both rows from the level's weights (the energy of the
-// header, differentiated).
+// Explicit stencils from the level's weights (the energy of the header,
+// differentiated), each coupling stored once (viscous_multigrid.hpp).
 void stencils(const ViscousLevel& L) {
   const IndexRange r = L.grid.range;
   const auto ou = L.open_u, ow = L.open_w, du = L.du, dw = L.dw;
   const auto nxw = L.nxw, nzw = L.nzw, uzw = L.uzw, wxw = L.wxw;
   const auto wc = L.wc, wk = L.wk;
-  const auto su = L.su, sw = L.sw;
+  const auto su = L.su, sw = L.sw, sx = L.sx;
   par_for_2d(
       "vmg_stencils", r.js, r.je + 1, r.is, r.ie + 1, KOKKOS_LAMBDA(const int j, const int i) {
         if (j <= r.je) {  // u-row at face (j, i)
           if (!(ou(j, i) > 0)) {
-            for (int k = 0; k < ViscousLevel::kStencil; ++k) su(k, j, i) = 0;
+            for (int k = 0; k < 3; ++k) su(k, j, i) = 0;
+            for (int k = 0; k < 4; ++k) sx(k, j, i) = 0;
           } else {
             const Real wl = wc(j, i - 1) * nxw(2, j, i - 1), a0l = nxw(0, j, i - 1), a1l = nxw(1, j, i - 1);
-            const Real wr = wc(j, i) * nxw(2, j, i), a0r = nxw(0, j, i), a1r = nxw(1, j, i);
+            const Real wr = wc(j, i) * nxw(2, j, i), a0r = nxw(0, j, i);
             const Real kb = wk(j, i) * uzw(2, j, i), b0b = uzw(0, j, i), b1b = uzw(1, j, i);
-            const Real kt = wk(j + 1, i) * uzw(2, j + 1, i), b0t = uzw(0, j + 1, i), b1t = uzw(1, j + 1, i);
+            const Real kt = wk(j + 1, i) * uzw(2, j + 1, i), b0t = uzw(0, j + 1, i);
             const Real c0b = wxw(0, j, i), c1b = wxw(1, j, i), c0t = wxw(0, j + 1, i), c1t = wxw(1, j + 1, i);
             const Real diag = du(j, i) + a1l * a1l * wl + a0r * a0r * wr + kb * b1b * b1b + kt * b0t * b0t;
-            su(0, j, i) = diag;
-            su(1, j, i) = -a1l * a0l * wl;
-            su(2, j, i) = -a0r * a1r * wr;
-            su(3, j, i) = -kb * b1b * b0b;
-            su(4, j, i) = -kt * b0t * b1t;
-            su(5, j, i) = kb * b1b * c1b;
-            su(6, j, i) = -kb * b1b * c0b;
-            su(7, j, i) = -kt * b0t * c1t;
-            su(8, j, i) = kt * b0t * c0t;
-            su(9, j, i) = diag > 0 ? 1 / diag : Real(0);
+            su(0, j, i) = diag > 0 ? 1 / diag : Real(0);
+            su(1, j, i) = -a1l * a0l * wl;  // u(j, i − 1)
+            su(2, j, i) = -kb * b1b * b0b;  // u(j − 1, i)
+            sx(0, j, i) = kb * b1b * c1b;   // w(j, i)
+            sx(1, j, i) = -kb * b1b * c0b;  // w(j, i − 1)
+            sx(2, j, i) = -kt * b0t * c1t;  // w(j + 1, i)
+            sx(3, j, i) = kt * b0t * c0t;   // w(j + 1, i − 1)
           }
         }
         if (i <= r.ie) {  // w-row at face (j, i)
           if (!(ow(j, i) > 0)) {
-            for (int k = 0; k < ViscousLevel::kStencil; ++k) sw(k, j, i) = 0;
+            for (int k = 0; k < 3; ++k) sw(k, j, i) = 0;
           } else {
             const Real wb = wc(j - 1, i) * nzw(2, j - 1, i), a0b = nzw(0, j - 1, i), a1b = nzw(1, j - 1, i);
-            const Real wt = wc(j, i) * nzw(2, j, i), a0t = nzw(0, j, i), a1t = nzw(1, j, i);
+            const Real wt = wc(j, i) * nzw(2, j, i), a0t = nzw(0, j, i);
             const Real kl = wk(j, i) * wxw(2, j, i), c0l = wxw(0, j, i), c1l = wxw(1, j, i);
-            const Real kr = wk(j, i + 1) * wxw(2, j, i + 1), c0r = wxw(0, j, i + 1), c1r = wxw(1, j, i + 1);
-            const Real b0l = uzw(0, j, i), b1l = uzw(1, j, i), b0r = uzw(0, j, i + 1), b1r = uzw(1, j, i + 1);
+            const Real kr = wk(j, i + 1) * wxw(2, j, i + 1), c0r = wxw(0, j, i + 1);
             const Real diag = dw(j, i) + a1b * a1b * wb + a0t * a0t * wt + kl * c1l * c1l + kr * c0r * c0r;
-            sw(0, j, i) = diag;
-            sw(1, j, i) = -a1b * a0b * wb;
-            sw(2, j, i) = -a0t * a1t * wt;
-            sw(3, j, i) = -kl * c1l * c0l;
-            sw(4, j, i) = -kr * c0r * c1r;
-            sw(5, j, i) = kl * c1l * b1l;
-            sw(6, j, i) = -kl * c1l * b0l;
-            sw(7, j, i) = -kr * c0r * b1r;
-            sw(8, j, i) = kr * c0r * b0r;
-            sw(9, j, i) = diag > 0 ? 1 / diag : Real(0);
+            sw(0, j, i) = diag > 0 ? 1 / diag : Real(0);
+            sw(1, j, i) = -a1b * a0b * wb;  // w(j − 1, i)
+            sw(2, j, i) = -kl * c1l * c0l;  // w(j, i − 1)
           }
         }
       });
 }
 
-// Σ of the off-diagonal terms of the u- and w-rows at (j, i).
+// The off-diagonal part of the u- and w-rows at (j, i), each coupling read
+// where it is stored (the neighbour's entry for the east and north ones).
 template <class S, class X>
-KOKKOS_INLINE_FUNCTION Real off_u(const S& s, const X& u, const X& w, int j, int i) {
-  return s(1, j, i) * u(j, i - 1) + s(2, j, i) * u(j, i + 1) + s(3, j, i) * u(j - 1, i) +
-         s(4, j, i) * u(j + 1, i) + s(5, j, i) * w(j, i) + s(6, j, i) * w(j, i - 1) +
-         s(7, j, i) * w(j + 1, i) + s(8, j, i) * w(j + 1, i - 1);
+KOKKOS_INLINE_FUNCTION Real off_u(const S& su, const S& sx, const X& u, const X& w, int j, int i) {
+  return su(1, j, i) * u(j, i - 1) + su(1, j, i + 1) * u(j, i + 1) + su(2, j, i) * u(j - 1, i) +
+         su(2, j + 1, i) * u(j + 1, i) + sx(0, j, i) * w(j, i) + sx(1, j, i) * w(j, i - 1) +
+         sx(2, j, i) * w(j + 1, i) + sx(3, j, i) * w(j + 1, i - 1);
 }
 template <class S, class X>
-KOKKOS_INLINE_FUNCTION Real off_w(const S& s, const X& u, const X& w, int j, int i) {
-  return s(1, j, i) * w(j - 1, i) + s(2, j, i) * w(j + 1, i) + s(3, j, i) * w(j, i - 1) +
-         s(4, j, i) * w(j, i + 1) + s(5, j, i) * u(j, i) + s(6, j, i) * u(j - 1, i) +
-         s(7, j, i) * u(j, i + 1) + s(8, j, i) * u(j - 1, i + 1);
+KOKKOS_INLINE_FUNCTION Real off_w(const S& sw, const S& sx, const X& u, const X& w, int j, int i) {
+  return sw(1, j, i) * w(j - 1, i) + sw(1, j + 1, i) * w(j + 1, i) + sw(2, j, i) * w(j, i - 1) +
+         sw(2, j, i + 1) * w(j, i + 1) + sx(0, j, i) * u(j, i) + sx(2, j - 1, i) * u(j - 1, i) +
+         sx(1, j, i + 1) * u(j, i + 1) + sx(3, j - 1, i + 1) * u(j - 1, i + 1);
 }
 
 // One colour class of one component: the points with (i + j) mod 2 = colour.
 void smooth(const ViscousLevel& L, bool u_component, int colour) {
   const IndexRange r = L.grid.range;
   const auto u = L.xu, w = L.xw, bu = L.bu, bw = L.bw;
-  const auto su = L.su, sw = L.sw;
+  const auto su = L.su, sw = L.sw, sx = L.sx;
   const int jb = r.js, is = r.is;
   if (u_component) {
     const int ie = r.ie + 1;  // u-faces is..ie+1 in each row
@@ -178,7 +169,7 @@ void smooth(const ViscousLevel& L, bool u_component, int colour) {
         "vmg_smooth_u", jb, r.je, 0, (r.nx + 2) / 2 - 1, KOKKOS_LAMBDA(const int j, const int k) {
           const int i = is + 2 * k + ((is + j + colour) & 1);
           if (i > ie) return;
-          u(j, i) = su(9, j, i) * (bu(j, i) - off_u(su, u, w, j, i));
+          u(j, i) = su(0, j, i) * (bu(j, i) - off_u(su, sx, u, w, j, i));
         });
   } else {
     const int ie = r.ie;  // w-faces in rows js..je+1
@@ -186,7 +177,7 @@ void smooth(const ViscousLevel& L, bool u_component, int colour) {
         "vmg_smooth_w", jb, r.je + 1, 0, (r.nx + 1) / 2 - 1, KOKKOS_LAMBDA(const int j, const int k) {
           const int i = is + 2 * k + ((is + j + colour) & 1);
           if (i > ie) return;
-          w(j, i) = sw(9, j, i) * (bw(j, i) - off_w(sw, u, w, j, i));
+          w(j, i) = sw(0, j, i) * (bw(j, i) - off_w(sw, sx, u, w, j, i));
         });
   }
 }
@@ -203,7 +194,7 @@ void first_sweep(const ViscousLevel& L) {
       "vmg_first_sweep", 0, cz - 1, 0, cx - 1, KOKKOS_LAMBDA(const int j, const int i) {
         if (j < int(u.extent(0))) {
           const bool first = j >= r.js && j <= r.je && i >= r.is && i <= r.ie + 1 && ((i + j) & 1) == 0;
-          u(j, i) = first ? su(9, j, i) * bu(j, i) : Real(0);
+          u(j, i) = first ? su(0, j, i) * bu(j, i) : Real(0);
         }
         if (i < int(w.extent(1))) w(j, i) = 0;
       });
@@ -213,14 +204,14 @@ void first_sweep(const ViscousLevel& L) {
 void residual(const ViscousLevel& L) {
   const IndexRange r = L.grid.range;
   const auto u = L.xu, w = L.xw, bu = L.bu, bw = L.bw, ru = L.ru, rw = L.rw;
-  const auto su = L.su, sw = L.sw;
+  const auto su = L.su, sw = L.sw, sx = L.sx;
   const auto ou = L.open_u, ow = L.open_w;
   par_for_2d(
       "vmg_residual", r.js, r.je + 1, r.is, r.ie + 1, KOKKOS_LAMBDA(const int j, const int i) {
         if (j <= r.je)
-          ru(j, i) = ou(j, i) > 0 ? bu(j, i) - su(0, j, i) * u(j, i) - off_u(su, u, w, j, i) : Real(0);
+          ru(j, i) = ou(j, i) > 0 ? bu(j, i) - u(j, i) / su(0, j, i) - off_u(su, sx, u, w, j, i) : Real(0);
         if (i <= r.ie)
-          rw(j, i) = ow(j, i) > 0 ? bw(j, i) - sw(0, j, i) * w(j, i) - off_w(sw, u, w, j, i) : Real(0);
+          rw(j, i) = ow(j, i) > 0 ? bw(j, i) - w(j, i) / sw(0, j, i) - off_w(sw, sx, u, w, j, i) : Real(0);
       });
 }
 
@@ -352,7 +343,8 @@ class ViscousCoarseSolver {
   explicit ViscousCoarseSolver(const ViscousLevel& L)
       : r_(L.grid.range),
         su_(Kokkos::create_mirror_view(L.su)),
-        sw_(Kokkos::create_mirror_view(L.sw)) {
+        sw_(Kokkos::create_mirror_view(L.sw)),
+        sx_(Kokkos::create_mirror_view(L.sx)) {
     auto ou = Kokkos::create_mirror_view_and_copy(HostSpace(), L.open_u);
     auto ow = Kokkos::create_mirror_view_and_copy(HostSpace(), L.open_w);
     // Unknown numbers: the open u-faces, then the open w-faces; −1 elsewhere.
@@ -388,8 +380,9 @@ class ViscousCoarseSolver {
   void factorise(const ViscousLevel& L) {
     Kokkos::deep_copy(su_, L.su);
     Kokkos::deep_copy(sw_, L.sw);
+    Kokkos::deep_copy(sx_, L.sx);
     count_host_read();
-    const auto su = su_, sw = sw_;
+    const auto su = su_, sw = sw_, sx = sx_;
     std::vector<Eigen::Triplet<double>>& t = triplets_;
     t.clear();
     auto add = [&](int row, int col, double v) {
@@ -399,25 +392,21 @@ class ViscousCoarseSolver {
       for (int i = r_.is; i <= r_.ie + 1; ++i) {
         const int row = id_u_(j, i);
         if (row < 0) continue;
-        add(row, row, su(0, j, i));
+        add(row, row, 1 / su(0, j, i));
         add(row, id_u_(j, i - 1), su(1, j, i));
-        add(row, id_u_(j, i + 1), su(2, j, i));
-        add(row, id_u_(j - 1, i), su(3, j, i));
-        add(row, id_u_(j + 1, i), su(4, j, i));
+        add(row, id_u_(j - 1, i), su(2, j, i));
       }
     for (int j = r_.js; j <= r_.je + 1; ++j)
       for (int i = r_.is; i <= r_.ie; ++i) {
         const int row = id_w_(j, i);
         if (row < 0) continue;
-        add(row, row, sw(0, j, i));
+        add(row, row, 1 / sw(0, j, i));
         add(row, id_w_(j - 1, i), sw(1, j, i));
-        add(row, id_w_(j + 1, i), sw(2, j, i));
-        add(row, id_w_(j, i - 1), sw(3, j, i));
-        add(row, id_w_(j, i + 1), sw(4, j, i));
-        add(row, id_u_(j, i), sw(5, j, i));
-        add(row, id_u_(j - 1, i), sw(6, j, i));
-        add(row, id_u_(j, i + 1), sw(7, j, i));
-        add(row, id_u_(j - 1, i + 1), sw(8, j, i));
+        add(row, id_w_(j, i - 1), sw(2, j, i));
+        add(row, id_u_(j, i), sx(0, j, i));
+        add(row, id_u_(j - 1, i), sx(2, j - 1, i));
+        add(row, id_u_(j, i + 1), sx(1, j, i + 1));
+        add(row, id_u_(j - 1, i + 1), sx(3, j - 1, i + 1));
       }
     Eigen::SparseMatrix<double> A(n_, n_);
     A.setFromTriplets(t.begin(), t.end());
@@ -477,7 +466,7 @@ class ViscousCoarseSolver {
  private:
   IndexRange r_;
   int n_ = 0;
-  RealArray3D::HostMirror su_, sw_;
+  RealArray3D::HostMirror su_, sw_, sx_;
   Kokkos::View<int**, HostSpace> id_u_, id_w_;
   std::vector<Eigen::Triplet<double>> triplets_;
   Eigen::SimplicialLDLT<Eigen::SparseMatrix<double>> ldlt_;
@@ -527,8 +516,9 @@ ViscousMultigrid::ViscousMultigrid(const Grid& fine, const DrumShape& drum,
   f.grid = fine;
   f.open_u = open_u, f.open_w = open_w;
   f.nxw = nxw, f.nzw = nzw, f.uzw = uzw, f.wxw = wxw;
-  f.su = RealArray3D("vmg_su", ViscousLevel::kStencil, cz, cx + 1);
-  f.sw = RealArray3D("vmg_sw", ViscousLevel::kStencil, cz + 1, cx);
+  f.su = RealArray3D("vmg_su", 3, cz, cx + 1);
+  f.sw = RealArray3D("vmg_sw", 3, cz + 1, cx);
+  f.sx = RealArray3D("vmg_sx", 4, cz, cx + 1);
   f.ru = like(open_u, "vmg_ru");
   f.rw = like(open_w, "vmg_rw");
   levels_.push_back(f);
@@ -541,8 +531,9 @@ ViscousMultigrid::ViscousMultigrid(const Grid& fine, const DrumShape& drum,
     gc.x0 = gf.x0, gc.z0 = gf.z0;
     ViscousLevel c = make_level(gc);
     const int ccx = gc.range.cells_x(), ccz = gc.range.cells_z();
-    c.su = RealArray3D("vmg_su", ViscousLevel::kStencil, ccz, ccx + 1);
-    c.sw = RealArray3D("vmg_sw", ViscousLevel::kStencil, ccz + 1, ccx);
+    c.su = RealArray3D("vmg_su", 3, ccz, ccx + 1);
+    c.sw = RealArray3D("vmg_sw", 3, ccz + 1, ccx);
+    c.sx = RealArray3D("vmg_sx", 4, ccz, ccx + 1);
     c.ru = like(c.open_u, "vmg_ru");
     c.rw = like(c.open_w, "vmg_rw");
     vmg::coarse_open(levels_.back(), c);

@@ -58,19 +58,18 @@ void viscous_difference_weights(const Grid& g, const DrumShape& drum, const Real
 // One level: its grid (two ghost layers), geometry, weights, explicit
 // stencils and the cycle's arrays (u on x-faces, w on z-faces, field layout).
 struct ViscousLevel {
-  // Stencil slots: 0 the diagonal, 1–4 the same component's neighbours,
-  // 5–8 the other component's, 9 the inverse diagonal (0 where closed).
-  // u-row (j, i): 1 u(j,i−1), 2 u(j,i+1), 3 u(j−1,i), 4 u(j+1,i),
-  //               5 w(j,i), 6 w(j,i−1), 7 w(j+1,i), 8 w(j+1,i−1).
-  // w-row (j, i): 1 w(j−1,i), 2 w(j+1,i), 3 w(j,i−1), 4 w(j,i+1),
-  //               5 u(j,i), 6 u(j−1,i), 7 u(j,i+1), 8 u(j−1,i+1).
-  static constexpr int kStencil = 10;
+  // Stencils, each coupling stored once: su (u-points) holds 1/diagonal,
+  // the coupling to u(j, i−1) and to u(j−1, i) (the east and north ones are
+  // the neighbours' west and south); sw (w-points) 1/diagonal, the coupling
+  // to w(j−1, i) and to w(j, i−1); sx (u-points) the u–w couplings of u(j, i)
+  // with w(j, i), w(j, i−1), w(j+1, i), w(j+1, i−1) (which the w-rows read
+  // at the u-points they couple with). 0 where closed.
   Grid grid;
   RealArray2D open_u, open_w;
   RealArray3D nxw, nzw, uzw, wxw;
   RealArray2D wc, wk;              // 2η per cell, η per corner (viscosity.cpp)
   RealArray2D du, dw;              // inertia
-  RealArray3D su, sw;              // stencils of the u- and w-rows
+  RealArray3D su, sw, sx;          // stencils
   RealArray2D xu, xw, bu, bw, ru, rw;
 };
 

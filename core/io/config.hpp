@@ -95,7 +95,7 @@ struct NumericsConfig {
   double max_dt = 1e-2;  // s
   double viscous_tolerance = 1e-8;  // relative residual of the implicit viscous solve
   double pressure_tolerance = 1e-9;  // relative residual of the pressure solve
-  ViscousPreconditioner viscous_preconditioner = ViscousPreconditioner::BlockGaussSeidel;
+  ViscousPreconditioner viscous_preconditioner = ViscousPreconditioner::CoupledMultigrid;
   ViscousGuess viscous_initial_guess = ViscousGuess::Previous;
   SolverChecks solver_checks = SolverChecks::Auto;
   int viscous_smoothing = 2;  // RB-GS sweeps before/after each coarse correction
