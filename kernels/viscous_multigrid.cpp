@@ -428,9 +428,9 @@ class ViscousCoarseSolver {
     Kokkos::deep_copy(inverse_, h);
   }
 
+  // x = A⁻¹ b at the unknowns; the level's other points are never written
+  // (0 from the allocation), so the solve writes only the unknowns.
   void solve(const ViscousLevel& L) {
-    fill_2d(L.xu, 0);
-    fill_2d(L.xw, 0);
     if constexpr (kHostKernels) {  // the level's arrays are host memory
       for (int j = r_.js; j <= r_.je; ++j)
         for (int i = r_.is; i <= r_.ie + 1; ++i)
