@@ -27,17 +27,20 @@
 // with more than that fraction inside is untouched.
 //
 // Solved by conjugate gradients on the coupled (u, w) system, preconditioned
-// by one multigrid V-cycle per component on the u–u and w–w blocks (the
-// generic Multigrid of the pressure projection).
+// by one V-cycle of the coupled multigrid of viscous_multigrid.hpp (both
+// components on every level, the default), or by block preconditioners: one
+// V-cycle of the generic Multigrid of the pressure projection per component
+// on the u–u and w–w blocks (block Jacobi), or three (block symmetric
+// Gauss–Seidel).
 #pragma once
+
+#include <memory>
 
 #include "cutcell.hpp"
 #include "drum.hpp"
 #include "mg_pcg.hpp"
 #include "pcg.hpp"
 #include "viscous_multigrid.hpp"
-
-#include <memory>
 
 namespace drumseg {
 

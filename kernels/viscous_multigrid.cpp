@@ -110,12 +110,15 @@ void stencils(const ViscousLevel& L) {
             for (int k = 0; k < 3; ++k) su(k, j, i) = 0;
             for (int k = 0; k < 4; ++k) sx(k, j, i) = 0;
           } else {
-            const Real wl = wc(j, i - 1) * nxw(2, j, i - 1), a0l = nxw(0, j, i - 1), a1l = nxw(1, j, i - 1);
+            const Real wl = wc(j, i - 1) * nxw(2, j, i - 1), a0l = nxw(0, j, i - 1),
+                       a1l = nxw(1, j, i - 1);
             const Real wr = wc(j, i) * nxw(2, j, i), a0r = nxw(0, j, i);
             const Real kb = wk(j, i) * uzw(2, j, i), b0b = uzw(0, j, i), b1b = uzw(1, j, i);
             const Real kt = wk(j + 1, i) * uzw(2, j + 1, i), b0t = uzw(0, j + 1, i);
-            const Real c0b = wxw(0, j, i), c1b = wxw(1, j, i), c0t = wxw(0, j + 1, i), c1t = wxw(1, j + 1, i);
-            const Real diag = du(j, i) + a1l * a1l * wl + a0r * a0r * wr + kb * b1b * b1b + kt * b0t * b0t;
+            const Real c0b = wxw(0, j, i), c1b = wxw(1, j, i), c0t = wxw(0, j + 1, i),
+                       c1t = wxw(1, j + 1, i);
+            const Real diag =
+                du(j, i) + a1l * a1l * wl + a0r * a0r * wr + kb * b1b * b1b + kt * b0t * b0t;
             su(0, j, i) = diag > 0 ? 1 / diag : Real(0);
             su(1, j, i) = -a1l * a0l * wl;  // u(j, i − 1)
             su(2, j, i) = -kb * b1b * b0b;  // u(j − 1, i)
@@ -129,11 +132,13 @@ void stencils(const ViscousLevel& L) {
           if (!(ow(j, i) > 0)) {
             for (int k = 0; k < 3; ++k) sw(k, j, i) = 0;
           } else {
-            const Real wb = wc(j - 1, i) * nzw(2, j - 1, i), a0b = nzw(0, j - 1, i), a1b = nzw(1, j - 1, i);
+            const Real wb = wc(j - 1, i) * nzw(2, j - 1, i), a0b = nzw(0, j - 1, i),
+                       a1b = nzw(1, j - 1, i);
             const Real wt = wc(j, i) * nzw(2, j, i), a0t = nzw(0, j, i);
             const Real kl = wk(j, i) * wxw(2, j, i), c0l = wxw(0, j, i), c1l = wxw(1, j, i);
             const Real kr = wk(j, i + 1) * wxw(2, j, i + 1), c0r = wxw(0, j, i + 1);
-            const Real diag = dw(j, i) + a1b * a1b * wb + a0t * a0t * wt + kl * c1l * c1l + kr * c0r * c0r;
+            const Real diag =
+                dw(j, i) + a1b * a1b * wb + a0t * a0t * wt + kl * c1l * c1l + kr * c0r * c0r;
             sw(0, j, i) = diag > 0 ? 1 / diag : Real(0);
             sw(1, j, i) = -a1b * a0b * wb;  // w(j − 1, i)
             sw(2, j, i) = -kl * c1l * c0l;  // w(j, i − 1)
@@ -174,7 +179,8 @@ void smooth(const ViscousLevel& L, bool u_component, int colour) {
   } else {
     const int ie = r.ie;  // w-faces in rows js..je+1
     par_for_2d(
-        "vmg_smooth_w", jb, r.je + 1, 0, (r.nx + 1) / 2 - 1, KOKKOS_LAMBDA(const int j, const int k) {
+        "vmg_smooth_w", jb, r.je + 1, 0, (r.nx + 1) / 2 - 1,
+        KOKKOS_LAMBDA(const int j, const int k) {
           const int i = is + 2 * k + ((is + j + colour) & 1);
           if (i > ie) return;
           w(j, i) = sw(0, j, i) * (bw(j, i) - off_w(sw, sx, u, w, j, i));
@@ -193,7 +199,8 @@ void first_sweep(const ViscousLevel& L) {
   par_for_2d(
       "vmg_first_sweep", 0, cz - 1, 0, cx - 1, KOKKOS_LAMBDA(const int j, const int i) {
         if (j < int(u.extent(0))) {
-          const bool first = j >= r.js && j <= r.je && i >= r.is && i <= r.ie + 1 && ((i + j) & 1) == 0;
+          const bool first =
+              j >= r.js && j <= r.je && i >= r.is && i <= r.ie + 1 && ((i + j) & 1) == 0;
           u(j, i) = first ? su(0, j, i) * bu(j, i) : Real(0);
         }
         if (i < int(w.extent(1))) w(j, i) = 0;
@@ -209,9 +216,11 @@ void residual(const ViscousLevel& L) {
   par_for_2d(
       "vmg_residual", r.js, r.je + 1, r.is, r.ie + 1, KOKKOS_LAMBDA(const int j, const int i) {
         if (j <= r.je)
-          ru(j, i) = ou(j, i) > 0 ? bu(j, i) - u(j, i) / su(0, j, i) - off_u(su, sx, u, w, j, i) : Real(0);
+          ru(j, i) =
+              ou(j, i) > 0 ? bu(j, i) - u(j, i) / su(0, j, i) - off_u(su, sx, u, w, j, i) : Real(0);
         if (i <= r.ie)
-          rw(j, i) = ow(j, i) > 0 ? bw(j, i) - w(j, i) / sw(0, j, i) - off_w(sw, sx, u, w, j, i) : Real(0);
+          rw(j, i) =
+              ow(j, i) > 0 ? bw(j, i) - w(j, i) / sw(0, j, i) - off_w(sw, sx, u, w, j, i) : Real(0);
       });
 }
 
@@ -231,14 +240,16 @@ void restrict_to(const ViscousLevel& F, const RealArray2D& fu, const RealArray2D
         const int j0 = fine_of(rf.js, rc.js, J), i0 = fine_of(rf.is, rc.is, I);
         // Across a coarse face's rows: ¼ ¾ ¾ ¼; along from face to face: ½ 1 ½.
         const Real across[4] = {0.25, 0.75, 0.75, 0.25}, along[3] = {0.5, 1, 0.5};
-        if (J <= rc.je) {  // u at coarse face (J, I): fine faces i0 − 1 .. i0 + 1, rows j0 − 1 .. j0 + 2
+        if (J <=
+            rc.je) {  // u at coarse face (J, I): fine faces i0 − 1 .. i0 + 1, rows j0 − 1 .. j0 + 2
           Real s = 0;
           if (ou(J, I) > 0)
             for (int a = 0; a < 4; ++a)
               for (int b = 0; b < 3; ++b) s += across[a] * along[b] * fu(j0 - 1 + a, i0 - 1 + b);
           cu(J, I) = s;
         }
-        if (I <= rc.ie) {  // w at coarse face (J, I): fine faces j0 − 1 .. j0 + 1, columns i0 − 1 .. i0 + 2
+        if (I <= rc.ie) {  // w at coarse face (J, I): fine faces j0 − 1 .. j0 + 1, columns i0 − 1
+                           // .. i0 + 2
           Real s = 0;
           if (ow(J, I) > 0)
             for (int a = 0; a < 3; ++a)
@@ -287,7 +298,8 @@ void coarse_open(const ViscousLevel& F, const ViscousLevel& C) {
   const IndexRange rf = F.grid.range, rc = C.grid.range;
   const auto fu = F.open_u, fw = F.open_w, cu = C.open_u, cw = C.open_w;
   par_for_2d(
-      "vmg_coarse_open", rc.js, rc.je + 1, rc.is, rc.ie + 1, KOKKOS_LAMBDA(const int J, const int I) {
+      "vmg_coarse_open", rc.js, rc.je + 1, rc.is, rc.ie + 1,
+      KOKKOS_LAMBDA(const int J, const int I) {
         const int j0 = fine_of(rf.js, rc.js, J), i0 = fine_of(rf.is, rc.is, I);
         if (J <= rc.je) cu(J, I) = (fu(j0, i0) > 0 || fu(j0 + 1, i0) > 0) ? 1 : 0;
         if (I <= rc.ie) cw(J, I) = (fw(j0, i0) > 0 || fw(j0, i0 + 1) > 0) ? 1 : 0;
@@ -369,10 +381,12 @@ class ViscousCoarseSolver {
     auto wh = Kokkos::create_mirror_view(where_);
     for (int j = 0; j < int(id_u_.extent(0)); ++j)
       for (int i = 0; i < int(id_u_.extent(1)); ++i)
-        if (id_u_(j, i) >= 0) wh(id_u_(j, i), 0) = 0, wh(id_u_(j, i), 1) = j, wh(id_u_(j, i), 2) = i;
+        if (id_u_(j, i) >= 0)
+          wh(id_u_(j, i), 0) = 0, wh(id_u_(j, i), 1) = j, wh(id_u_(j, i), 2) = i;
     for (int j = 0; j < int(id_w_.extent(0)); ++j)
       for (int i = 0; i < int(id_w_.extent(1)); ++i)
-        if (id_w_(j, i) >= 0) wh(id_w_(j, i), 0) = 1, wh(id_w_(j, i), 1) = j, wh(id_w_(j, i), 2) = i;
+        if (id_w_(j, i) >= 0)
+          wh(id_w_(j, i), 0) = 1, wh(id_w_(j, i), 1) = j, wh(id_w_(j, i), 2) = i;
     Kokkos::deep_copy(where_, wh);
   }
 
@@ -411,7 +425,7 @@ class ViscousCoarseSolver {
     Eigen::SparseMatrix<double> A(n_, n_);
     A.setFromTriplets(t.begin(), t.end());
     if (!analysed_) ldlt_.analyzePattern(A), analysed_ = true;  // the same pattern every time
-    ldlt_.factorize(A);                                          // reads the lower triangle
+    ldlt_.factorize(A);                                         // reads the lower triangle
     if (ldlt_.info() != Eigen::Success)
       throw std::runtime_error("viscous multigrid: coarsest-level factorisation failed");
     if constexpr (kHostKernels) return;

@@ -67,9 +67,9 @@ struct ViscousLevel {
   Grid grid;
   RealArray2D open_u, open_w;
   RealArray3D nxw, nzw, uzw, wxw;
-  RealArray2D wc, wk;              // 2η per cell, η per corner (viscosity.cpp)
-  RealArray2D du, dw;              // inertia
-  RealArray3D su, sw, sx;          // stencils
+  RealArray2D wc, wk;      // 2η per cell, η per corner (viscosity.cpp)
+  RealArray2D du, dw;      // inertia
+  RealArray3D su, sw, sx;  // stencils
   RealArray2D xu, xw, bu, bw, ru, rw;
 };
 

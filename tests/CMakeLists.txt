@@ -9,7 +9,6 @@ add_executable(drumseg_tests
   test_multigrid.cpp
   test_rheology.cpp
   test_viscosity.cpp
-  test_viscous_multigrid.cpp
   test_flow.cpp
   test_runtime.cpp
   test_transport.cpp

@@ -1,6 +1,6 @@
 // Implicit viscous operator (docs/physics.md §2): symmetric positive definite, second-order
-// accurate against a manufactured no-slip flow in a circle, and solvable by
-// block-multigrid-preconditioned CG with the 1e5 : 1e-3 viscosity contrast.
+// accurate against a manufactured no-slip flow in a circle, and solvable by CG with the
+// block and the coupled multigrid preconditioners at the 1e5 : 1e-3 viscosity contrast.
 #include <gtest/gtest.h>
 
 #include <algorithm>
@@ -38,6 +38,20 @@ void properties(const Problem& p, Real eta_grains, Real eta_air, RealArray2D& et
       });
 }
 
+// Σ a·b over both components, and Σ |a·b| (the scale of its round-off).
+std::pair<double, double> component_dot(const RealArray2D& au, const RealArray2D& aw,
+                                        const RealArray2D& bu, const RealArray2D& bw) {
+  double s = 0, m = 0;
+  for (const auto& [a, b] : {std::pair{au, bu}, std::pair{aw, bw}}) {
+    auto ha = Kokkos::create_mirror_view_and_copy(HostSpace(), a);
+    auto hb = Kokkos::create_mirror_view_and_copy(HostSpace(), b);
+    for (size_t j = 0; j < ha.extent(0); ++j)
+      for (size_t i = 0; i < ha.extent(1); ++i)
+        s += ha(j, i) * hb(j, i), m += std::fabs(ha(j, i) * hb(j, i));
+  }
+  return {s, m};
+}
+
 }  // namespace
 
 TEST(Viscosity, OperatorIsSymmetricPositiveDefiniteOnCutCells) {
@@ -52,19 +66,8 @@ TEST(Viscosity, OperatorIsSymmetricPositiveDefiniteOnCutCells) {
   fill_random_velocity(b, p.cut, 1.0, 21);
   vs.apply(a.velocity_x, a.velocity_z, la.velocity_x, la.velocity_z);
   vs.apply(b.velocity_x, b.velocity_z, lb.velocity_x, lb.velocity_z);
-  auto dot = [&](const Fields& x, const Fields& y) {
-    auto xu = Kokkos::create_mirror_view_and_copy(HostSpace(), x.velocity_x);
-    auto yu = Kokkos::create_mirror_view_and_copy(HostSpace(), y.velocity_x);
-    auto xw = Kokkos::create_mirror_view_and_copy(HostSpace(), x.velocity_z);
-    auto yw = Kokkos::create_mirror_view_and_copy(HostSpace(), y.velocity_z);
-    double s = 0, m = 0;
-    for (size_t j = 0; j < xu.extent(0); ++j)
-      for (size_t i = 0; i < xu.extent(1); ++i)
-        s += xu(j, i) * yu(j, i), m += std::fabs(xu(j, i) * yu(j, i));
-    for (size_t j = 0; j < xw.extent(0); ++j)
-      for (size_t i = 0; i < xw.extent(1); ++i)
-        s += xw(j, i) * yw(j, i), m += std::fabs(xw(j, i) * yw(j, i));
-    return std::make_pair(s, m);
+  auto dot = [](const Fields& x, const Fields& y) {
+    return component_dot(x.velocity_x, x.velocity_z, y.velocity_x, y.velocity_z);
   };
   const auto ab = dot(la, b), ba = dot(a, lb), aa = dot(la, a);
   EXPECT_NEAR(ab.first, ba.first, 1e-12 * std::max(ab.second, ba.second));
@@ -187,9 +190,10 @@ TEST(Viscosity, BlockMultigridCgConvergesWithTheViscosityContrast) {
     fill_random_velocity(g, p.cut, 0.1, 5);
     EXPECT_EQ(vf.multigrid_u().precision(), Precision::Float);
     const PcgResult rf = vf.solve(g.velocity_x, g.velocity_z, 1e-10, 300);
-    std::printf("viscous solve, eta 1e5 : 1e-3, dt 1e-3, %d cells across: %d iterations (float "
-                "V-cycles: %d)\n",
-                n, res.iterations, rf.iterations);
+    std::printf(
+        "viscous solve, eta 1e5 : 1e-3, dt 1e-3, %d cells across: %d iterations (float "
+        "V-cycles: %d)\n",
+        n, res.iterations, rf.iterations);
     EXPECT_TRUE(res.converged) << n;
     EXPECT_LE(res.iterations, 60) << n;
     EXPECT_TRUE(rf.converged) << n;
@@ -271,10 +275,10 @@ TEST(Viscosity, LinkingSliverCellsRestoresTheCgConvergence) {
       }
     }
   for (int gs = 0; gs < 2; ++gs) {
-    std::printf("viscous solve (%s) with %d sliver cells at eta 1e5 above the fill: %d iterations "
-                "(300: not converged), %d with linking\n",
-                gs ? "block Gauss-Seidel" : "block Jacobi", slivers, iterations[gs][0],
-                iterations[gs][1]);
+    std::printf(
+        "viscous solve (%s) with %d sliver cells at eta 1e5 above the fill: %d iterations "
+        "(300: not converged), %d with linking\n",
+        gs ? "block Gauss-Seidel" : "block Jacobi", slivers, iterations[gs][0], iterations[gs][1]);
     EXPECT_LE(iterations[gs][1], 60) << gs;
     EXPECT_GT(iterations[gs][0], 2 * iterations[gs][1]) << gs;
   }
@@ -305,7 +309,8 @@ TEST(Viscosity, CouplingTermsMatchTheOperator) {
     }
     auto out = Kokkos::create_mirror_view_and_copy(HostSpace(), from_u ? ow : ou);
     auto a = Kokkos::create_mirror_view_and_copy(HostSpace(), from_u ? lw : lu);
-    auto rr = Kokkos::create_mirror_view_and_copy(HostSpace(), from_u ? res.velocity_z : res.velocity_x);
+    auto rr =
+        Kokkos::create_mirror_view_and_copy(HostSpace(), from_u ? res.velocity_z : res.velocity_x);
     double worst = 0, scale = 0;
     const int je = from_u ? r.je + 1 : r.je, ie = from_u ? r.ie : r.ie + 1;
     for (int j = r.js; j <= je; ++j)
@@ -318,4 +323,109 @@ TEST(Viscosity, CouplingTermsMatchTheOperator) {
     EXPECT_GT(scale, 1.0);  // the coupling is not trivially zero
     EXPECT_LE(worst, 1e-14 * scale);
   }
+}
+
+namespace {
+
+// A viscous solver with the coupled multigrid for the bed's contrast.
+struct CoupledSolver {
+  RealArray2D eta, rho;
+  ViscousSolver vs;
+  explicit CoupledSolver(const Problem& p) : vs(p.grid, p.cut, p.drum, 2, 0.5) {
+    properties(p, 1e5, 1e-3, eta, rho);
+    vs.set_preconditioner(ViscousPreconditioner::CoupledMultigrid);
+    vs.set_coefficients(eta, rho, 1e-3);
+  }
+};
+
+}  // namespace
+
+// The coupled viscous multigrid (kernels/viscous_multigrid.hpp): its fine
+// level is the viscous operator, its V-cycle a symmetric positive definite
+// preconditioner, and it needs fewer CG iterations than the block
+// preconditioners at the 1e5 : 1e-3 contrast, about as many on a grid twice
+// as fine.
+
+// The fine level's explicit stencils give what the viscous operator gives,
+// on a tilted drum (cut cells everywhere along the wall) with linking.
+TEST(ViscousCoupledMultigrid, FineStencilsAreTheViscousOperator) {
+  const Problem p = problem({"numerics.cells_across=64", "drum.orientation_deg=17"});
+  CoupledSolver c(p);
+  ViscousSolver& vs = c.vs;
+  ASSERT_NE(vs.coupled_multigrid(), nullptr);
+  EXPECT_GE(vs.coupled_multigrid()->levels(), 2);
+  Fields x = make_fields(p.grid, 2), a = make_fields(p.grid, 2), b = make_fields(p.grid, 2);
+  fill_random_velocity(x, p.cut, 0.1, 3);
+  vs.apply(x.velocity_x, x.velocity_z, a.velocity_x, a.velocity_z);
+  vs.coupled_multigrid()->apply(x.velocity_x, x.velocity_z, b.velocity_x, b.velocity_z);
+  double worst = 0, scale = 0;
+  for (int c = 0; c < 2; ++c) {
+    auto ha = Kokkos::create_mirror_view_and_copy(HostSpace(), c ? a.velocity_z : a.velocity_x);
+    auto hb = Kokkos::create_mirror_view_and_copy(HostSpace(), c ? b.velocity_z : b.velocity_x);
+    for (size_t j = 0; j < ha.extent(0); ++j)
+      for (size_t i = 0; i < ha.extent(1); ++i) {
+        worst = std::max(worst, double(std::fabs(ha(j, i) - hb(j, i))));
+        scale = std::max(scale, double(std::fabs(ha(j, i))));
+      }
+  }
+  std::printf("fine stencils against the operator: max |difference| %.3g of max |A x| %.3g\n",
+              worst, scale);
+  EXPECT_GT(scale, 1.0);
+  EXPECT_LE(worst, 1e-13 * scale);
+}
+
+// ⟨M r, s⟩ = ⟨r, M s⟩ and ⟨M r, r⟩ > 0 for the V-cycle M (three levels).
+TEST(ViscousCoupledMultigrid, VCycleIsSymmetricPositiveDefinite) {
+  const Problem p = problem({"numerics.cells_across=128", "drum.orientation_deg=17"});
+  CoupledSolver c(p);
+  ViscousMultigrid& mg = *c.vs.coupled_multigrid();
+  EXPECT_GE(mg.levels(), 3);
+  Fields r = make_fields(p.grid, 2), s = make_fields(p.grid, 2), mr = make_fields(p.grid, 2),
+         ms = make_fields(p.grid, 2);
+  fill_random_velocity(r, p.cut, 1.0, 31);
+  fill_random_velocity(s, p.cut, 1.0, 41);
+  mg.vcycle(r.velocity_x, r.velocity_z, mr.velocity_x, mr.velocity_z);
+  mg.vcycle(s.velocity_x, s.velocity_z, ms.velocity_x, ms.velocity_z);
+  const auto mrs = component_dot(mr.velocity_x, mr.velocity_z, s.velocity_x, s.velocity_z);
+  const auto rms = component_dot(r.velocity_x, r.velocity_z, ms.velocity_x, ms.velocity_z);
+  const auto mrr = component_dot(mr.velocity_x, mr.velocity_z, r.velocity_x, r.velocity_z);
+  std::printf("V-cycle: <Mr,s> = %.15g, <r,Ms> = %.15g, <Mr,r> = %.6g\n", mrs.first, rms.first,
+              mrr.first);
+  EXPECT_NEAR(mrs.first, rms.first, 1e-12 * std::max(mrs.second, rms.second));
+  EXPECT_GT(mrr.first, 0);
+}
+
+// At the bed's contrast (η 1e5 in the grains, 1e-3 in the air, Δt = 1e-3)
+// the coupled V-cycle takes fewer CG iterations than block Gauss–Seidel
+// (three V-cycles an iteration), and about as many at 256 cells across as at
+// 128 (block Gauss–Seidel grows with the grid). Measured (to 1e-10):
+// coupled 14 and 16, block Gauss–Seidel 26 and 36, block Jacobi 42 and 51.
+TEST(ViscousCoupledMultigrid, FewerCgIterationsThanTheBlockPreconditioners) {
+  int coupled[2] = {0, 0};
+  for (int k = 0; k < 2; ++k) {
+    const int n = k ? 256 : 128;
+    const Problem p = problem({"numerics.cells_across=" + std::to_string(n)});
+    RealArray2D eta, rho;
+    properties(p, 1e5, 1e-3, eta, rho);
+    int its[3] = {0, 0, 0};
+    for (int pc = 0; pc < 3; ++pc) {
+      ViscousSolver vs(p.grid, p.cut, p.drum, 2, 0.5);
+      vs.set_preconditioner(pc == 0   ? ViscousPreconditioner::CoupledMultigrid
+                            : pc == 1 ? ViscousPreconditioner::BlockGaussSeidel
+                                      : ViscousPreconditioner::BlockJacobi);
+      vs.set_coefficients(eta, rho, 1e-3);
+      Fields f = make_fields(p.grid, 2);
+      fill_random_velocity(f, p.cut, 0.1, 5);
+      const PcgResult res = vs.solve(f.velocity_x, f.velocity_z, 1e-10, 300);
+      EXPECT_TRUE(res.converged) << n << " " << pc;
+      its[pc] = res.iterations;
+    }
+    std::printf(
+        "viscous CG, %d cells across: coupled multigrid %d, block Gauss-Seidel %d, block "
+        "Jacobi %d iterations\n",
+        n, its[0], its[1], its[2]);
+    EXPECT_LE(its[0], 0.6 * its[1]) << n;
+    coupled[k] = its[0];
+  }
+  EXPECT_LE(coupled[1], 1.3 * coupled[0]);
 }
