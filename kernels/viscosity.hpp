@@ -13,8 +13,7 @@
 // profile that vanishes on the wall), the term weighted by the fluid fraction
 // θ = 1/(1 + g) of that segment: the matrix stays symmetric and the wall flux
 // is η u/d with d the true distance. Faces whose velocity point lies outside
-// the drum are not unknowns here; solve() sets them to 0. Faces whose velocity point lies outside
-// the drum are not unknowns here and keep their values.
+// the drum are not unknowns here; solve() sets them to 0.
 //
 // Small cut cells: a cell with less than `link_fraction` of its area inside
 // the drum takes the viscosity of its fullest edge neighbour (cell linking) in
@@ -55,8 +54,7 @@ class ViscousSolver {
                 double link_fraction = 0, Precision preconditioner = Precision::Double);
 
   // Coefficients for cell viscosities η (Pa s, linked as above), densities ρ
-  // (kg/m^3) and Δt;
-  // rebuilds the two multigrid hierarchies.
+  // (kg/m^3) and Δt; rebuilds the preconditioner's multigrid hierarchies.
   void set_coefficients(const RealArray2D& eta, const RealArray2D& rho, double dt);
 
   // Solve (D + ∂²E)(u, w) = D (u*, w*), D = ρ_f h²/Δt: u, w hold u* on
@@ -71,13 +69,18 @@ class ViscousSolver {
   PcgResult solve_with_rhs(const RealArray2D& bu, const RealArray2D& bw, const RealArray2D& u,
                            const RealArray2D& w, double rel_tol, int max_iterations);
 
-  // Preconditioner: one V-cycle per velocity component (block Jacobi,
-  // default) or block symmetric Gauss–Seidel over the two components.
-  void set_block_gauss_seidel(bool on) { symmetric_gauss_seidel_ = on; }
-  // Either block preconditioner, or one V-cycle of the coupled multigrid of
-  // viscous_multigrid.hpp (both components on every level). Call before
+  // Preconditioner: one V-cycle per velocity component (block Jacobi, the
+  // class's default) or block symmetric Gauss–Seidel over the two
+  // components, or one V-cycle of the coupled multigrid of
+  // viscous_multigrid.hpp (both components on every level; the
+  // configuration's default, always in Real: `preconditioner` of the
+  // constructor applies to the block V-cycles). Call before
   // set_coefficients().
   void set_preconditioner(ViscousPreconditioner p);
+  void set_block_gauss_seidel(bool on) {
+    set_preconditioner(on ? ViscousPreconditioner::BlockGaussSeidel
+                          : ViscousPreconditioner::BlockJacobi);
+  }
 
   // Set the velocity points outside the drum (the no-slip ghosts) to 0.
   void zero_outside(const RealArray2D& u, const RealArray2D& w) const;

@@ -446,6 +446,7 @@ class ViscousCoarseSolver {
   // (0 from the allocation), so the solve writes only the unknowns.
   void solve(const ViscousLevel& L) {
     if constexpr (kHostKernels) {  // the level's arrays are host memory
+      Kokkos::fence();             // (the restriction that wrote b has finished)
       for (int j = r_.js; j <= r_.je; ++j)
         for (int i = r_.is; i <= r_.ie + 1; ++i)
           if (id_u_(j, i) >= 0) rhs_[id_u_(j, i)] = L.bu(j, i);
@@ -468,8 +469,10 @@ class ViscousCoarseSolver {
     par_for_1d(
         "vmg_coarse_solve", 0, n - 1, KOKKOS_LAMBDA(const int q) {
           Real s = 0;
+          // inv is exactly symmetric: inv(m, q) = inv(q, m), read so that
+          // neighbouring threads read neighbouring entries.
           for (int m = 0; m < n; ++m)
-            s += inv(q, m) * (wh(m, 0) == 0 ? bu(wh(m, 1), wh(m, 2)) : bw(wh(m, 1), wh(m, 2)));
+            s += inv(m, q) * (wh(m, 0) == 0 ? bu(wh(m, 1), wh(m, 2)) : bw(wh(m, 1), wh(m, 2)));
           if (wh(q, 0) == 0)
             xu(wh(q, 1), wh(q, 2)) = s;
           else
@@ -579,6 +582,10 @@ void ViscousMultigrid::set_coefficients(const RealArray2D& wc, const RealArray2D
 void ViscousMultigrid::cycle(int l) {
   const ViscousLevel& L = levels_[l];
   if (l + 1 == levels()) {
+    if (l == 0) {  // a single level: the caller's arrays, zero them first
+      fill_2d(L.xu, 0);
+      fill_2d(L.xw, 0);
+    }
     coarse_->solve(L);
     return;
   }

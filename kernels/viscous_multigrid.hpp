@@ -14,19 +14,20 @@
 // discretisation as the fine operator, written as an energy (so every level
 // is symmetric positive definite, and so is the V-cycle):
 //
-//   E = Σ_cells ½ Wu θ (a_hi u_E − a_lo u_W)² + ½ Ww θ (a_hi w_N − a_lo w_S)²
-//     + Σ_corners ½ θ (√Ku (a_hi u_N − a_lo u_S) + √Kw (a_hi w_E − a_lo w_W))²
+//   E = Σ_cells ½ W θ [(a_hi u_E − a_lo u_W)² + (a_hi w_N − a_lo w_S)²]
+//     + Σ_corners ½ K θ (a_hi u_N − a_lo u_S + a_hi w_E − a_lo w_W)²
 //     + ½ Σ D (u² or w²),
 //
 // with the wall weights (a_lo, a_hi, θ) of the level's own grid against the
-// drum (no-slip ghosts as on the fine grid). On the fine level Wu = Ww = 2η
-// and Ku = Kw = η at the corners; a coarse level takes them from the finer
-// one as conductances: along the direction of the difference in series
-// (half cell, cell, half cell), across it in parallel. So a thin layer of
-// low η (the flowing layer, a few cells deep) stays a weak link on coarse
-// grids instead of being averaged away; Ku and Kw differ where η is
-// anisotropic at the coarse scale. D: the fine inertia restricted (the
-// row sums of Pᵀ D P).
+// drum (no-slip ghosts as on the fine grid). On the fine level W = 2η per
+// cell and K = η per corner (after the fine operator's cell linking); a
+// coarse level takes the means of the finer one's: W over the four child
+// cells, K bilinear-weighted over the nine fine corners around the coarse
+// one, leaving out cells and corners without fluid. (Harmonic, "series"
+// means along each difference keep a thin weak layer weak on coarse grids,
+// but with this prolongation they make the coarse operator softer than
+// Pᵀ A P and the V-cycle overcorrects: docs/performance.md.) D: the fine
+// inertia restricted (the row sums of Pᵀ D P).
 //
 // Transfers: MAC bilinear prolongation (u: linear across the coarse face's
 // rows, ½–½ between coarse faces; w likewise) and its transpose as

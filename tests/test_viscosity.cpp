@@ -429,3 +429,41 @@ TEST(ViscousCoupledMultigrid, FewerCgIterationsThanTheBlockPreconditioners) {
   }
   EXPECT_LE(coupled[1], 1.3 * coupled[0]);
 }
+
+// A grid small enough for one level: the V-cycle is the direct solve of the
+// coupled operator (its residual at round-off), and it writes 0 at every
+// point that is not an unknown whatever the output array held.
+TEST(ViscousCoupledMultigrid, SingleLevelIsTheDirectSolve) {
+  const Problem p = problem({"numerics.cells_across=20", "drum.orientation_deg=17"});
+  CoupledSolver c(p);
+  ViscousMultigrid& mg = *c.vs.coupled_multigrid();
+  ASSERT_EQ(mg.levels(), 1);
+  Fields r = make_fields(p.grid, 2), x = make_fields(p.grid, 2), ax = make_fields(p.grid, 2);
+  fill_random_velocity(r, p.cut, 1.0, 51);
+  Kokkos::deep_copy(x.velocity_x, 7.0);
+  Kokkos::deep_copy(x.velocity_z, 7.0);
+  mg.vcycle(r.velocity_x, r.velocity_z, x.velocity_x, x.velocity_z);
+  c.vs.apply(x.velocity_x, x.velocity_z, ax.velocity_x, ax.velocity_z);
+  const ViscousLevel& f = mg.level(0);
+  double worst = 0, scale = 0;
+  int stale = 0;
+  for (int k = 0; k < 2; ++k) {
+    auto hr = Kokkos::create_mirror_view_and_copy(HostSpace(), k ? r.velocity_z : r.velocity_x);
+    auto hx = Kokkos::create_mirror_view_and_copy(HostSpace(), k ? x.velocity_z : x.velocity_x);
+    auto ha = Kokkos::create_mirror_view_and_copy(HostSpace(), k ? ax.velocity_z : ax.velocity_x);
+    auto open = Kokkos::create_mirror_view_and_copy(HostSpace(), k ? f.open_w : f.open_u);
+    for (size_t j = 0; j < hx.extent(0); ++j)
+      for (size_t i = 0; i < hx.extent(1); ++i) {
+        if (!(open(j, i) > 0)) {
+          stale += hx(j, i) != 0;
+          continue;
+        }
+        worst = std::max(worst, double(std::fabs(ha(j, i) - hr(j, i))));
+        scale = std::max(scale, double(std::fabs(hr(j, i))));
+      }
+  }
+  std::printf("one level: max |A x - r| %.3g of max |r| %.3g, %d nonzero non-unknowns\n", worst,
+              scale, stale);
+  EXPECT_LE(worst, 1e-9 * scale);
+  EXPECT_EQ(stale, 0);
+}
