@@ -50,7 +50,8 @@ int main(int argc, char** argv) {
       ->check(CLI::Range(1e-15, 1e-1));
   bench->add_option("--state", bench_opt.state,
                     "drum benchmark: run --steps coupled steps from this checkpoint.h5 (e.g. the "
-                    "one tools/make_bench_state.sh writes) and report each step's cost")
+                    "one tools/make_bench_state.sh writes), with this version's solver settings "
+                    "unless --set gives them, and report each step's cost")
       ->check(CLI::ExistingFile);
   bench->add_option("--steps", bench_opt.steps, "steps of the drum benchmark (default 20)")
       ->check(CLI::Range(1, 100000));
