@@ -48,4 +48,8 @@ add_test(NAME movie
          COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/movie.sh $<TARGET_FILE:drumseg> ${CMAKE_SOURCE_DIR}
                  ${CMAKE_CURRENT_BINARY_DIR}/movie)
 set_tests_properties(movie PROPERTIES SKIP_RETURN_CODE 77)
-set_tests_properties(run_outputs shear_cell restart batch resolution_study movie PROPERTIES LABELS slow)
+add_test(NAME bench_state
+         COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/bench_state.sh $<TARGET_FILE:drumseg> ${CMAKE_SOURCE_DIR}
+                 ${CMAKE_CURRENT_BINARY_DIR}/bench_state)
+set_tests_properties(run_outputs shear_cell restart batch resolution_study movie bench_state
+                     PROPERTIES LABELS slow)
