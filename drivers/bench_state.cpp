@@ -231,25 +231,30 @@ int bench_state_command(const BenchOptions& opt) {
     }
   }
 
-  // One V-cycle of each solver on this state's operators.
-  auto time_vcycle = [&](Multigrid& mg, const char* what) {
-    RealArray2D b = mg_array(mg.fine(), "bench_b"), x = mg_array(mg.fine(), "bench_x");
-    Kokkos::deep_copy(b, 1.0);
-    mg.vcycle(b, x);
+  // One V-cycle of each solver on this state's operators: cycle() runs one
+  // (after a first, untimed), `passes` is the traffic model's array passes
+  // of 8 B per fine cell, ×4/3 for the coarser levels.
+  auto time_cycle = [&](const char* what, int levels, double fine, double passes,
+                        const auto& cycle) {
+    cycle();
     const int repeat = 10;
     Kokkos::fence();
     const auto t0 = Clock::now();
-    for (int k = 0; k < repeat; ++k) mg.vcycle(b, x);
+    for (int k = 0; k < repeat; ++k) cycle();
     Kokkos::fence();
     const double s = since(t0) / repeat;
-    const double fine = double(mg.fine().nx) * mg.fine().nz;
-    // Traffic model of a V-cycle, fine level: 2+2 red–black sweeps (2 passes
-    // of 7 arrays each), residual (7), restriction and prolongation (5 each)
-    // = 45 array passes of 8 B per cell, ×4/3 for the coarser levels.
-    const double bytes = 45 * 4.0 / 3.0 * sizeof(Real) * fine;
+    const double bytes = passes * 4.0 / 3.0 * sizeof(Real) * fine;
     std::printf("V-cycle, %s: %.3f ms, %d levels, %.3g MB modelled traffic = %.2f GB/s = %.2f of "
                 "the triad\n",
-                what, s * 1e3, mg.levels(), bytes / 1e6, bytes / s / 1e9, bytes / s / 1e9 / triad);
+                what, s * 1e3, levels, bytes / 1e6, bytes / s / 1e9, bytes / s / 1e9 / triad);
+  };
+  auto time_vcycle = [&](Multigrid& mg, const char* what) {
+    RealArray2D b = mg_array(mg.fine(), "bench_b"), x = mg_array(mg.fine(), "bench_x");
+    Kokkos::deep_copy(b, 1.0);
+    // Fine level: 2+2 red–black sweeps (2 passes of 7 arrays each), residual
+    // (7), restriction and prolongation (5 each) = 45 array passes.
+    time_cycle(what, mg.levels(), double(mg.fine().nx) * mg.fine().nz, 45,
+               [&] { mg.vcycle(b, x); });
   };
   if (ViscousMultigrid* vmg = sim.flow()->viscous().coupled_multigrid()) {
     const ViscousLevel& f = vmg->level(0);
@@ -258,23 +263,13 @@ int bench_state_command(const BenchOptions& opt) {
     RealArray2D xu("bench_xu", bu.extent(0), bu.extent(1)), xw("bench_xw", bw.extent(0), bw.extent(1));
     Kokkos::deep_copy(bu, 1.0);
     Kokkos::deep_copy(bw, 1.0);
-    vmg->vcycle(bu, bw, xu, xw);
-    const int repeat = 10;
-    Kokkos::fence();
-    const auto t0 = Clock::now();
-    for (int k = 0; k < repeat; ++k) vmg->vcycle(bu, bw, xu, xw);
-    Kokkos::fence();
-    const double s = since(t0) / repeat;
-    const double fine = double(f.grid.range.nx) * f.grid.range.nz;
-    // Traffic model, fine level, per component: a sweep reads the 10-point
-    // stencil, the right-hand side and the solution once and writes it (13
-    // array passes); 2ν sweeps, the residual (13), restriction and
-    // prolongation (2 each); ×4/3 for the coarser levels.
+    // Fine level, per component: a sweep reads the 10-point stencil, the
+    // right-hand side and the solution once and writes it (13 array passes);
+    // 2ν sweeps, the residual (13), restriction and prolongation (2 each).
     const int nu = sim.problem().config.numerics.viscous_smoothing;
-    const double bytes = 2 * (13.0 * 2 * nu + 17) * 4.0 / 3.0 * sizeof(Real) * fine;
-    std::printf("V-cycle, viscous coupled (u, w): %.3f ms, %d levels, %.3g MB modelled traffic = "
-                "%.2f GB/s = %.2f of the triad\n",
-                s * 1e3, vmg->levels(), bytes / 1e6, bytes / s / 1e9, bytes / s / 1e9 / triad);
+    time_cycle("viscous coupled (u, w)", vmg->levels(),
+               double(f.grid.range.nx) * f.grid.range.nz, 2 * (13.0 * 2 * nu + 17),
+               [&] { vmg->vcycle(bu, bw, xu, xw); });
   } else {
     time_vcycle(sim.flow()->viscous().multigrid_u(), "viscous u-block");
   }

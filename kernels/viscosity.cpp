@@ -230,6 +230,10 @@ void ViscousSolver::apply(const RealArray2D& u, const RealArray2D& w, const Real
 
 void ViscousSolver::precondition(const RealArray2D& ru, const RealArray2D& rw,
                                  const RealArray2D& zu, const RealArray2D& zw) {
+  if (coupled_) {
+    coupled_->vcycle(ru, rw, zu, zw);
+    return;
+  }
   const IndexRange r = grid_.range;
   auto vcycle_u = [&](const RealArray2D& b, const RealArray2D& x) {
     to_mg(b, mg_bu_, r.js, r.is, r.nz, r.nx + 1);
@@ -241,10 +245,6 @@ void ViscousSolver::precondition(const RealArray2D& ru, const RealArray2D& rw,
     mg_w_.vcycle(mg_bw_, mg_xw_);
     from_mg(mg_xw_, x, r.js, r.is, r.nz + 1, r.nx);
   };
-  if (coupled_) {
-    coupled_->vcycle(ru, rw, zu, zw);
-    return;
-  }
   if (!symmetric_gauss_seidel_) {
     vcycle_u(ru, zu);
     vcycle_w(rw, zw);

@@ -519,6 +519,17 @@ ViscousLevel make_level(const Grid& g) {
   return L;
 }
 
+// The stencils and residuals every level owns (the fine level too, whose
+// other arrays are the viscous solver's or the caller's).
+void add_stencils(ViscousLevel& L) {
+  const int cx = L.grid.range.cells_x(), cz = L.grid.range.cells_z();
+  L.su = RealArray3D("vmg_su", 3, cz, cx + 1);
+  L.sw = RealArray3D("vmg_sw", 3, cz + 1, cx);
+  L.sx = RealArray3D("vmg_sx", 4, cz, cx + 1);
+  L.ru = like(L.open_u, "vmg_ru");
+  L.rw = like(L.open_w, "vmg_rw");
+}
+
 }  // namespace
 
 ViscousMultigrid::ViscousMultigrid(const Grid& fine, const DrumShape& drum,
@@ -526,18 +537,12 @@ ViscousMultigrid::ViscousMultigrid(const Grid& fine, const DrumShape& drum,
                                    const RealArray3D& nxw, const RealArray3D& nzw,
                                    const RealArray3D& uzw, const RealArray3D& wxw, int smoothing,
                                    int coarsest_cells)
-    : smoothing_(smoothing > 0 ? smoothing : 1), drum_(drum) {
-  const IndexRange r = fine.range;
-  const int cx = r.cells_x(), cz = r.cells_z();
+    : smoothing_(smoothing > 0 ? smoothing : 1) {
   ViscousLevel f;
   f.grid = fine;
   f.open_u = open_u, f.open_w = open_w;
   f.nxw = nxw, f.nzw = nzw, f.uzw = uzw, f.wxw = wxw;
-  f.su = RealArray3D("vmg_su", 3, cz, cx + 1);
-  f.sw = RealArray3D("vmg_sw", 3, cz + 1, cx);
-  f.sx = RealArray3D("vmg_sx", 4, cz, cx + 1);
-  f.ru = like(open_u, "vmg_ru");
-  f.rw = like(open_w, "vmg_rw");
+  add_stencils(f);
   levels_.push_back(f);
   while (long(levels_.back().grid.range.nx) * levels_.back().grid.range.nz > coarsest_cells &&
          levels_.back().grid.range.nx > 2 && levels_.back().grid.range.nz > 2) {
@@ -547,12 +552,7 @@ ViscousMultigrid::ViscousMultigrid(const Grid& fine, const DrumShape& drum,
     gc.dx = 2 * gf.dx;
     gc.x0 = gf.x0, gc.z0 = gf.z0;
     ViscousLevel c = make_level(gc);
-    const int ccx = gc.range.cells_x(), ccz = gc.range.cells_z();
-    c.su = RealArray3D("vmg_su", 3, ccz, ccx + 1);
-    c.sw = RealArray3D("vmg_sw", 3, ccz + 1, ccx);
-    c.sx = RealArray3D("vmg_sx", 4, ccz, ccx + 1);
-    c.ru = like(c.open_u, "vmg_ru");
-    c.rw = like(c.open_w, "vmg_rw");
+    add_stencils(c);
     vmg::coarse_open(levels_.back(), c);
     viscous_difference_weights(gc, drum, c.open_u, c.open_w, c.nxw, c.nzw, c.uzw, c.wxw);
     levels_.push_back(c);
@@ -619,20 +619,18 @@ void ViscousMultigrid::vcycle(const RealArray2D& bu, const RealArray2D& bw, cons
 
 void ViscousMultigrid::apply(const RealArray2D& u, const RealArray2D& w, const RealArray2D& lu,
                              const RealArray2D& lw) {
-  ViscousLevel& f = levels_[0];
-  // r = 0 − A x, negated.
-  const RealArray2D zu = like(u, "vmg_zero_u"), zw = like(w, "vmg_zero_w");
-  f.bu = zu, f.bw = zw, f.xu = u, f.xw = w;
-  const RealArray2D ru = f.ru, rw = f.rw;
-  f.ru = lu, f.rw = lw;
-  vmg::residual(f);
-  f.ru = ru, f.rw = rw;
-  f.bu = f.bw = f.xu = f.xw = RealArray2D();
+  const ViscousLevel& f = levels_[0];
   const IndexRange r = f.grid.range;
+  const auto su = f.su, sw = f.sw, sx = f.sx;
+  const auto ou = f.open_u, ow = f.open_w;
   par_for_2d(
-      "vmg_negate", r.js, r.je + 1, r.is, r.ie + 1, KOKKOS_LAMBDA(const int j, const int i) {
-        if (j <= r.je) lu(j, i) = -lu(j, i);
-        if (i <= r.ie) lw(j, i) = -lw(j, i);
+      "vmg_apply", r.js, r.je + 1, r.is, r.ie + 1, KOKKOS_LAMBDA(const int j, const int i) {
+        if (j <= r.je)
+          lu(j, i) =
+              ou(j, i) > 0 ? u(j, i) / su(0, j, i) + vmg::off_u(su, sx, u, w, j, i) : Real(0);
+        if (i <= r.ie)
+          lw(j, i) =
+              ow(j, i) > 0 ? w(j, i) / sw(0, j, i) + vmg::off_w(sw, sx, u, w, j, i) : Real(0);
       });
 }
 

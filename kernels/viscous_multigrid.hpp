@@ -108,7 +108,6 @@ class ViscousMultigrid {
  private:
   void cycle(int l);
   int smoothing_;
-  DrumShape drum_;
   std::vector<ViscousLevel> levels_;
   std::unique_ptr<ViscousCoarseSolver> coarse_;
 };
