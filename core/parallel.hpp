@@ -105,10 +105,12 @@ void par_for_stream(const std::string& name, size_t n, const F& f) {
 namespace detail {
 // Scratch of the row sums, kept between calls (no allocation per reduction)
 // and released before Kokkos is finalised.
+// `done` counts the rows finished by a par_sum_2d_to kernel (0 between kernels).
 template <class T>
 struct RowScratch {
   Kokkos::View<T*, MemSpace> rows;
   typename Kokkos::View<T*, MemSpace>::HostMirror host;
+  Kokkos::View<int*, MemSpace> done;
   static RowScratch& get(size_t n) {
     static RowScratch s;
     static bool hooked = false;
@@ -120,6 +122,7 @@ struct RowScratch {
       s.rows = Kokkos::View<T*, MemSpace>(Kokkos::view_alloc(Kokkos::WithoutInitializing, "row_sums"), n);
       s.host = Kokkos::create_mirror_view(s.rows);
     }
+    if (s.done.extent(0) == 0) s.done = Kokkos::View<int*, MemSpace>("row_sums_done", 1);
     return s;
   }
 };
@@ -145,6 +148,36 @@ void row_sums(const std::string& name, int jb, int je, int ib, int ie, const F& 
         T acc = T(0);
         for (int i = ib; i <= ie; ++i) f(jb + k, i, acc);
         rows(k) = acc;
+      });
+}
+// The row sums as above, and in the same kernel their total in row order into
+// out(slot): the thread that finishes the last row (counted in `done`) adds
+// them up, so the total needs no second launch. Each row's sum is made
+// visible (fence) before its row is counted; on a device the last thread
+// reads the other blocks' sums through atomics (L2, not its own L1 cache).
+template <class F, class T>
+void row_sums_total(const std::string& name, int jb, int je, int ib, int ie, const F& f,
+                    const Kokkos::View<T*, MemSpace>& rows, const Kokkos::View<int*, MemSpace>& done,
+                    const Kokkos::View<T*, MemSpace>& out, int slot) {
+  const int n = je - jb + 1;
+  Kokkos::parallel_for(
+      name, Kokkos::RangePolicy<ExecSpace, Kokkos::Schedule<Kokkos::Dynamic>>(0, n),
+      KOKKOS_LAMBDA(const int k) {
+        T acc = T(0);
+        for (int i = ib; i <= ie; ++i) f(jb + k, i, acc);
+        rows(k) = acc;
+        Kokkos::memory_fence();
+        if (Kokkos::atomic_fetch_add(&done(0), 1) != n - 1) return;
+        Kokkos::memory_fence();
+        T total = T(0);
+        for (int m = 0; m < n; ++m) {
+          if constexpr (kHostKernels)
+            total += rows(m);
+          else
+            total += Kokkos::atomic_fetch_add(&rows(m), T(0));
+        }
+        out(slot) = total;
+        done(0) = 0;
       });
 }
 }  // namespace detail
@@ -175,27 +208,26 @@ void par_sum_2d(const std::string& name, int jb, int je, int ib, int ie, const F
 }
 
 // The same sum left on the device: out(slot) = Σ f, in the same fixed order
-// (the rows, then a one-thread loop over the row sums), with no host
-// read-back; kernels that follow read out(slot) where they need it.
+// (the rows, then the row sums in order, added by the thread that finishes
+// last), one launch and no host read-back; kernels that follow read
+// out(slot) where they need it.
 template <class F, class T>
 void par_sum_2d_to(const std::string& name, int jb, int je, int ib, int ie, const F& f,
                    const Kokkos::View<T*, MemSpace>& out, int slot) {
+  if (je < jb || ie < ib) {  // an empty range: out(slot) = 0 (a loop of its own)
+    par_for_1d(
+        name + "_empty", 0, 0, KOKKOS_LAMBDA(int) { out(slot) = T(0); });
+    return;
+  }
   count_loop();
   if constexpr (kHostKernels) {
-    if (je < jb || ie < ib || runs_serially(jb, je, ib, ie)) {
+    if (runs_serially(jb, je, ib, ie)) {
       out(slot) = detail::serial_sum<F, T>(jb, je, ib, ie, f);
       return;
     }
   }
-  const int n = (je < jb || ie < ib) ? 0 : je - jb + 1;
-  const auto rows = detail::RowScratch<T>::get(n > 0 ? n : 1).rows;
-  if (n > 0) detail::row_sums(name, jb, je, ib, ie, f, rows);
-  par_for_1d(
-      name + "_rows", 0, 0, KOKKOS_LAMBDA(int) {
-        T result = T(0);
-        for (int k = 0; k < n; ++k) result += rows(k);
-        out(slot) = result;
-      });
+  const auto& s = detail::RowScratch<T>::get(je - jb + 1);
+  detail::row_sums_total(name, jb, je, ib, ie, f, s.rows, s.done, out, slot);
 }
 
 namespace detail {

@@ -82,6 +82,38 @@ TEST(Parallel, SumsAddTheRowsInOrderOnTheSerialAndTheParallelPath) {
   }
 }
 
+// par_sum_2d_to leaves the same sum on the device, in the same order, as one
+// loop without a host read-back; the thread that finishes the last row adds
+// the rows, and its count is reset for the next call: five calls in a row on
+// different ranges each give their own sum (a count left over would give none
+// or a partial total).
+TEST(Parallel, DeviceSumsAreOneLoopInRowOrderAndRepeat) {
+  using namespace drumseg;
+  for (const int n : {40, 120, 300}) {  // serial on the host, then parallel
+    RealArray2D a("a", n + 2, n + 2);
+    auto h = Kokkos::create_mirror_view(a);
+    for (int j = 0; j < n + 2; ++j)
+      for (int i = 0; i < n + 2; ++i)
+        h(j, i) = (7 * j + 3 * i) % 11 == 0 ? ((j + i) % 2 ? 1e16 : -1e16) : 1 + 0.25 * (i % 3);
+    Kokkos::deep_copy(a, h);
+    Kokkos::View<double*, MemSpace> out("out", 5);
+    const long loops0 = profile().loops, reads0 = profile().host_reads;
+    for (int c = 0; c < 5; ++c) par_sum_2d_to("sum_to", 1, n - c, 1, n, SumOfView{a}, out, c);
+    EXPECT_EQ(profile().loops - loops0, 5);
+    EXPECT_EQ(profile().host_reads - reads0, 0);
+    auto got = Kokkos::create_mirror_view_and_copy(HostSpace(), out);
+    for (int c = 0; c < 5; ++c) {
+      double want = 0;
+      for (int j = 1; j <= n - c; ++j) {
+        double row = 0;
+        for (int i = 1; i <= n; ++i) row += h(j, i);
+        want += row;
+      }
+      EXPECT_EQ(got(c), want) << "n = " << n << ", call " << c;
+    }
+  }
+}
+
 // par_max_2d / par_min_2d find the extreme value and where none applies keep
 // the given initial value; par_for_1d visits every index of [kb, ke] once; a
 // loop and a reduction each count as one loop, the reduction also as one host
