@@ -3,6 +3,7 @@
 // pattern (MDRange tiles or a flat range) is switched in one place and measured.
 #pragma once
 
+#include <algorithm>
 #include <string>
 #include <type_traits>
 
@@ -150,13 +151,20 @@ void row_sums(const std::string& name, int jb, int je, int ib, int ie, const F& 
         rows(k) = acc;
       });
 }
-// The row sums as above, and in the same kernel their total in row order into
-// out(slot): the thread that finishes the last row (counted in `done`) adds
+// The row sums of f (one thread per row, i in order over the row's columns),
+// and in the same kernel their total in row order into out(slot): the
+// thread that finishes the last row (counted in `done`) adds
 // them up, so the total needs no second launch. Each row's sum is made
 // visible (fence) before its row is counted; on a device the last thread
 // reads the other blocks' sums through atomics (L2, not its own L1 cache).
-template <class F, class T>
-void row_sums_total(const std::string& name, int jb, int je, int ib, int ie, const F& f,
+// The columns of row k of a loop: [ib, ie] for a box, the row's span (RowSpans below).
+struct BoxColumns {
+  int ib, ie;
+  KOKKOS_INLINE_FUNCTION int first(int) const { return ib; }
+  KOKKOS_INLINE_FUNCTION int last(int) const { return ie; }
+};
+template <class F, class T, class Columns>
+void row_sums_total(const std::string& name, int jb, int je, const Columns& cols, const F& f,
                     const Kokkos::View<T*, MemSpace>& rows, const Kokkos::View<int*, MemSpace>& done,
                     const Kokkos::View<T*, MemSpace>& out, int slot) {
   const int n = je - jb + 1;
@@ -164,7 +172,8 @@ void row_sums_total(const std::string& name, int jb, int je, int ib, int ie, con
       name, Kokkos::RangePolicy<ExecSpace, Kokkos::Schedule<Kokkos::Dynamic>>(0, n),
       KOKKOS_LAMBDA(const int k) {
         T acc = T(0);
-        for (int i = ib; i <= ie; ++i) f(jb + k, i, acc);
+        const int last = cols.last(k);
+        for (int i = cols.first(k); i <= last; ++i) f(jb + k, i, acc);
         rows(k) = acc;
         Kokkos::memory_fence();
         if (Kokkos::atomic_fetch_add(&done(0), 1) != n - 1) return;
@@ -227,7 +236,7 @@ void par_sum_2d_to(const std::string& name, int jb, int je, int ib, int ie, cons
     }
   }
   const auto& s = detail::RowScratch<T>::get(je - jb + 1);
-  detail::row_sums_total(name, jb, je, ib, ie, f, s.rows, s.done, out, slot);
+  detail::row_sums_total(name, jb, je, detail::BoxColumns{ib, ie}, f, s.rows, s.done, out, slot);
 }
 
 namespace detail {
@@ -276,6 +285,164 @@ template <class F, class T>
 void par_min_2d(const std::string& name, int jb, int je, int ib, int ie, const F& f, T& result,
                 T init) {
   detail::par_fold_2d<false>(name, jb, je, ib, ie, f, result, init);
+}
+
+// The columns a loop visits in each of its rows: row j of [jb, je] from
+// first(j) to last(j), none where first > last, all within [ib, ie]. Made
+// from where a level's points are open, so that loops over the box around a
+// drum skip what lies outside it (half the box for a triangle standing on a
+// side); the points outside are never written by those loops. The spans stay
+// on the device: a device loop launches over the box [jb, je] × [ib, ie] and
+// skips the points outside the row's span.
+struct RowSpans {
+  Kokkos::View<int* [2], MemSpace> span;  // (j − jb, 0) first, (j − jb, 1) last
+  int jb = 0, je = -1, ib = 0, ie = -1;
+  KOKKOS_INLINE_FUNCTION int first(int k) const { return span(k, 0); }  // k = j − jb
+  KOKKOS_INLINE_FUNCTION int last(int k) const { return span(k, 1); }
+};
+
+// Spans over the rows [jb, je] within [ib, ie], every row empty.
+inline RowSpans make_row_spans(const std::string& name, int jb, int je, int ib, int ie) {
+  RowSpans s;
+  s.jb = jb, s.je = je, s.ib = ib, s.ie = ie;
+  s.span = Kokkos::View<int* [2], MemSpace>(name, je >= jb ? je - jb + 1 : 0);
+  const auto sp = s.span;
+  par_for_1d(
+      name + "_empty", 0, je - jb, KOKKOS_LAMBDA(const int k) {
+        sp(k, 0) = ie + 1;
+        sp(k, 1) = ib - 1;
+      });
+  return s;
+}
+
+// Set s to the extent of the points (j, i) of its box where open(j, i): in
+// each row from the first such point to the last (one loop, on the device).
+// widen: the union of that and s's current spans (for points that may close:
+// a loop then still visits, and so updates, what it wrote there before).
+template <class Open>
+void set_row_spans(const std::string& name, const RowSpans& s, const Open& open,
+                   bool widen = false) {
+  const RowSpans sp = s;
+  par_for_1d(
+      name, s.jb, s.je, KOKKOS_LAMBDA(const int j) {
+        int lo = widen ? sp.span(j - sp.jb, 0) : sp.ie + 1;
+        int hi = widen ? sp.span(j - sp.jb, 1) : sp.ib - 1;
+        for (int i = sp.ib; i <= sp.ie; ++i)
+          if (open(j, i)) {
+            lo = lo < i ? lo : i;
+            hi = hi > i ? hi : i;
+          }
+        sp.span(j - sp.jb, 0) = lo, sp.span(j - sp.jb, 1) = hi;
+      });
+}
+
+// The spans of the points of [jb, je] × [ib, ie] where open(j, i).
+template <class Open>
+RowSpans row_spans(const std::string& name, int jb, int je, int ib, int ie, const Open& open) {
+  RowSpans s = make_row_spans(name, jb, je, ib, ie);
+  set_row_spans(name, s, open);
+  return s;
+}
+
+// Every point open: spans that are the whole box.
+struct AllOpen {
+  KOKKOS_INLINE_FUNCTION bool operator()(int, int) const { return true; }
+};
+
+// Row by row the union of a's and b's spans, each widened by `grow` points
+// (rows and columns, within [jb, je] × [ib, ie]): a loop over these visits
+// every point of a or b and its neighbours up to `grow` away.
+inline RowSpans span_union(const std::string& name, const RowSpans& a, const RowSpans& b, int grow,
+                           int jb, int je, int ib, int ie) {
+  RowSpans s = make_row_spans(name, jb, je, ib, ie);
+  const RowSpans sa = a, sb = b, out = s;
+  par_for_1d(
+      name, jb, je, KOKKOS_LAMBDA(const int j) {
+        int lo = out.ie + 1, hi = out.ib - 1;
+        auto take = [&](const RowSpans& x) {
+          for (int jj = j - grow; jj <= j + grow; ++jj) {
+            if (jj < x.jb || jj > x.je) continue;
+            const int f = x.span(jj - x.jb, 0), l = x.span(jj - x.jb, 1);
+            if (f > l) continue;
+            lo = f - grow < lo ? f - grow : lo;
+            hi = l + grow > hi ? l + grow : hi;
+          }
+        };
+        take(sa);
+        take(sb);
+        lo = lo > out.ib ? lo : out.ib;
+        hi = hi < out.ie ? hi : out.ie;
+        out.span(j - out.jb, 0) = lo, out.span(j - out.jb, 1) = hi;
+      });
+  return s;
+}
+
+// f(j, i) at every point of the spans; with colour ≥ 0 only at those with
+// (i + j) mod 2 = colour (a red–black half-sweep). Host threads take whole
+// rows (as par_for_2d); a device launches over the spans' box and skips the
+// points outside the row's span.
+template <class F>
+void par_for_spans(const std::string& name, const RowSpans& s, const F& f, int colour = -1) {
+  if (s.je < s.jb || s.ie < s.ib) return;
+  count_loop();
+  const int jb = s.jb, ib = s.ib;
+  const RowSpans sp = s;
+  if constexpr (kHostKernels) {
+    auto row = [=](const int j) {
+      const int lo = sp.first(j - jb), hi = sp.last(j - jb);
+      if (colour < 0) {
+        for (int i = lo; i <= hi; ++i) f(j, i);
+      } else {
+        for (int i = lo + ((lo + j + colour) & 1); i <= hi; i += 2) f(j, i);
+      }
+    };
+    if (runs_serially(s.jb, s.je, s.ib, s.ie)) {
+      for (int j = s.jb; j <= s.je; ++j) row(j);
+      return;
+    }
+    Kokkos::parallel_for(
+        name, Kokkos::RangePolicy<ExecSpace, Kokkos::Schedule<Kokkos::Dynamic>>(s.jb, s.je + 1), row);
+  } else if (colour < 0) {
+    Kokkos::parallel_for(
+        name, policy_2d(s.jb, s.je, s.ib, s.ie), KOKKOS_LAMBDA(const int j, const int i) {
+          if (i >= sp.first(j - jb) && i <= sp.last(j - jb)) f(j, i);
+        });
+  } else {
+    Kokkos::parallel_for(
+        name, policy_2d(s.jb, s.je, 0, (s.ie - s.ib) / 2),
+        KOKKOS_LAMBDA(const int j, const int k) {
+          const int i = ib + 2 * k + ((ib + j + colour) & 1);
+          if (i >= sp.first(j - jb) && i <= sp.last(j - jb)) f(j, i);
+        });
+  }
+}
+
+// par_sum_2d_to over the spans: out(slot) = Σ f(j, i, acc), each row in i
+// order, then the rows in order. Where f adds 0 outside the spans (the
+// points there hold 0) this is bitwise par_sum_2d_to over the box.
+template <class F, class T>
+void par_sum_spans_to(const std::string& name, const RowSpans& s, const F& f,
+                      const Kokkos::View<T*, MemSpace>& out, int slot) {
+  if (s.je < s.jb) {
+    par_for_1d(
+        name + "_empty", 0, 0, KOKKOS_LAMBDA(int) { out(slot) = T(0); });
+    return;
+  }
+  count_loop();
+  if constexpr (kHostKernels) {
+    if (runs_serially(s.jb, s.je, s.ib, s.ie)) {
+      T result = T(0);
+      for (int j = s.jb; j <= s.je; ++j) {
+        T acc = T(0);
+        for (int i = s.first(j - s.jb); i <= s.last(j - s.jb); ++i) f(j, i, acc);
+        result += acc;
+      }
+      out(slot) = result;
+      return;
+    }
+  }
+  const auto& sc = detail::RowScratch<T>::get(s.je - s.jb + 1);
+  detail::row_sums_total(name, s.jb, s.je, s, f, sc.rows, sc.done, out, slot);
 }
 
 // Set every element of a 2-D view to v: a kernel through par_for_2d (so small

@@ -18,7 +18,9 @@ MgPcg::MgPcg(Multigrid& mg)
       active_(mg_array(mg.fine(), "pcg_active")),
       sums_("pcg_mean_sums", 2),
       pcg_(level_layout(mg.fine()), KrylovVector{mg_array(mg.fine(), "pcg_like"), RealArray2D()},
-           "mg_pcg") {}
+           "mg_pcg") {
+  pcg_.set_spans(mg.fine().spans);  // (the view, widened by each update of the levels)
+}
 
 void MgPcg::count_active() {
   const MGLevel& lv = mg_.fine();
@@ -36,11 +38,11 @@ void MgPcg::remove_mean(const RealArray2D& a) const {
   const MGLevel& lv = mg_.fine();
   const auto act = active_;
   const auto sums = sums_;
-  par_sum_2d_to(
-      "pcg_sum", 1, lv.nz, 1, lv.nx,
+  par_sum_spans_to(
+      "pcg_sum", lv.spans,
       KOKKOS_LAMBDA(int j, int i, double& acc) { acc += act(j, i) * a(j, i); }, sums_, 1);
-  par_for_2d(
-      "pcg_remove_mean", 1, lv.nz, 1, lv.nx, KOKKOS_LAMBDA(int j, int i) {
+  par_for_spans(
+      "pcg_remove_mean", lv.spans, KOKKOS_LAMBDA(int j, int i) {
         const Real mean = sums(0) > 0 ? Real(sums(1) / sums(0)) : Real(0);
         a(j, i) -= act(j, i) * mean;
       });

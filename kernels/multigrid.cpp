@@ -28,6 +28,7 @@ MGLevel make_level(int nx, int nz) {
   lv.w_x = mg_array(lv, "mg_w_x");
   lv.w_z = mg_array(lv, "mg_w_z");
   lv.w_xz = mg_array(lv, "mg_w_xz");
+  lv.spans = make_row_spans("mg_spans", 1, nz, 1, nx);
   return lv;
 }
 
@@ -264,6 +265,10 @@ void Multigrid::update_coarse_levels() {
           const Real den = total(d, cx, cz, j, i);
           inv(j, i) = den > 0 ? 1 / den : Real(0);
         });
+    // Widened, never narrowed: a cell that closes keeps being visited, so
+    // that what the cycle wrote there before is updated (to 0).
+    set_row_spans(
+        "mg_spans", lv.spans, KOKKOS_LAMBDA(int j, int i) { return inv(j, i) > 0; }, true);
   }
   coarse_ = std::make_unique<CoarseSolver>(levels_.back());
   convert_operators();
@@ -287,8 +292,8 @@ template <class T>
 void residual(const LevelArrays<T>& lv, const DevArray2D<T>& b, const DevArray2D<T>& x,
               const DevArray2D<T>& r) {
   const auto d = lv.diag, cx = lv.cx, cz = lv.cz;
-  par_for_2d(
-      "mg_residual", 1, lv.nz, 1, lv.nx, KOKKOS_LAMBDA(const int j, const int i) {
+  par_for_spans(
+      "mg_residual", lv.spans, KOKKOS_LAMBDA(const int j, const int i) {
         r(j, i) = b(j, i) - apply_at(d, cx, cz, x, j, i);
       });
 }
@@ -298,8 +303,8 @@ void residual(const LevelArrays<T>& lv, const DevArray2D<T>& b, const DevArray2D
 void Multigrid::apply(const RealArray2D& x, const RealArray2D& y) const {
   const MGLevel& lv = levels_[0];
   const auto d = lv.diag, cx = lv.cx, cz = lv.cz;
-  par_for_2d(
-      "mg_apply", 1, lv.nz, 1, lv.nx,
+  par_for_spans(
+      "mg_apply", lv.spans,
       KOKKOS_LAMBDA(const int j, const int i) { y(j, i) = apply_at(d, cx, cz, x, j, i); });
 }
 
@@ -327,19 +332,18 @@ void first_sweep(const LevelArrays<T>& lv) {
 template <class T>
 void smooth(const LevelArrays<T>& lv, int sweeps, bool red_first, bool skip_first_half) {
   const auto inv = lv.inv_total, cx = lv.cx, cz = lv.cz, x = lv.x, b = lv.b;
-  const int nx = lv.nx, half_nx = (lv.nx + 1) / 2;
   for (int s = 0; s < sweeps; ++s)
     for (int half = 0; half < 2; ++half) {
       if (s == 0 && half == 0 && skip_first_half) continue;
+      // Red: (i + j) even, black: odd.
       const int color = (half == 0) == red_first ? 0 : 1;
-      // One thread per cell of this colour: i = 2k + 1 + ((j + 1 + color) mod 2).
-      par_for_2d(
-          "mg_smooth", 1, lv.nz, 0, half_nx - 1, KOKKOS_LAMBDA(const int j, const int k) {
-            const int i = 2 * k + 1 + ((j + 1 + color) & 1);
-            if (i > nx) return;
+      par_for_spans(
+          "mg_smooth", lv.spans,
+          KOKKOS_LAMBDA(const int j, const int i) {
             x(j, i) = inv(j, i) * (b(j, i) + cx(j, i) * x(j, i - 1) + cx(j, i + 1) * x(j, i + 1) +
                                    cz(j, i) * x(j - 1, i) + cz(j + 1, i) * x(j + 1, i));
-          });
+          },
+          color);
     }
 }
 
@@ -364,8 +368,8 @@ void cycle(std::vector<LevelArrays<T>>& levels, int l, const Multigrid::Options&
   const auto wx = lv.w_x, wz = lv.w_z, wxz = lv.w_xz;
   {  // restriction: transpose of the prolongation (a gather, deterministic)
     const auto r = lv.r, cb = c.b, cinv = c.inv_total;
-    par_for_2d(
-        "mg_restrict", 1, cnz, 1, cnx, KOKKOS_LAMBDA(const int J, const int I) {
+    par_for_spans(
+        "mg_restrict", c.spans, KOKKOS_LAMBDA(const int J, const int I) {
           if (!(cinv(J, I) > 0)) {  // inactive coarse cell: no correction
             cb(J, I) = 0;
             return;
@@ -413,8 +417,8 @@ void cycle(std::vector<LevelArrays<T>>& levels, int l, const Multigrid::Options&
   cycle(levels, l + 1, opt, coarse);
   {  // prolongation: x_f += P x_c
     const auto x = lv.x, cxv = c.x;
-    par_for_2d(
-        "mg_prolong", 1, fnz, 1, fnx, KOKKOS_LAMBDA(const int j, const int i) {
+    par_for_spans(
+        "mg_prolong", lv.spans, KOKKOS_LAMBDA(const int j, const int i) {
           const int PJ = (j + 1) / 2, PI = (i + 1) / 2;
           const int sj = (j % 2) ? -1 : 1, si = (i % 2) ? -1 : 1;
           // Parent, x-, z- and diagonal neighbour (see above). A neighbour
@@ -450,6 +454,7 @@ void Multigrid::make_float_levels() {
     f.diag = make("mgf_diag"), f.cx = make("mgf_cx"), f.cz = make("mgf_cz");
     f.inv_total = make("mgf_inv_total"), f.x = make("mgf_x"), f.b = make("mgf_b");
     f.r = make("mgf_r"), f.w_x = make("mgf_w_x"), f.w_z = make("mgf_w_z"), f.w_xz = make("mgf_w_xz");
+    f.spans = lv.spans;  // the same view: updated with the double levels'
     float_levels_.push_back(f);
   }
 }

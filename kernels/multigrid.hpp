@@ -42,6 +42,9 @@ struct LevelArrays {
   // Prolongation weights to each cell of this level from the coarse cells
   // beside its parent in x, in z and diagonally (the parent gets the rest).
   DevArray2D<T> w_x, w_z, w_xz;
+  // The rows' extents of the cells that are or were active (RowSpans): the
+  // cycle's kernels visit nothing outside them.
+  RowSpans spans;
 };
 using MGLevel = LevelArrays<Real>;
 

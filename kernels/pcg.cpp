@@ -19,6 +19,8 @@ Pcg::Pcg(const KrylovLayout& layout, const KrylovVector& like, const std::string
       q_(like_vector(like, label + "_q")),
       s_(label + "_scalars", kSlots) {
   s_host_ = Kokkos::create_mirror_view(s_);
+  const int ib = layout.ib, ie = layout.ie();
+  spans_ = row_spans(label + "_spans", layout.jb, layout.je(), ib, ie, AllOpen{});
 }
 
 Pcg::Scalars Pcg::read() const {
@@ -38,8 +40,8 @@ Pcg::Scalars Pcg::read() const {
 void Pcg::dot(const KrylovVector& a, const KrylovVector& b, int slot) const {
   DRUMSEG_KRYLOV_RANGES;
   const auto a0 = a.c0, a1 = a.c1, b0 = b.c0, b1 = b.c1;
-  par_sum_2d_to(
-      "pcg_dot", L.jb, L.je(), L.ib, L.ie(),
+  par_sum_spans_to(
+      "pcg_dot", spans_,
       KOKKOS_LAMBDA(int j, int i, double& acc) {
         if (j <= je0 && i <= ie0) acc += a0(j, i) * b0(j, i);
         if (two && j <= je1 && i <= ie1) acc += a1(j, i) * b1(j, i);
@@ -50,8 +52,8 @@ void Pcg::dot(const KrylovVector& a, const KrylovVector& b, int slot) const {
 void Pcg::residual(const KrylovVector& b, const KrylovVector& ax, const KrylovVector& r) const {
   DRUMSEG_KRYLOV_RANGES;
   const auto b0 = b.c0, b1 = b.c1, q0 = ax.c0, q1 = ax.c1, r0 = r.c0, r1 = r.c1;
-  par_for_2d(
-      "pcg_residual", L.jb, L.je(), L.ib, L.ie(), KOKKOS_LAMBDA(int j, int i) {
+  par_for_spans(
+      "pcg_residual", spans_, KOKKOS_LAMBDA(int j, int i) {
         if (j <= je0 && i <= ie0) r0(j, i) = b0(j, i) - q0(j, i);
         if (two && j <= je1 && i <= ie1) r1(j, i) = b1(j, i) - q1(j, i);
       });
@@ -60,8 +62,8 @@ void Pcg::residual(const KrylovVector& b, const KrylovVector& ax, const KrylovVe
 void Pcg::copy(const KrylovVector& from, const KrylovVector& to) const {
   DRUMSEG_KRYLOV_RANGES;
   const auto f0 = from.c0, f1 = from.c1, t0 = to.c0, t1 = to.c1;
-  par_for_2d(
-      "pcg_copy", L.jb, L.je(), L.ib, L.ie(), KOKKOS_LAMBDA(int j, int i) {
+  par_for_spans(
+      "pcg_copy", spans_, KOKKOS_LAMBDA(int j, int i) {
         if (j <= je0 && i <= ie0) t0(j, i) = f0(j, i);
         if (two && j <= je1 && i <= ie1) t1(j, i) = f1(j, i);
       });
@@ -77,8 +79,8 @@ void Pcg::update(const KrylovVector& x, const KrylovVector& r, int rz) const {
   const auto x0 = x.c0, x1 = x.c1, r0 = r.c0, r1 = r.c1;
   const auto p0 = p_.c0, p1 = p_.c1, q0 = q_.c0, q1 = q_.c1;
   const auto s = s_;
-  par_sum_2d_to(
-      "pcg_update", L.jb, L.je(), L.ib, L.ie(),
+  par_sum_spans_to(
+      "pcg_update", spans_,
       KOKKOS_LAMBDA(int j, int i, double& acc) {
         const double pap = s(kPAP);
         const Real alpha = pap > 0 ? Real(s(rz) / pap) : Real(0);
@@ -98,8 +100,8 @@ void Pcg::direction(int rz_new, int rz_old) const {
   DRUMSEG_KRYLOV_RANGES;
   const auto p0 = p_.c0, p1 = p_.c1, z0 = z_.c0, z1 = z_.c1;
   const auto s = s_;
-  par_for_2d(
-      "pcg_direction", L.jb, L.je(), L.ib, L.ie(), KOKKOS_LAMBDA(int j, int i) {
+  par_for_spans(
+      "pcg_direction", spans_, KOKKOS_LAMBDA(int j, int i) {
         const Real beta = s(rz_old) != 0 ? Real(s(rz_new) / s(rz_old)) : Real(0);
         if (j <= je0 && i <= ie0) p0(j, i) = z0(j, i) + beta * p0(j, i);
         if (two && j <= je1 && i <= ie1) p1(j, i) = z1(j, i) + beta * p1(j, i);

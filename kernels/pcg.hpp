@@ -59,6 +59,9 @@ class Pcg {
                   const KrylovVector& x, double rel_tol, int max_iterations);
 
   void set_schedule(CheckSchedule s) { schedule_ = s; }
+  // The rows' extents of the unknowns (by default the layout's box): the
+  // kernels visit nothing outside them, where every vector holds 0.
+  void set_spans(const RowSpans& s) { spans_ = s; }
   CheckSchedule schedule() const { return schedule_; }
 
   // Vector kernels (public only because CUDA forbids extended lambdas in
@@ -79,6 +82,7 @@ class Pcg {
 
  private:
   KrylovLayout layout_;
+  RowSpans spans_;
   KrylovVector r_, z_, p_, q_;
   Kokkos::View<double*, MemSpace> s_;
   typename Kokkos::View<double*, MemSpace>::HostMirror s_host_;

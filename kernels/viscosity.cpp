@@ -102,6 +102,13 @@ void ViscousSolver::setup_geometry(const DrumShape& drum) {
         if (i <= r.ie) ow(j, i) = fz(j, i) > 0 ? 1 : 0;
       });
   viscous_difference_weights(g, d, ou, ow, nx_w_, nz_w_, uz_w_, wx_w_);
+  const RowSpans su = row_spans("viscous_span_u", r.js, r.je, r.is, r.ie + 1,
+                                KOKKOS_LAMBDA(int j, int i) { return ou(j, i) > 0; });
+  const RowSpans sw = row_spans("viscous_span_w", r.js, r.je + 1, r.is, r.ie,
+                                KOKKOS_LAMBDA(int j, int i) { return ow(j, i) > 0; });
+  span_faces_ = span_union("viscous_span_faces", su, sw, 0, r.js, r.je + 1, r.is, r.ie + 1);
+  span_stress_ = span_union("viscous_span_stress", su, sw, 1, r.js, r.je + 1, r.is, r.ie + 1);
+  pcg_.set_spans(span_faces_);
   Kokkos::fence();
 }
 
@@ -202,8 +209,8 @@ void ViscousSolver::apply(const RealArray2D& u, const RealArray2D& w, const Real
   const auto wc = wc_, wk = wk_, du = du_, dw = dw_;
   const auto txx = txx_, tzz = tzz_, txz = txz_;
   // Stresses (times area) at cells and corners.
-  par_for_2d(
-      "viscous_stress", r.js, r.je + 1, r.is, r.ie + 1, KOKKOS_LAMBDA(const int j, const int i) {
+  par_for_spans(
+      "viscous_stress", span_stress_, KOKKOS_LAMBDA(const int j, const int i) {
         if (j <= r.je && i <= r.ie) {
           txx(j, i) =
               wc(j, i) * nxw(2, j, i) * (nxw(1, j, i) * u(j, i + 1) - nxw(0, j, i) * u(j, i));
@@ -215,8 +222,8 @@ void ViscousSolver::apply(const RealArray2D& u, const RealArray2D& w, const Real
                      wxw(0, j, i) * w(j, i - 1));
       });
   // ∂E/∂u and ∂E/∂w on every face, plus inertia.
-  par_for_2d(
-      "viscous_apply", r.js, r.je + 1, r.is, r.ie + 1, KOKKOS_LAMBDA(const int j, const int i) {
+  par_for_spans(
+      "viscous_apply", span_faces_, KOKKOS_LAMBDA(const int j, const int i) {
         if (j <= r.je)
           lu(j, i) = du(j, i) * u(j, i) + nxw(1, j, i - 1) * txx(j, i - 1) -
                      nxw(0, j, i) * txx(j, i) + uzw(1, j, i) * txz(j, i) -

@@ -130,6 +130,9 @@ class ViscousSolver {
   RealArray2D du_, dw_;
   // Work arrays (field layout) and the multigrids of the two diagonal blocks.
   RealArray2D txx_, tzz_, txz_;
+  // The rows' extents of the open faces (the unknowns) and of the cells and
+  // corners whose stresses they read (those widened by one point).
+  RowSpans span_faces_, span_stress_;
   RealArray2D qu_, qw_, bu_, bw_, tu_, tw_;
   bool symmetric_gauss_seidel_ = false;
   Multigrid mg_u_, mg_w_;

@@ -164,27 +164,22 @@ KOKKOS_INLINE_FUNCTION Real off_w(const S& sw, const S& sx, const X& u, const X&
 
 // One colour class of one component: the points with (i + j) mod 2 = colour.
 void smooth(const ViscousLevel& L, bool u_component, int colour) {
-  const IndexRange r = L.grid.range;
   const auto u = L.xu, w = L.xw, bu = L.bu, bw = L.bw;
   const auto su = L.su, sw = L.sw, sx = L.sx;
-  const int jb = r.js, is = r.is;
   if (u_component) {
-    const int ie = r.ie + 1;  // u-faces is..ie+1 in each row
-    par_for_2d(
-        "vmg_smooth_u", jb, r.je, 0, (r.nx + 2) / 2 - 1, KOKKOS_LAMBDA(const int j, const int k) {
-          const int i = is + 2 * k + ((is + j + colour) & 1);
-          if (i > ie) return;
+    par_for_spans(
+        "vmg_smooth_u", L.span_u,
+        KOKKOS_LAMBDA(const int j, const int i) {
           u(j, i) = su(0, j, i) * (bu(j, i) - off_u(su, sx, u, w, j, i));
-        });
+        },
+        colour);
   } else {
-    const int ie = r.ie;  // w-faces in rows js..je+1
-    par_for_2d(
-        "vmg_smooth_w", jb, r.je + 1, 0, (r.nx + 1) / 2 - 1,
-        KOKKOS_LAMBDA(const int j, const int k) {
-          const int i = is + 2 * k + ((is + j + colour) & 1);
-          if (i > ie) return;
+    par_for_spans(
+        "vmg_smooth_w", L.span_w,
+        KOKKOS_LAMBDA(const int j, const int i) {
           w(j, i) = sw(0, j, i) * (bw(j, i) - off_w(sw, sx, u, w, j, i));
-        });
+        },
+        colour);
   }
 }
 
@@ -213,8 +208,8 @@ void residual(const ViscousLevel& L) {
   const auto u = L.xu, w = L.xw, bu = L.bu, bw = L.bw, ru = L.ru, rw = L.rw;
   const auto su = L.su, sw = L.sw, sx = L.sx;
   const auto ou = L.open_u, ow = L.open_w;
-  par_for_2d(
-      "vmg_residual", r.js, r.je + 1, r.is, r.ie + 1, KOKKOS_LAMBDA(const int j, const int i) {
+  par_for_spans(
+      "vmg_residual", L.span_uw, KOKKOS_LAMBDA(const int j, const int i) {
         if (j <= r.je)
           ru(j, i) =
               ou(j, i) > 0 ? bu(j, i) - u(j, i) / su(0, j, i) - off_u(su, sx, u, w, j, i) : Real(0);
@@ -235,8 +230,8 @@ void restrict_to(const ViscousLevel& F, const RealArray2D& fu, const RealArray2D
                  const ViscousLevel& C, const RealArray2D& cu, const RealArray2D& cw) {
   const IndexRange rf = F.grid.range, rc = C.grid.range;
   const auto ou = C.open_u, ow = C.open_w;
-  par_for_2d(
-      "vmg_restrict", rc.js, rc.je + 1, rc.is, rc.ie + 1, KOKKOS_LAMBDA(const int J, const int I) {
+  par_for_spans(
+      "vmg_restrict", C.span_uw, KOKKOS_LAMBDA(const int J, const int I) {
         const int j0 = fine_of(rf.js, rc.js, J), i0 = fine_of(rf.is, rc.is, I);
         // Across a coarse face's rows: ¼ ¾ ¾ ¼; along from face to face: ½ 1 ½.
         const Real across[4] = {0.25, 0.75, 0.75, 0.25}, along[3] = {0.5, 1, 0.5};
@@ -263,8 +258,8 @@ void restrict_to(const ViscousLevel& F, const RealArray2D& fu, const RealArray2D
 void prolong(const ViscousLevel& C, const ViscousLevel& F) {
   const IndexRange rf = F.grid.range, rc = C.grid.range;
   const auto cu = C.xu, cw = C.xw, u = F.xu, w = F.xw, ou = F.open_u, ow = F.open_w;
-  par_for_2d(
-      "vmg_prolong", rf.js, rf.je + 1, rf.is, rf.ie + 1, KOKKOS_LAMBDA(const int j, const int i) {
+  par_for_spans(
+      "vmg_prolong", F.span_uw, KOKKOS_LAMBDA(const int j, const int i) {
         if (j <= rf.je && ou(j, i) > 0) {
           // Coarse row of this fine row and the one beside it; coarse face
           // on or left of this fine face.
@@ -340,6 +335,17 @@ void coarse_weights(const ViscousLevel& F, const ViscousLevel& C) {
           }
         ck(J, I) = n > 0 ? s / n : Real(0);
       });
+}
+
+// The spans of the level's open points (RowSpans).
+void set_spans(ViscousLevel& L) {
+  const IndexRange r = L.grid.range;
+  const auto ou = L.open_u, ow = L.open_w;
+  L.span_u = row_spans("vmg_span_u", r.js, r.je, r.is, r.ie + 1,
+                       KOKKOS_LAMBDA(int j, int i) { return ou(j, i) > 0; });
+  L.span_w = row_spans("vmg_span_w", r.js, r.je + 1, r.is, r.ie,
+                       KOKKOS_LAMBDA(int j, int i) { return ow(j, i) > 0; });
+  L.span_uw = span_union("vmg_span_uw", L.span_u, L.span_w, 0, r.js, r.je + 1, r.is, r.ie + 1);
 }
 
 }  // namespace vmg
@@ -543,6 +549,7 @@ ViscousMultigrid::ViscousMultigrid(const Grid& fine, const DrumShape& drum,
   f.open_u = open_u, f.open_w = open_w;
   f.nxw = nxw, f.nzw = nzw, f.uzw = uzw, f.wxw = wxw;
   add_stencils(f);
+  vmg::set_spans(f);
   levels_.push_back(f);
   while (long(levels_.back().grid.range.nx) * levels_.back().grid.range.nz > coarsest_cells &&
          levels_.back().grid.range.nx > 2 && levels_.back().grid.range.nz > 2) {
@@ -555,6 +562,7 @@ ViscousMultigrid::ViscousMultigrid(const Grid& fine, const DrumShape& drum,
     add_stencils(c);
     vmg::coarse_open(levels_.back(), c);
     viscous_difference_weights(gc, drum, c.open_u, c.open_w, c.nxw, c.nzw, c.uzw, c.wxw);
+    vmg::set_spans(c);
     levels_.push_back(c);
   }
   coarse_ = std::make_unique<ViscousCoarseSolver>(levels_.back());

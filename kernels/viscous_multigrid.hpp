@@ -72,6 +72,9 @@ struct ViscousLevel {
   RealArray2D du, dw;      // inertia
   RealArray3D su, sw, sx;  // stencils
   RealArray2D xu, xw, bu, bw, ru, rw;
+  // The rows' extents of the open u-points, w-points and of both (the
+  // kernels visit nothing outside them: those points hold 0).
+  RowSpans span_u, span_w, span_uw;
 };
 
 class ViscousCoarseSolver;  // viscous_multigrid.cpp
