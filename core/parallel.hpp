@@ -349,6 +349,12 @@ struct AllOpen {
   KOKKOS_INLINE_FUNCTION bool operator()(int, int) const { return true; }
 };
 
+// Open where a(j, i) > 0 (an aperture, a volume fraction, an open flag).
+struct PositiveAt {
+  RealArray2D a;
+  KOKKOS_INLINE_FUNCTION bool operator()(int j, int i) const { return a(j, i) > 0; }
+};
+
 // Row by row the union of a's and b's spans, each widened by `grow` points
 // (rows and columns, within [jb, je] × [ib, ie]): a loop over these visits
 // every point of a or b and its neighbours up to `grow` away.

@@ -92,6 +92,9 @@ PhaseTransport::PhaseTransport(const Problem& p)
   }
   Kokkos::deep_copy(line_face_, line);
 
+  cells_ = row_spans("transport_cells", r.js, r.je, r.is, r.ie, PositiveAt{cut_.volume_fraction});
+  faces_ = span_union("transport_faces", cells_, cells_, 1, r.js, r.je + 1, r.is, r.ie + 1);
+
   const CellGroups groups = merge_small_cells(grid_, cut_);
   groups_ = groups.groups, merged_ = groups.merged;
   group_start_ = groups.start, group_cells_ = groups.cells;
@@ -209,7 +212,6 @@ double PhaseTransport::relative_divergence() const {
 }
 
 void PhaseTransport::compute_rates(const Fields& f, const RealArray2D& strain) {
-  const IndexRange r = grid_.range;
   const auto phi = f.phase_fraction;
   const auto p = f.pressure;
   const auto kappa = cut_.volume_fraction;
@@ -220,8 +222,8 @@ void PhaseTransport::compute_rates(const Fields& f, const RealArray2D& strain) {
   const Real inv_h = 1 / grid_.dx;
   const bool fixed = constant_;
   const Real cf = constant_f_, cd = constant_D_;
-  par_for_2d(
-      "transport_rates", 0, r.cells_z() - 1, 0, r.cells_x() - 1, KOKKOS_LAMBDA(int j, int i) {
+  par_for_spans(
+      "transport_rates", cells_, KOKKOS_LAMBDA(int j, int i) {
         const int npair = s.pairs();
         if (!(kappa(j, i) > 0)) {
           for (int q = 0; q < npair; ++q) pf(q, j, i) = 0;
@@ -276,7 +278,6 @@ constexpr double kConcGrains = 1e-6;  // φ^g below which a cell's c does not sh
 // Second-order face states (see transport.hpp): face_(4 q + side, j, i), side
 // 0 = west, 1 = east, 2 = south, 3 = north; q = phases, then the marker.
 void PhaseTransport::reconstruct(const Fields& f) {
-  const IndexRange r = grid_.range;
   const auto phi = f.phase_fraction;
   const auto marker = f.core_marker;
   const auto kappa = cut_.volume_fraction;
@@ -284,8 +285,8 @@ void PhaseTransport::reconstruct(const Fields& f) {
   const auto face = face_;
   const int nphase = phases_, n = phases_ - 1, air = n;
   const SlopeLimiter lim = limiter_;
-  par_for_2d(
-      "transport_reconstruct", r.js, r.je, r.is, r.ie, KOKKOS_LAMBDA(int j, int i) {
+  par_for_spans(
+      "transport_reconstruct", cells_, KOKKOS_LAMBDA(int j, int i) {
         if (!(kappa(j, i) > 0)) return;
         // Neighbours across open faces: W, E, S, N.
         const int nj[4] = {j, j, j - 1, j + 1}, ni[4] = {i - 1, i + 1, i, i};
@@ -376,15 +377,14 @@ void PhaseTransport::reconstruct(const Fields& f) {
 // limited by one factor θ for all phases (the smallest that each phase's van
 // Leer slope allows of the central one), so the face values sum to 1.
 void PhaseTransport::reconstruct_first_order(const Fields& f) {
-  const IndexRange r = grid_.range;
   const auto phi = f.phase_fraction;
   const auto marker = f.core_marker;
   const auto kappa = cut_.volume_fraction;
   const auto ax = cut_.flow_aperture_x, az = cut_.flow_aperture_z;
   const auto face = face_;
   const int nphase = phases_;
-  par_for_2d(
-      "transport_slopes", r.js, r.je, r.is, r.ie, KOKKOS_LAMBDA(int j, int i) {
+  par_for_spans(
+      "transport_slopes", cells_, KOKKOS_LAMBDA(int j, int i) {
         if (!(kappa(j, i) > 0)) return;
         const bool w_open = ax(j, i) > 0, e_open = ax(j, i + 1) > 0;
         const bool s_open = az(j, i) > 0, n_open = az(j + 1, i) > 0;
@@ -465,8 +465,8 @@ void PhaseTransport::face_fluxes(const Fields& f, double gx, double gz, const Fa
   const bool states = scheme_ == TransportScheme::SecondOrder;
   const bool with_air = !split_air_;
   const Real h = grid_.dx, ggx = gx, ggz = gz;
-  par_for_2d(
-      "transport_face_fluxes", r.js, r.je + 1, r.is, r.ie + 1, KOKKOS_LAMBDA(int j, int i) {
+  par_for_spans(
+      "transport_face_fluxes", faces_, KOKKOS_LAMBDA(int j, int i) {
         // Face between A (side sa of it) and B (side sb), normal from A to B,
         // open length a h, volume flux U, ĝ·n = gn; into (jo, io) of out.
         auto one = [&](int ja, int ia, int jb, int ib, int sa, int sb, Real a, Real U, Real gn,
@@ -512,8 +512,8 @@ double PhaseTransport::max_substep(const RealArray3D& phi, const RealArray3D* ph
   const auto fx = fl.fwd_x, bx = fl.bwd_x, fz = fl.fwd_z, bz = fl.bwd_z;
   const auto loss = loss_;
   const int nphase = phases_;
-  par_for_2d(
-      "transport_losses", r.js, r.je, r.is, r.ie, KOKKOS_LAMBDA(int j, int i) {
+  par_for_spans(
+      "transport_losses", cells_, KOKKOS_LAMBDA(int j, int i) {
         const bool in = kappa(j, i) > 0;
         for (int k = 0; k < nphase; ++k)
           loss(k, j, i) = in ? fx(k, j, i + 1) + bx(k, j, i) + fz(k, j + 1, i) + bz(k, j, i) : Real(0);
@@ -564,7 +564,6 @@ double PhaseTransport::max_substep(const RealArray3D& phi, const RealArray3D* ph
 // cells. Grouped cells keep their contents for share_group_content.
 void PhaseTransport::update(const RealArray3D& phi0, const RealArray2D& marker0, Fields& f,
                             double dt, const FaceFluxes& a, const FaceFluxes* b) {
-  const IndexRange r = grid_.range;
   const auto phi = f.phase_fraction;
   const auto marker = f.core_marker;
   const auto kappa = cut_.volume_fraction;
@@ -574,8 +573,8 @@ void PhaseTransport::update(const RealArray3D& phi0, const RealArray2D& marker0,
   const Real wa = b ? Real(0.5) : Real(1), wb = b ? Real(0.5) : Real(0);
   const Real c = dt / (grid_.dx * grid_.dx);
   const int nphase = phases_, air = nphase - 1, gsum = nphase + 1;
-  par_for_2d(
-      "transport_update", r.js, r.je, r.is, r.ie, KOKKOS_LAMBDA(int j, int i) {
+  par_for_spans(
+      "transport_update", cells_, KOKKOS_LAMBDA(int j, int i) {
         const Real k = kappa(j, i);
         if (!(k > 0)) return;
         auto side = [&](const FaceFluxes& F, int q) {
@@ -620,7 +619,6 @@ void PhaseTransport::update(const RealArray3D& phi0, const RealArray2D& marker0,
 void PhaseTransport::air_stage(const RealArray3D& src, const RealArray3D& base, double w_base,
                                const RealArray3D& out, const RealArray2D& marker, double dt,
                                double gx, double gz) {
-  const IndexRange r = grid_.range;
   const auto kappa = cut_.volume_fraction;
   const auto ax = cut_.flow_aperture_x, az = cut_.flow_aperture_z;
   const auto content = content_;
@@ -630,8 +628,8 @@ void PhaseTransport::air_stage(const RealArray3D& src, const RealArray3D& base, 
   const Real wb = w_base, ws = 1 - w_base, c = dt / (grid_.dx * grid_.dx), h = grid_.dx;
   const Real ggx = gx, ggz = gz;
   const int nphase = phases_, air = nphase - 1, gsum = nphase + 1;
-  par_for_2d(
-      "transport_air_stage", r.js, r.je, r.is, r.ie, KOKKOS_LAMBDA(int j, int i) {
+  par_for_spans(
+      "transport_air_stage", cells_, KOKKOS_LAMBDA(int j, int i) {
         const Real k = kappa(j, i);
         if (!(k > 0) || !active(j, i)) return;
         Real net[kMaxPhases] = {};
@@ -688,14 +686,13 @@ void PhaseTransport::air_stage(const RealArray3D& src, const RealArray3D& base, 
 // φ wherever a substep is not active (it is set so here where the previous
 // substep was active), so that the second stage reads φ¹ = φ there.
 void PhaseTransport::mark_air_contacts(const RealArray3D& phi) {
-  const IndexRange r = grid_.range;
   const auto kappa = cut_.volume_fraction;
   const auto ax = cut_.flow_aperture_x, az = cut_.flow_aperture_z;
   const auto contact = air_contact_, active = air_active_, grouped = grouped_;
   const auto phi1 = phi1_;
   const int air = phases_ - 1;
-  par_for_2d(
-      "transport_air_contacts", r.js, r.je, r.is, r.ie, KOKKOS_LAMBDA(int j, int i) {
+  par_for_spans(
+      "transport_air_contacts", cells_, KOKKOS_LAMBDA(int j, int i) {
         if (!(kappa(j, i) > 0)) return;
         auto grains_in = [&](int jj, int ii) {
           bool any = false;
@@ -715,8 +712,8 @@ void PhaseTransport::mark_air_contacts(const RealArray3D& phi) {
         contact(j, i) = (c || grouped(j, i)) ? 1 : 0;
       });
   const int nphase = phases_;
-  par_for_2d(
-      "transport_air_active", r.js, r.je, r.is, r.ie, KOKKOS_LAMBDA(int j, int i) {
+  par_for_spans(
+      "transport_air_active", cells_, KOKKOS_LAMBDA(int j, int i) {
         if (!(kappa(j, i) > 0)) return;
         const bool a = contact(j, i) ||
                        (ax(j, i) > 0 && contact(j, i - 1)) || (ax(j, i + 1) > 0 && contact(j, i + 1)) ||

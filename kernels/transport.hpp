@@ -63,6 +63,7 @@
 
 #include <vector>
 
+#include "parallel.hpp"
 #include "segregation.hpp"
 #include "setup.hpp"
 
@@ -153,6 +154,9 @@ class PhaseTransport {
   double core_threshold_ = 0;
   RealArray2D ux_, uz_;             // m²/s, face volume fluxes
   RealArray2D strain_;              // ‖D‖ per cell
+  // The rows' extents of the cells inside the drum, and of the faces around
+  // them: the kernels visit nothing outside (what they write there is 0).
+  RowSpans cells_, faces_;
   RealArray3D pair_f_;              // f_νλ per pair and cell, m/s
   RealArray2D diff_;                // 𝒟/Δx per cell, m/s
   RealArray2D inertial_;            // I per cell

@@ -103,9 +103,9 @@ void ViscousSolver::setup_geometry(const DrumShape& drum) {
       });
   viscous_difference_weights(g, d, ou, ow, nx_w_, nz_w_, uz_w_, wx_w_);
   const RowSpans su = row_spans("viscous_span_u", r.js, r.je, r.is, r.ie + 1,
-                                KOKKOS_LAMBDA(int j, int i) { return ou(j, i) > 0; });
+                                PositiveAt{ou});
   const RowSpans sw = row_spans("viscous_span_w", r.js, r.je + 1, r.is, r.ie,
-                                KOKKOS_LAMBDA(int j, int i) { return ow(j, i) > 0; });
+                                PositiveAt{ow});
   span_faces_ = span_union("viscous_span_faces", su, sw, 0, r.js, r.je + 1, r.is, r.ie + 1);
   span_stress_ = span_union("viscous_span_stress", su, sw, 1, r.js, r.je + 1, r.is, r.ie + 1);
   pcg_.set_spans(span_faces_);

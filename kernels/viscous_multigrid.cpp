@@ -342,9 +342,9 @@ void set_spans(ViscousLevel& L) {
   const IndexRange r = L.grid.range;
   const auto ou = L.open_u, ow = L.open_w;
   L.span_u = row_spans("vmg_span_u", r.js, r.je, r.is, r.ie + 1,
-                       KOKKOS_LAMBDA(int j, int i) { return ou(j, i) > 0; });
+                       PositiveAt{ou});
   L.span_w = row_spans("vmg_span_w", r.js, r.je + 1, r.is, r.ie,
-                       KOKKOS_LAMBDA(int j, int i) { return ow(j, i) > 0; });
+                       PositiveAt{ow});
   L.span_uw = span_union("vmg_span_uw", L.span_u, L.span_w, 0, r.js, r.je + 1, r.is, r.ie + 1);
 }
 
