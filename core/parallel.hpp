@@ -423,6 +423,34 @@ void par_for_spans(const std::string& name, const RowSpans& s, const F& f, int c
   }
 }
 
+namespace detail {
+// A call the compiler may not inline (host threads): see par_for_spans_where.
+template <class F>
+[[gnu::noinline]] void call_outline(const F& f, int j, int i) {
+  f(j, i);
+}
+}  // namespace detail
+
+// f(j, i) at the points of the spans where where(j, i) holds: for kernels
+// that do work at few of the points. On host threads the test is inlined
+// into the row loop and f is called out of line, only where there is work
+// (inlined or not, a large f entered at every point costs its prologue
+// there: at 2 000 of 29 000 cells that was three quarters of the loop's
+// time); a device evaluates both in one thread per point.
+template <class Where, class F>
+void par_for_spans_where(const std::string& name, const RowSpans& s, const Where& where,
+                         const F& f) {
+  if constexpr (kHostKernels) {
+    par_for_spans(name, s, [=](const int j, const int i) {
+      if (where(j, i)) detail::call_outline(f, j, i);
+    });
+  } else {
+    par_for_spans(name, s, KOKKOS_LAMBDA(const int j, const int i) {
+      if (where(j, i)) f(j, i);
+    });
+  }
+}
+
 // par_sum_2d_to over the spans: out(slot) = Σ f(j, i, acc), each row in i
 // order, then the rows in order. Where f adds 0 outside the spans (the
 // points there hold 0) this is bitwise par_sum_2d_to over the box.

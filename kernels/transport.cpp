@@ -16,6 +16,13 @@ constexpr double kTransportCfl = 0.9;   // of the positivity bound
 constexpr double kFlat = 1e-12;         // differences below which a phase does not limit slopes
 constexpr double kTrace = 1e-14;        // φ below which a phase may dip to −kTrace
 
+// Bit 0: air, bit 1: grains above kTrace in the fractions v (air = phase air).
+KOKKOS_INLINE_FUNCTION int presence_bits(const Real* v, int air) {
+  bool grains = false;
+  for (int q = 0; q < air; ++q) grains = grains || v[q] > kTrace;
+  return (v[air] > kTrace ? 1 : 0) | (grains ? 2 : 0);
+}
+
 KOKKOS_INLINE_FUNCTION Real van_leer(Real a, Real b) {
   return a * b > 0 ? 2 * a * b / (a + b) : Real(0);
 }
@@ -106,6 +113,9 @@ PhaseTransport::PhaseTransport(const Problem& p)
     phi1_ = RealArray3D("phase_fraction_air_stage", phases_, cz, cx);
     air_contact_ = DevArray2D<int>("air_contact", cz, cx);
     air_active_ = DevArray2D<int>("air_active", cz, cx);
+    air_presence_ = DevArray2D<int>("air_presence", cz, cx);
+    open_faces_ = DevArray2D<int>("open_faces", cz, cx);
+    set_open_faces();
     group_flag_ = Kokkos::View<int*, MemSpace>("group_unequal", std::max(1, groups_));
     auto ax = Kokkos::create_mirror_view_and_copy(HostSpace(), cut_.flow_aperture_x);
     auto kappa = Kokkos::create_mirror_view_and_copy(HostSpace(), cut_.volume_fraction);
@@ -618,20 +628,22 @@ void PhaseTransport::update(const RealArray3D& phi0, const RealArray2D& marker0,
 // faces from the two cells' values; out must not be src (base may be out).
 void PhaseTransport::air_stage(const RealArray3D& src, const RealArray3D& base, double w_base,
                                const RealArray3D& out, const RealArray2D& marker, double dt,
-                               double gx, double gz) {
+                               double gx, double gz, bool presence) {
   const auto kappa = cut_.volume_fraction;
   const auto ax = cut_.flow_aperture_x, az = cut_.flow_aperture_z;
   const auto content = content_;
   const auto grouped = grouped_;
   const auto active = air_active_;
+  const auto has = air_presence_;
   const SegregationLaw s = law_;
   const Real wb = w_base, ws = 1 - w_base, c = dt / (grid_.dx * grid_.dx), h = grid_.dx;
   const Real ggx = gx, ggz = gz;
   const int nphase = phases_, air = nphase - 1, gsum = nphase + 1;
-  par_for_spans(
-      "transport_air_stage", cells_, KOKKOS_LAMBDA(int j, int i) {
+  par_for_spans_where(
+      "transport_air_stage", cells_,
+      KOKKOS_LAMBDA(int j, int i) { return kappa(j, i) > 0 && active(j, i); },
+      KOKKOS_LAMBDA(int j, int i) {
         const Real k = kappa(j, i);
-        if (!(k > 0) || !active(j, i)) return;
         Real net[kMaxPhases] = {};
         // Face from A to B with open fraction a: what leaves (j, i) is the
         // A→B flux if it is A, the B→A flux if it is B.
@@ -667,8 +679,9 @@ void PhaseTransport::air_stage(const RealArray3D& src, const RealArray3D& base, 
         close_phases(air, big, wb * base(air, j, i) + ws * (src(air, j, i) - c * net[air] / k),
                      wb * g_base + ws * (g_src - c * g_net / k), v);
         for (int q = 0; q <= air; ++q) out(q, j, i) = v[q];
+        if (presence) has(j, i) = presence_bits(v, air);
       });
-  share_group_content(out, marker);
+  share_group_content(out, marker, nullptr, presence);
 }
 
 // The cells an air-expulsion substep from φ can change: a face swaps only
@@ -687,25 +700,19 @@ void PhaseTransport::air_stage(const RealArray3D& src, const RealArray3D& base, 
 // substep was active), so that the second stage reads φ¹ = φ there.
 void PhaseTransport::mark_air_contacts(const RealArray3D& phi) {
   const auto kappa = cut_.volume_fraction;
-  const auto ax = cut_.flow_aperture_x, az = cut_.flow_aperture_z;
+  const auto open = open_faces_, has = air_presence_;
   const auto contact = air_contact_, active = air_active_, grouped = grouped_;
   const auto phi1 = phi1_;
-  const int air = phases_ - 1;
   par_for_spans(
       "transport_air_contacts", cells_, KOKKOS_LAMBDA(int j, int i) {
         if (!(kappa(j, i) > 0)) return;
-        auto grains_in = [&](int jj, int ii) {
-          bool any = false;
-          for (int q = 0; q < air; ++q) any = any || phi(q, jj, ii) > kTrace;
-          return any;
-        };
-        const bool open[4] = {ax(j, i) > 0, ax(j, i + 1) > 0, az(j, i) > 0, az(j + 1, i) > 0};
+        const int o = open(j, i), h = has(j, i);
         const int nj[4] = {j, j, j - 1, j + 1}, ni[4] = {i - 1, i + 1, i, i};
-        const bool a0 = phi(air, j, i) > kTrace, g0 = grains_in(j, i);
+        // Air here and grains there, or grains here and air there.
+        const int partner = ((h & 1) << 1) | ((h & 2) >> 1);
         bool c = false;
         for (int d = 0; d < 4; ++d)
-          if (open[d])
-            c = c || (a0 && grains_in(nj[d], ni[d])) || (g0 && phi(air, nj[d], ni[d]) > kTrace);
+          if ((o >> d) & 1) c = c || (has(nj[d], ni[d]) & partner) != 0;
         // A group's cells share their content, so every one of them changes
         // when one does: they count as contact cells, and their open
         // neighbours become active too.
@@ -715,12 +722,36 @@ void PhaseTransport::mark_air_contacts(const RealArray3D& phi) {
   par_for_spans(
       "transport_air_active", cells_, KOKKOS_LAMBDA(int j, int i) {
         if (!(kappa(j, i) > 0)) return;
-        const bool a = contact(j, i) ||
-                       (ax(j, i) > 0 && contact(j, i - 1)) || (ax(j, i + 1) > 0 && contact(j, i + 1)) ||
-                       (az(j, i) > 0 && contact(j - 1, i)) || (az(j + 1, i) > 0 && contact(j + 1, i));
+        const int o = open(j, i);
+        const bool a = contact(j, i) || ((o & 1) && contact(j, i - 1)) ||
+                       ((o & 2) && contact(j, i + 1)) || ((o & 4) && contact(j - 1, i)) ||
+                       ((o & 8) && contact(j + 1, i));
         if (active(j, i) && !a)
           for (int q = 0; q < nphase; ++q) phi1(q, j, i) = phi(q, j, i);
         active(j, i) = a ? 1 : 0;
+      });
+}
+
+void PhaseTransport::set_air_presence(const RealArray3D& phi) {
+  const auto kappa = cut_.volume_fraction;
+  const auto has = air_presence_;
+  const int air = phases_ - 1;
+  par_for_spans(
+      "transport_air_presence", cells_, KOKKOS_LAMBDA(int j, int i) {
+        if (!(kappa(j, i) > 0)) return;
+        Real v[kMaxPhases];
+        for (int q = 0; q <= air; ++q) v[q] = phi(q, j, i);
+        has(j, i) = presence_bits(v, air);
+      });
+}
+
+void PhaseTransport::set_open_faces() {
+  const auto ax = cut_.flow_aperture_x, az = cut_.flow_aperture_z;
+  const auto open = open_faces_;
+  par_for_spans(
+      "transport_open_faces", cells_, KOKKOS_LAMBDA(int j, int i) {
+        open(j, i) = (ax(j, i) > 0 ? 1 : 0) | (ax(j, i + 1) > 0 ? 2 : 0) | (az(j, i) > 0 ? 4 : 0) |
+                     (az(j + 1, i) > 0 ? 8 : 0);
       });
 }
 
@@ -743,11 +774,12 @@ int PhaseTransport::advance_air(Fields& f, double t, double dt) {
   const double hs = dt / n;
   Kokkos::deep_copy(phi1_, f.phase_fraction);
   fill_2d(air_active_, 0);
+  set_air_presence(f.phase_fraction);
   for (int k = 0; k < n; ++k) {
     drum_gravity(1, omega_, t + (k + 0.5) * hs, gx, gz);  // one ĝ per substep
     mark_air_contacts(f.phase_fraction);
-    air_stage(f.phase_fraction, f.phase_fraction, 0, phi1_, f.core_marker, hs, gx, gz);
-    air_stage(phi1_, f.phase_fraction, 0.5, f.phase_fraction, f.core_marker, hs, gx, gz);
+    air_stage(f.phase_fraction, f.phase_fraction, 0, phi1_, f.core_marker, hs, gx, gz, false);
+    air_stage(phi1_, f.phase_fraction, 0.5, f.phase_fraction, f.core_marker, hs, gx, gz, true);
   }
   return n;
 }
@@ -791,8 +823,10 @@ void PhaseTransport::equalise_groups(Fields& f) {
 }
 
 void PhaseTransport::share_group_content(const RealArray3D& phi, const RealArray2D& marker,
-                                         const Kokkos::View<int*, MemSpace>* only) {
+                                         const Kokkos::View<int*, MemSpace>* only,
+                                         bool presence) {
   const auto content = content_;
+  const auto has = air_presence_;
   const auto keff = kappa_eff_;
   const auto gs = group_start_, gc = group_cells_;
   const int cx = grid_.range.cells_x(), nphase = phases_;
@@ -817,10 +851,12 @@ void PhaseTransport::share_group_content(const RealArray3D& phi, const RealArray
           if (v[q] > v[big]) big = q;
         }
         close_phases(air, big, mean(air), mean(nphase + 1), v);
+        const int bits = presence ? presence_bits(v, air) : 0;
         for (int m = gs(g); m < gs(g + 1); ++m) {
           const int jj = gc(m) / cx, ii = gc(m) % cx;
           for (int q = 0; q <= air; ++q) phi(q, jj, ii) = v[q];
           marker(jj, ii) = core;
+          if (presence) has(jj, ii) = bits;
         }
       });
 }

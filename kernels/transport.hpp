@@ -124,13 +124,18 @@ class PhaseTransport {
               const FaceFluxes& a, const FaceFluxes* b);
   // Average the content_ of every group (or of those flagged in *only) over
   // its cells into phi and marker.
+  // presence: also set it for the group's cells (air_presence_, split air).
   void share_group_content(const RealArray3D& phi, const RealArray2D& marker,
-                           const Kokkos::View<int*, MemSpace>* only = nullptr);
+                           const Kokkos::View<int*, MemSpace>* only = nullptr,
+                           bool presence = false);
   void equalise_groups(Fields& f);  // groups whose cells differ take their mean
+  void set_open_faces();                    // open_faces_ from the apertures
+  void set_air_presence(const RealArray3D& phi);
   void mark_air_contacts(const RealArray3D& phi);
+  // presence: also set air_presence_ where out is written (the last stage).
   void air_stage(const RealArray3D& src, const RealArray3D& base, double w_base,
                  const RealArray3D& out, const RealArray2D& marker, double dt, double gx,
-                 double gz);
+                 double gz, bool presence);
   void clear_marker(Fields& f);
 
  private:
@@ -165,6 +170,10 @@ class PhaseTransport {
   RealArray3D phi0_;                // φ at the start of a substep
   RealArray3D phi1_;                // first stage of an air-expulsion substep (split)
   DevArray2D<int> air_contact_, air_active_;  // cells the air substep can change (split)
+  // Per cell: bit 0 air, bit 1 grains above the trace level kTrace (kept
+  // up to date through an air-expulsion half-step); the open faces W, E, S,
+  // N as bits 0–3 (split).
+  DevArray2D<int> air_presence_, open_faces_;
   Kokkos::View<int*, MemSpace> group_flag_;    // per group: its cells differed (split)
   // Per cell inside the drum, host: κ_eff h and the group's A_x, A_z (split air).
   std::vector<double> air_volume_, air_ax_, air_az_;
