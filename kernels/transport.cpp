@@ -221,19 +221,22 @@ double PhaseTransport::relative_divergence() const {
   return umax > 0 ? dmax / umax : 0.0;
 }
 
-void PhaseTransport::compute_rates(const Fields& f, const RealArray2D& strain) {
+template <int NP>
+void PhaseTransport::compute_rates_n(const Fields& f, const RealArray2D& strain) {
   const auto phi = f.phase_fraction;
   const auto p = f.pressure;
   const auto kappa = cut_.volume_fraction;
   const auto pf = pair_f_;
   const auto diff = diff_, inertial = inertial_;
-  const SegregationLaw s = law_;
-  const int nphase = phases_;
+  const SegregationLaw s_all = law_;
+  const int nphase_all = phases_;
   const Real inv_h = 1 / grid_.dx;
   const bool fixed = constant_;
   const Real cf = constant_f_, cd = constant_D_;
   par_for_spans(
       "transport_rates", cells_, KOKKOS_LAMBDA(int j, int i) {
+        const int nphase = NP > 0 ? NP : nphase_all;
+        const SegregationLaw s = fixed_species<NP>(s_all);
         const int npair = s.pairs();
         if (!(kappa(j, i) > 0)) {
           for (int q = 0; q < npair; ++q) pf(q, j, i) = 0;
@@ -250,6 +253,10 @@ void PhaseTransport::compute_rates(const Fields& f, const RealArray2D& strain) {
             s.enabled ? (fixed ? cd : s.diffusivity(strain(j, i), dbar)) * inv_h : Real(0);
         inertial(j, i) = inertial_number(dbar, strain(j, i), p(j, i), s.intrinsic_density);
       });
+}
+
+void PhaseTransport::compute_rates(const Fields& f, const RealArray2D& strain) {
+  with_phases([&](auto np) { compute_rates_n<decltype(np)::value>(f, strain); });
 }
 
 namespace {
@@ -287,16 +294,18 @@ constexpr double kConcGrains = 1e-6;  // φ^g below which a cell's c does not sh
 
 // Second-order face states (see transport.hpp): face_(4 q + side, j, i), side
 // 0 = west, 1 = east, 2 = south, 3 = north; q = phases, then the marker.
-void PhaseTransport::reconstruct(const Fields& f) {
+template <int NP>
+void PhaseTransport::reconstruct_n(const Fields& f) {
   const auto phi = f.phase_fraction;
   const auto marker = f.core_marker;
   const auto kappa = cut_.volume_fraction;
   const auto ax = cut_.flow_aperture_x, az = cut_.flow_aperture_z;
   const auto face = face_;
-  const int nphase = phases_, n = phases_ - 1, air = n;
+  const int nphase_all = phases_;
   const SlopeLimiter lim = limiter_;
   par_for_spans(
       "transport_reconstruct", cells_, KOKKOS_LAMBDA(int j, int i) {
+        const int nphase = NP > 0 ? NP : nphase_all, n = nphase - 1, air = n;
         if (!(kappa(j, i) > 0)) return;
         // Neighbours across open faces: W, E, S, N.
         const int nj[4] = {j, j, j - 1, j + 1}, ni[4] = {i - 1, i + 1, i, i};
@@ -383,6 +392,10 @@ void PhaseTransport::reconstruct(const Fields& f) {
       });
 }
 
+void PhaseTransport::reconstruct(const Fields& f) {
+  with_phases([&](auto np) { reconstruct_n<decltype(np)::value>(f); });
+}
+
 // The face states of drumseg 0.9's first-order scheme: φ ± s/2 with slopes
 // limited by one factor θ for all phases (the smallest that each phase's van
 // Leer slope allows of the central one), so the face values sum to 1.
@@ -462,7 +475,8 @@ void PhaseTransport::reconstruct_first_order(const Fields& f) {
 // where face states would only shorten the substeps it sets) and diffusion
 // (𝒟/Δx (φ^ν_A φ^λ_B − φ^ν_B φ^λ_A), the central second-order form of
 // 𝒟 (φ^λ ∇φ^ν − φ^ν ∇φ^λ) with face means) of the cell values in both.
-void PhaseTransport::face_fluxes(const Fields& f, double gx, double gz, const FaceFluxes& out) {
+template <int NP>
+void PhaseTransport::face_fluxes_n(const Fields& f, double gx, double gz, const FaceFluxes& out) {
   const IndexRange r = grid_.range;
   const auto phi = f.phase_fraction;
   const auto ax = cut_.flow_aperture_x, az = cut_.flow_aperture_z;
@@ -470,13 +484,15 @@ void PhaseTransport::face_fluxes(const Fields& f, double gx, double gz, const Fa
   const auto face = face_;
   const auto pf = pair_f_;
   const auto diff = diff_;
-  const SegregationLaw s = law_;
-  const int nphase = phases_;
+  const SegregationLaw s_all = law_;
+  const int nphase_all = phases_;
   const bool states = scheme_ == TransportScheme::SecondOrder;
   const bool with_air = !split_air_;
   const Real h = grid_.dx, ggx = gx, ggz = gz;
   par_for_spans(
       "transport_face_fluxes", faces_, KOKKOS_LAMBDA(int j, int i) {
+        const int nphase = NP > 0 ? NP : nphase_all;
+        const SegregationLaw s = fixed_species<NP>(s_all);
         // Face between A (side sa of it) and B (side sb), normal from A to B,
         // open length a h, volume flux U, ĝ·n = gn; into (jo, io) of out.
         auto one = [&](int ja, int ia, int jb, int ib, int sa, int sb, Real a, Real U, Real gn,
@@ -509,6 +525,10 @@ void PhaseTransport::face_fluxes(const Fields& f, double gx, double gz, const Fa
         if (i <= r.ie)
           one(j - 1, i, j, i, 3, 2, az(j, i), uz(j, i), ggz, out.fwd_z, out.bwd_z, out.marker_z, j, i);
       });
+}
+
+void PhaseTransport::face_fluxes(const Fields& f, double gx, double gz, const FaceFluxes& out) {
+  with_phases([&](auto np) { face_fluxes_n<decltype(np)::value>(f, gx, gz, out); });
 }
 
 // The longest Δt for which no phase of any cell (group) loses more than it
@@ -572,7 +592,8 @@ double PhaseTransport::max_substep(const RealArray3D& phi, const RealArray3D* ph
 // there is none, not 1 − G with G summed from fluxes of order 1, whose ±1e-16
 // noise the air expulsion rectified), and likewise the grain traces in air
 // cells. Grouped cells keep their contents for share_group_content.
-void PhaseTransport::update(const RealArray3D& phi0, const RealArray2D& marker0, Fields& f,
+template <int NP>
+void PhaseTransport::update_n(const RealArray3D& phi0, const RealArray2D& marker0, Fields& f,
                             double dt, const FaceFluxes& a, const FaceFluxes* b) {
   const auto phi = f.phase_fraction;
   const auto marker = f.core_marker;
@@ -582,9 +603,10 @@ void PhaseTransport::update(const RealArray3D& phi0, const RealArray2D& marker0,
   const FaceFluxes A = a, B = b ? *b : a;
   const Real wa = b ? Real(0.5) : Real(1), wb = b ? Real(0.5) : Real(0);
   const Real c = dt / (grid_.dx * grid_.dx);
-  const int nphase = phases_, air = nphase - 1, gsum = nphase + 1;
+  const int nphase_all = phases_;
   par_for_spans(
       "transport_update", cells_, KOKKOS_LAMBDA(int j, int i) {
+        const int nphase = NP > 0 ? NP : nphase_all, air = nphase - 1, gsum = nphase + 1;
         const Real k = kappa(j, i);
         if (!(k > 0)) return;
         auto side = [&](const FaceFluxes& F, int q) {
@@ -622,11 +644,17 @@ void PhaseTransport::update(const RealArray3D& phi0, const RealArray2D& marker0,
   share_group_content(f.phase_fraction, f.core_marker);
 }
 
+void PhaseTransport::update(const RealArray3D& phi0, const RealArray2D& marker0, Fields& f,
+                            double dt, const FaceFluxes& a, const FaceFluxes* b) {
+  with_phases([&](auto np) { update_n<decltype(np)::value>(phi0, marker0, f, dt, a, b); });
+}
+
 // One stage of an air-expulsion substep (split transport), Shu–Osher form:
 // out = w_base base + (1 − w_base) (src − Δt/(κh²) Σ_faces net swaps of src),
 // with the closures of update(). Each cell computes the swaps of its four
 // faces from the two cells' values; out must not be src (base may be out).
-void PhaseTransport::air_stage(const RealArray3D& src, const RealArray3D& base, double w_base,
+template <int NP>
+void PhaseTransport::air_stage_n(const RealArray3D& src, const RealArray3D& base, double w_base,
                                const RealArray3D& out, const RealArray2D& marker, double dt,
                                double gx, double gz, bool presence) {
   const auto kappa = cut_.volume_fraction;
@@ -635,14 +663,16 @@ void PhaseTransport::air_stage(const RealArray3D& src, const RealArray3D& base, 
   const auto grouped = grouped_;
   const auto active = air_active_;
   const auto has = air_presence_;
-  const SegregationLaw s = law_;
+  const SegregationLaw s_all = law_;
   const Real wb = w_base, ws = 1 - w_base, c = dt / (grid_.dx * grid_.dx), h = grid_.dx;
   const Real ggx = gx, ggz = gz;
-  const int nphase = phases_, air = nphase - 1, gsum = nphase + 1;
+  const int nphase_all = phases_;
   par_for_spans_where(
       "transport_air_stage", cells_,
       KOKKOS_LAMBDA(int j, int i) { return kappa(j, i) > 0 && active(j, i); },
       KOKKOS_LAMBDA(int j, int i) {
+        const int nphase = NP > 0 ? NP : nphase_all, air = nphase - 1, gsum = nphase + 1;
+        const SegregationLaw s = fixed_species<NP>(s_all);
         const Real k = kappa(j, i);
         Real net[kMaxPhases] = {};
         // Face from A to B with open fraction a: what leaves (j, i) is the
@@ -682,6 +712,12 @@ void PhaseTransport::air_stage(const RealArray3D& src, const RealArray3D& base, 
         if (presence) has(j, i) = presence_bits(v, air);
       });
   share_group_content(out, marker, nullptr, presence);
+}
+
+void PhaseTransport::air_stage(const RealArray3D& src, const RealArray3D& base, double w_base,
+                               const RealArray3D& out, const RealArray2D& marker, double dt,
+                               double gx, double gz, bool presence) {
+  with_phases([&](auto np) { air_stage_n<decltype(np)::value>(src, base, w_base, out, marker, dt, gx, gz, presence); });
 }
 
 // The cells an air-expulsion substep from φ can change: a face swaps only

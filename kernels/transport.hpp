@@ -61,6 +61,7 @@
 //   as one cell of the summed volume and small cells do not limit Δt.
 #pragma once
 
+#include <type_traits>
 #include <vector>
 
 #include "parallel.hpp"
@@ -137,6 +138,30 @@ class PhaseTransport {
                  const RealArray3D& out, const RealArray2D& marker, double dt, double gx,
                  double gz, bool presence);
   void clear_marker(Fields& f);
+
+  // The kernels above for NP phases known when compiled (NP = 3: two grain
+  // species and air, the common mixture: the phase loops unroll), or NP = 0
+  // for phases_ at run time; with_phases() picks one.
+  template <int NP>
+  void compute_rates_n(const Fields& f, const RealArray2D& strain);
+  template <int NP>
+  void reconstruct_n(const Fields& f);
+  template <int NP>
+  void face_fluxes_n(const Fields& f, double gx, double gz, const FaceFluxes& out);
+  template <int NP>
+  void update_n(const RealArray3D& phi0, const RealArray2D& marker0, Fields& f, double dt,
+                const FaceFluxes& a, const FaceFluxes* b);
+  template <int NP>
+  void air_stage_n(const RealArray3D& src, const RealArray3D& base, double w_base,
+                   const RealArray3D& out, const RealArray2D& marker, double dt, double gx,
+                   double gz, bool presence);
+  template <class F>
+  void with_phases(const F& f) const {
+    if (phases_ == 3)
+      f(std::integral_constant<int, 3>());
+    else
+      f(std::integral_constant<int, 0>());
+  }
 
  private:
   void evaluate(Fields& f, const RealArray2D& strain, double gx, double gz, const FaceFluxes& out);

@@ -105,6 +105,15 @@ struct SegregationLaw {
   KOKKOS_INLINE_FUNCTION int pairs() const { return species * (species - 1) / 2; }
 };
 
+// s with its species count fixed at compile time where NP > 0 (NP phases:
+// NP − 1 species and air), so that a kernel's loops over them unroll; NP = 0
+// keeps s as it is.
+template <int NP>
+KOKKOS_INLINE_FUNCTION SegregationLaw fixed_species(SegregationLaw s) {
+  if (NP > 0) s.species = NP - 1;
+  return s;
+}
+
 // One-way volume fluxes of every phase across one face between cell A and
 // cell B, n the unit normal from A to B, g_n = ĝ·n: the swaps of segregation
 // (pair velocities f, face means), air expulsion (f_ag) and diffusion (D/Δx,
