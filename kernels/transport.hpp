@@ -155,9 +155,11 @@ class PhaseTransport {
   void air_stage_n(const RealArray3D& src, const RealArray3D& base, double w_base,
                    const RealArray3D& out, const RealArray2D& marker, double dt, double gx,
                    double gz, bool presence);
+  // Use the run-time kernels (NP = 0) for every mixture (tests compare them).
+  void set_generic_kernels(bool on) { generic_kernels_ = on; }
   template <class F>
   void with_phases(const F& f) const {
-    if (phases_ == 3)
+    if (phases_ == 3 && !generic_kernels_)
       f(std::integral_constant<int, 3>());
     else
       f(std::integral_constant<int, 0>());
@@ -187,6 +189,7 @@ class PhaseTransport {
   // The rows' extents of the cells inside the drum, and of the faces around
   // them: the kernels visit nothing outside (what they write there is 0).
   RowSpans cells_, faces_;
+  bool generic_kernels_ = false;
   RealArray3D pair_f_;              // f_νλ per pair and cell, m/s
   RealArray2D diff_;                // 𝒟/Δx per cell, m/s
   RealArray2D inertial_;            // I per cell

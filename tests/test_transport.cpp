@@ -432,6 +432,36 @@ TEST(Transport, DrumConservesEveryPhaseAndStaysBounded) {
   }
 }
 
+// The kernels compiled for three phases and the run-time ones
+// (PhaseTransport::with_phases) give bitwise the same fields, with the split
+// and the coupled air expulsion, from a stirred drum whose segregation,
+// diffusion and air all act.
+TEST(Transport, ThreePhaseKernelsAreBitwiseTheRunTimeOnes) {
+  for (const char* air : {"coupled", "split"}) {
+    SCOPED_TRACE(air);
+    Problem a = stirred_drum("drum_np3", 5, air), b = stirred_drum("drum_np0", 5, air);
+    PhaseTransport ta(a), tb(b);
+    tb.set_generic_kernels(true);
+    for (int step = 0; step < 10; ++step) {
+      ta.advance(a.fields, step * 2e-3, 2e-3);
+      tb.advance(b.fields, step * 2e-3, 2e-3);
+    }
+    auto pa = Kokkos::create_mirror_view_and_copy(HostSpace(), a.fields.phase_fraction);
+    auto pb = Kokkos::create_mirror_view_and_copy(HostSpace(), b.fields.phase_fraction);
+    auto p0 = stirred_drum("drum_start", 5, air);
+    auto ps = Kokkos::create_mirror_view_and_copy(HostSpace(), p0.fields.phase_fraction);
+    long differ = 0, moved = 0;
+    for (size_t k = 0; k < pa.size(); ++k) {
+      differ += pa.data()[k] != pb.data()[k];
+      moved += pa.data()[k] != ps.data()[k];
+    }
+    std::printf("%s air: %ld of %zu values moved in 10 steps, %ld differ between the kernels\n",
+                air, moved, pa.size(), differ);
+    EXPECT_GT(moved, 1000);  // the transport did act
+    EXPECT_EQ(differ, 0);
+  }
+}
+
 TEST(Diagnostics, SegregationIntensitySurfaceAngleAndDepthOfKnownFields) {
   // The 70 % triangle at t = 0 (lab = drum frame), clockwise rotation: grains
   // below a line through the centroid raised 30° on the left (the side a
