@@ -52,7 +52,12 @@ PcgResult MgPcg::solve(const RealArray2D& b, const RealArray2D& x, double rel_to
                        int max_iterations, bool singular) {
   count_active();
   if (singular) remove_mean(b);
-  auto apply = [&](const KrylovVector& v, const KrylovVector& av) { mg_.apply(v.c0, av.c0); };
+  auto apply = [&](const KrylovVector& v, const KrylovVector& av, int slot) {
+    if (slot < 0)
+      mg_.apply(v.c0, av.c0);
+    else
+      mg_.apply_dot(v.c0, av.c0, pcg_.scalars(), slot);
+  };
   auto precondition = [&](const KrylovVector& r, const KrylovVector& z) {
     mg_.vcycle(r.c0, z.c0);
     if (singular) remove_mean(z.c0);

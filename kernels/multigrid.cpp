@@ -308,6 +308,19 @@ void Multigrid::apply(const RealArray2D& x, const RealArray2D& y) const {
       KOKKOS_LAMBDA(const int j, const int i) { y(j, i) = apply_at(d, cx, cz, x, j, i); });
 }
 
+void Multigrid::apply_dot(const RealArray2D& x, const RealArray2D& y,
+                          const Kokkos::View<double*, MemSpace>& out, int slot) const {
+  const MGLevel& lv = levels_[0];
+  const auto d = lv.diag, cx = lv.cx, cz = lv.cz;
+  par_sum_spans_to(
+      "mg_apply_dot", lv.spans,
+      KOKKOS_LAMBDA(const int j, const int i, double& acc) {
+        y(j, i) = apply_at(d, cx, cz, x, j, i);
+        acc += x(j, i) * y(j, i);
+      },
+      out, slot);
+}
+
 void Multigrid::residual(const RealArray2D& b, const RealArray2D& x, const RealArray2D& r) const {
   mg_cycle::residual(levels_[0], b, x, r);
 }

@@ -79,6 +79,9 @@ class Multigrid {
 
   // y = A x and r = b − A x on the fine level.
   void apply(const RealArray2D& x, const RealArray2D& y) const;
+  // y = A x and out(slot) = x·y (the spans' rows in i order).
+  void apply_dot(const RealArray2D& x, const RealArray2D& y,
+                 const Kokkos::View<double*, MemSpace>& out, int slot) const;
   void residual(const RealArray2D& b, const RealArray2D& x, const RealArray2D& r) const;
 
   int levels() const { return static_cast<int>(levels_.size()); }

@@ -54,9 +54,13 @@ class Pcg {
 
   // Solve A x = b from the x given. apply(x, y): y = A x; precondition(r, z):
   // z ≈ A⁻¹ r (symmetric positive definite).
+  // apply(v, av, slot): av = A v; with slot ≥ 0 also v·av into scalars()(slot),
+  // summed as dot() sums (the spans' rows in i order, at each point component
+  // 0, then 1), so that the product needs no kernel of its own.
   template <class Apply, class Precondition>
   PcgResult solve(const Apply& apply, const Precondition& precondition, const KrylovVector& b,
                   const KrylovVector& x, double rel_tol, int max_iterations);
+  const Kokkos::View<double*, MemSpace>& scalars() const { return s_; }
 
   void set_schedule(CheckSchedule s) { schedule_ = s; }
   // The rows' extents of the unknowns (by default the layout's box): the
@@ -95,7 +99,7 @@ PcgResult Pcg::solve(const Apply& apply, const Precondition& precondition, const
                      const KrylovVector& x, double rel_tol, int max_iterations) {
   PcgResult res;
   dot(b, b, kBB);
-  apply(x, q_);
+  apply(x, q_, -1);
   residual(b, q_, r_);
   dot(r_, r_, kRR);
   Scalars s = read();
@@ -118,8 +122,7 @@ PcgResult Pcg::solve(const Apply& apply, const Precondition& precondition, const
   for (int it = 1; it <= max_iterations; ++it) {
     // r·z of this iteration is in slot rz, the next one goes to the other.
     const int rz = it % 2 ? kRZ0 : kRZ1, rz_next = it % 2 ? kRZ1 : kRZ0;
-    apply(p_, q_);
-    dot(p_, q_, kPAP);
+    apply(p_, q_, kPAP);  // and p·Ap
     update(x, r_, rz);
     res.iterations = it;
     if (it >= first_check || it == max_iterations) {

@@ -203,7 +203,7 @@ void ViscousSolver::set_coefficients(const RealArray2D& eta_cells, const RealArr
 }
 
 void ViscousSolver::apply(const RealArray2D& u, const RealArray2D& w, const RealArray2D& lu,
-                          const RealArray2D& lw) const {
+                          const RealArray2D& lw, int slot) const {
   const IndexRange r = grid_.range;
   const auto nxw = nx_w_, nzw = nz_w_, uzw = uz_w_, wxw = wx_w_;
   const auto wc = wc_, wk = wk_, du = du_, dw = dw_;
@@ -221,18 +221,32 @@ void ViscousSolver::apply(const RealArray2D& u, const RealArray2D& w, const Real
                     (uzw(1, j, i) * u(j, i) - uzw(0, j, i) * u(j - 1, i) + wxw(1, j, i) * w(j, i) -
                      wxw(0, j, i) * w(j, i - 1));
       });
-  // ∂E/∂u and ∂E/∂w on every face, plus inertia.
-  par_for_spans(
-      "viscous_apply", span_faces_, KOKKOS_LAMBDA(const int j, const int i) {
-        if (j <= r.je)
-          lu(j, i) = du(j, i) * u(j, i) + nxw(1, j, i - 1) * txx(j, i - 1) -
-                     nxw(0, j, i) * txx(j, i) + uzw(1, j, i) * txz(j, i) -
-                     uzw(0, j + 1, i) * txz(j + 1, i);
-        if (i <= r.ie)
-          lw(j, i) = dw(j, i) * w(j, i) + nzw(1, j - 1, i) * tzz(j - 1, i) -
-                     nzw(0, j, i) * tzz(j, i) + wxw(1, j, i) * txz(j, i) -
-                     wxw(0, j, i + 1) * txz(j, i + 1);
-      });
+  // ∂E/∂u and ∂E/∂w on every face, plus inertia (and with slot ≥ 0 the
+  // product (u, w)·(lu, lw), in the Krylov solver's order of summation).
+  auto at = [=] KOKKOS_FUNCTION(const int j, const int i, double& acc, bool dot) {
+    if (j <= r.je) {
+      lu(j, i) = du(j, i) * u(j, i) + nxw(1, j, i - 1) * txx(j, i - 1) - nxw(0, j, i) * txx(j, i) +
+                 uzw(1, j, i) * txz(j, i) - uzw(0, j + 1, i) * txz(j + 1, i);
+      if (dot) acc += u(j, i) * lu(j, i);
+    }
+    if (i <= r.ie) {
+      lw(j, i) = dw(j, i) * w(j, i) + nzw(1, j - 1, i) * tzz(j - 1, i) - nzw(0, j, i) * tzz(j, i) +
+                 wxw(1, j, i) * txz(j, i) - wxw(0, j, i + 1) * txz(j, i + 1);
+      if (dot) acc += w(j, i) * lw(j, i);
+    }
+  };
+  if (slot < 0) {
+    par_for_spans(
+        "viscous_apply", span_faces_, KOKKOS_LAMBDA(const int j, const int i) {
+          double unused = 0;
+          at(j, i, unused, false);
+        });
+  } else {
+    par_sum_spans_to(
+        "viscous_apply_dot", span_faces_,
+        KOKKOS_LAMBDA(const int j, const int i, double& acc) { at(j, i, acc, true); },
+        pcg_.scalars(), slot);
+  }
 }
 
 void ViscousSolver::precondition(const RealArray2D& ru, const RealArray2D& rw,
@@ -323,7 +337,9 @@ void ViscousSolver::zero_outside(const RealArray2D& u, const RealArray2D& w) con
 PcgResult ViscousSolver::solve_with_rhs(const RealArray2D& bu, const RealArray2D& bw,
                                         const RealArray2D& u, const RealArray2D& w, double rel_tol,
                                         int max_iterations) {
-  auto apply_op = [&](const KrylovVector& x, const KrylovVector& y) { apply(x.c0, x.c1, y.c0, y.c1); };
+  auto apply_op = [&](const KrylovVector& x, const KrylovVector& y, int slot) {
+    apply(x.c0, x.c1, y.c0, y.c1, slot);
+  };
   auto precondition_op = [&](const KrylovVector& r, const KrylovVector& z) {
     precondition(r.c0, r.c1, z.c0, z.c1);
   };

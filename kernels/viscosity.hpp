@@ -85,9 +85,10 @@ class ViscousSolver {
   // Set the velocity points outside the drum (the no-slip ghosts) to 0.
   void zero_outside(const RealArray2D& u, const RealArray2D& w) const;
 
-  // (Lu, Lw) = (D + ∂²E)(u, w), field layout.
+  // (Lu, Lw) = (D + ∂²E)(u, w), field layout; with slot ≥ 0 also
+  // (u, w)·(Lu, Lw) into the viscous CG's scalars(slot) (Pcg::solve).
   void apply(const RealArray2D& u, const RealArray2D& w, const RealArray2D& lu,
-             const RealArray2D& lw) const;
+             const RealArray2D& lw, int slot = -1) const;
 
   // The multigrid of the u–u block (for benchmarks; its operator is set only
   // with a block preconditioner).
