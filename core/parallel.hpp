@@ -151,18 +151,21 @@ void row_sums(const std::string& name, int jb, int je, int ib, int ie, const F& 
         rows(k) = acc;
       });
 }
-// The row sums of f (one thread per row, i in order over the row's columns),
-// and in the same kernel their total in row order into out(slot): the
-// thread that finishes the last row (counted in `done`) adds
-// them up, so the total needs no second launch. Each row's sum is made
-// visible (fence) before its row is counted; on a device the last thread
-// reads the other blocks' sums through atomics (L2, not its own L1 cache).
 // The columns of row k of a loop: [ib, ie] for a box, the row's span (RowSpans below).
 struct BoxColumns {
   int ib, ie;
   KOKKOS_INLINE_FUNCTION int first(int) const { return ib; }
   KOKKOS_INLINE_FUNCTION int last(int) const { return ie; }
 };
+// The row sums of f (one thread per row, i in order over the row's
+// columns), and in the same kernel their total in row order into out(slot):
+// the thread that finishes the last row (counted in `done`) adds them up, so
+// the total needs no second launch. Each row's sum is made visible (fence)
+// before its row is counted. On a device the last thread reads the other
+// blocks' sums of a number type through atomics (from L2, not its own L1
+// cache), those of a struct (several sums at once) by plain loads after the
+// fence, as CUDA's threadFenceReduction sample does (its block never read
+// those addresses before, so it holds no stale copy of them).
 template <class F, class T, class Columns>
 void row_sums_total(const std::string& name, int jb, int je, const Columns& cols, const F& f,
                     const Kokkos::View<T*, MemSpace>& rows, const Kokkos::View<int*, MemSpace>& done,
@@ -180,7 +183,7 @@ void row_sums_total(const std::string& name, int jb, int je, const Columns& cols
         Kokkos::memory_fence();
         T total = T(0);
         for (int m = 0; m < n; ++m) {
-          if constexpr (kHostKernels)
+          if constexpr (kHostKernels || !std::is_arithmetic_v<T>)
             total += rows(m);
           else
             total += Kokkos::atomic_fetch_add(&rows(m), T(0));

@@ -233,9 +233,18 @@ int bench_state_command(const BenchOptions& opt) {
 
   // One V-cycle of each solver on this state's operators: cycle() runs one
   // (after a first, untimed), `passes` is the traffic model's array passes
-  // of 8 B per fine cell, ×4/3 for the coarser levels.
-  auto time_cycle = [&](const char* what, int levels, double fine, double passes,
-                        const auto& cycle) {
+  // of 8 B per fine cell inside the drum (the loops visit the drum's row
+  // spans, not the box), ×4/3 for the coarser levels.
+  const double inside = [&] {
+    auto kappa = Kokkos::create_mirror_view_and_copy(HostSpace(), p.cut.volume_fraction);
+    const IndexRange& r = p.grid.range;
+    double n = 0;
+    for (int j = r.js; j <= r.je; ++j)
+      for (int i = r.is; i <= r.ie; ++i) n += kappa(j, i) > 0 ? 1 : 0;
+    return n;
+  }();
+  auto time_cycle = [&](const char* what, int levels, double passes, const auto& cycle) {
+    const double fine = inside;
     cycle();
     const int repeat = 10;
     Kokkos::fence();
@@ -253,8 +262,7 @@ int bench_state_command(const BenchOptions& opt) {
     Kokkos::deep_copy(b, 1.0);
     // Fine level: 2+2 red–black sweeps (2 passes of 7 arrays each), residual
     // (7), restriction and prolongation (5 each) = 45 array passes.
-    time_cycle(what, mg.levels(), double(mg.fine().nx) * mg.fine().nz, 45,
-               [&] { mg.vcycle(b, x); });
+    time_cycle(what, mg.levels(), 45, [&] { mg.vcycle(b, x); });
   };
   if (ViscousMultigrid* vmg = sim.flow()->viscous().coupled_multigrid()) {
     const ViscousLevel& f = vmg->level(0);
@@ -267,8 +275,7 @@ int bench_state_command(const BenchOptions& opt) {
     // right-hand side and the solution once and writes it (13 array passes);
     // 2ν sweeps, the residual (13), restriction and prolongation (2 each).
     const int nu = sim.problem().config.numerics.viscous_smoothing;
-    time_cycle("viscous coupled (u, w)", vmg->levels(),
-               double(f.grid.range.nx) * f.grid.range.nz, 2 * (13.0 * 2 * nu + 17),
+    time_cycle("viscous coupled (u, w)", vmg->levels(), 2 * (13.0 * 2 * nu + 17),
                [&] { vmg->vcycle(bu, bw, xu, xw); });
   } else {
     time_vcycle(sim.flow()->viscous().multigrid_u(), "viscous u-block");
