@@ -114,6 +114,107 @@ TEST(Parallel, DeviceSumsAreOneLoopInRowOrderAndRepeat) {
   }
 }
 
+// Row spans (core/parallel.hpp): row_spans finds each row's first and last
+// open point of a mask; par_for_spans visits every point between them once
+// (with a colour, only those with (i + j) mod 2 = colour) and nothing else;
+// par_for_spans_where only where its test holds; span_union with grow = 1
+// covers every open point of both masks and its neighbours; par_sum_spans_to
+// adds in the rows' i order, then the rows in order. A disk-like mask (rows
+// of very different lengths, one row empty) on the serial and the parallel
+// path.
+struct MaskOpen {
+  Kokkos::View<int**, drumseg::MemSpace> m;
+  KOKKOS_INLINE_FUNCTION bool operator()(int j, int i) const { return m(j, i) != 0; }
+};
+void visit_spans(const drumseg::RowSpans& s, const Kokkos::View<int**, drumseg::MemSpace>& hits,
+                 int colour) {
+  drumseg::par_for_spans(
+      "visit", s, KOKKOS_LAMBDA(int j, int i) { hits(j, i) += 1; }, colour);
+}
+void visit_where(const drumseg::RowSpans& s, const Kokkos::View<int**, drumseg::MemSpace>& hits,
+                 const Kokkos::View<int**, drumseg::MemSpace>& mask) {
+  drumseg::par_for_spans_where(
+      "visit_where", s, KOKKOS_LAMBDA(int j, int i) { return mask(j, i) == 2; },
+      KOKKOS_LAMBDA(int j, int i) { hits(j, i) += 1; });
+}
+
+TEST(Parallel, RowSpansVisitTheOpenExtentOfEachRowOnce) {
+  using namespace drumseg;
+  for (const int n : {30, 200}) {
+    Kokkos::View<int**, MemSpace> mask("mask", n + 2, n + 2), mask2("mask2", n + 2, n + 2);
+    auto hm = Kokkos::create_mirror_view(mask), hm2 = Kokkos::create_mirror_view(mask2);
+    const double c = 0.5 * (n + 1), rad = 0.4 * n;
+    for (int j = 0; j < n + 2; ++j)
+      for (int i = 0; i < n + 2; ++i) {
+        const bool in = (j - c) * (j - c) + (i - c) * (i - c) < rad * rad && j != int(c);
+        hm(j, i) = in ? ((i + 2 * j) % 5 == 0 ? 2 : 1) : 0;
+        hm2(j, i) = (j == int(c) && i == 3) ? 1 : 0;  // one point in the empty row
+      }
+    Kokkos::deep_copy(mask, hm);
+    Kokkos::deep_copy(mask2, hm2);
+    const RowSpans s = row_spans("spans", 1, n, 1, n, MaskOpen{mask});
+    const RowSpans s2 = row_spans("spans2", 1, n, 1, n, MaskOpen{mask2});
+    const RowSpans u = span_union("union", s, s2, 1, 1, n, 1, n);
+    auto hs = Kokkos::create_mirror_view_and_copy(HostSpace(), s.span);
+    auto hu = Kokkos::create_mirror_view_and_copy(HostSpace(), u.span);
+    long points = 0;
+    for (int j = 1; j <= n; ++j) {
+      int lo = n + 1, hi = 0;
+      for (int i = 1; i <= n; ++i)
+        if (hm(j, i)) lo = std::min(lo, i), hi = std::max(hi, i);
+      EXPECT_EQ(hs(j - 1, 0), lo) << j;
+      EXPECT_EQ(hs(j - 1, 1), hi) << j;
+      if (lo <= hi) points += hi - lo + 1;
+      // The union grown by one covers every open point's 3 × 3 neighbourhood.
+      for (int dj = -1; dj <= 1; ++dj)
+        for (int i = 1; i <= n; ++i) {
+          const int jj = j + dj;
+          if (jj < 1 || jj > n || !(hm(jj, i) || hm2(jj, i))) continue;
+          for (int di = -1; di <= 1; ++di)
+            if (i + di >= 1 && i + di <= n) {
+              EXPECT_LE(hu(j - 1, 0), i + di) << j;
+              EXPECT_GE(hu(j - 1, 1), i + di) << j;
+            }
+        }
+    }
+    EXPECT_GT(points, n * n / 3);
+    for (const int colour : {-1, 0, 1}) {
+      Kokkos::View<int**, MemSpace> hits("hits", n + 2, n + 2);
+      visit_spans(s, hits, colour);
+      auto hh = Kokkos::create_mirror_view_and_copy(HostSpace(), hits);
+      for (int j = 0; j < n + 2; ++j)
+        for (int i = 0; i < n + 2; ++i) {
+          const bool inside = j >= 1 && j <= n && i >= hs(std::max(0, j - 1), 0) &&
+                              i <= hs(std::max(0, j - 1), 1) && j - 1 < n;
+          const bool want = inside && (colour < 0 || ((i + j) & 1) == colour);
+          EXPECT_EQ(hh(j, i), want ? 1 : 0) << "colour " << colour << " at " << j << ", " << i;
+        }
+    }
+    Kokkos::View<int**, MemSpace> hits("hits_where", n + 2, n + 2);
+    visit_where(s, hits, mask);
+    auto hh = Kokkos::create_mirror_view_and_copy(HostSpace(), hits);
+    for (int j = 0; j < n + 2; ++j)
+      for (int i = 0; i < n + 2; ++i) EXPECT_EQ(hh(j, i), hm(j, i) == 2 ? 1 : 0) << j << ", " << i;
+    // The sum over the spans, in order, of values that expose the order.
+    RealArray2D a("a", n + 2, n + 2);
+    auto ha = Kokkos::create_mirror_view(a);
+    for (int j = 0; j < n + 2; ++j)
+      for (int i = 0; i < n + 2; ++i)
+        ha(j, i) = (7 * j + 3 * i) % 11 == 0 ? ((j + i) % 2 ? 1e16 : -1e16) : 1 + 0.25 * (i % 3);
+    Kokkos::deep_copy(a, ha);
+    double want = 0;
+    for (int j = 1; j <= n; ++j) {
+      double row = 0;
+      for (int i = hs(j - 1, 0); i <= hs(j - 1, 1); ++i) row += ha(j, i);
+      want += row;
+    }
+    Kokkos::View<double*, MemSpace> out("out", 1);
+    par_sum_spans_to("sum_spans", s, SumOfView{a}, out, 0);
+    auto ho = Kokkos::create_mirror_view_and_copy(HostSpace(), out);
+    EXPECT_EQ(ho(0), want);
+  }
+}
+
 // par_max_2d / par_min_2d find the extreme value and where none applies keep
 // the given initial value; par_for_1d visits every index of [kb, ke] once; a
 // loop and a reduction each count as one loop, the reduction also as one host
