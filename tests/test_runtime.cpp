@@ -50,6 +50,31 @@ TEST(Runtime, HostThreadsFlushSubnormalsToZero) {
   EXPECT_EQ(nonzero, 0);
 }
 
+// An (n + 2)² array whose sum depends on the order of the additions (terms
+// of ±1e16 among ones), and its host copy h.
+drumseg::RealArray2D order_exposing(int n, drumseg::RealArray2D::HostMirror& h) {
+  drumseg::RealArray2D a("a", n + 2, n + 2);
+  h = Kokkos::create_mirror_view(a);
+  for (int j = 0; j < n + 2; ++j)
+    for (int i = 0; i < n + 2; ++i)
+      h(j, i) = (7 * j + 3 * i) % 11 == 0 ? ((j + i) % 2 ? 1e16 : -1e16) : 1 + 0.25 * (i % 3);
+  Kokkos::deep_copy(a, h);
+  return a;
+}
+// Σ_j (Σ_i h(j, i)) over the rows 1 .. rows, each from first(j) to last(j) in
+// i order, then the rows in order: the loop layer's order of summation.
+template <class First, class Last>
+double rows_in_order(const drumseg::RealArray2D::HostMirror& h, int rows, const First& first,
+                     const Last& last) {
+  double want = 0;
+  for (int j = 1; j <= rows; ++j) {
+    double row = 0;
+    for (int i = first(j); i <= last(j); ++i) row += h(j, i);
+    want += row;
+  }
+  return want;
+}
+
 // par_sum_2d adds each row in i order from 0, then the rows in j order, on the
 // serial path (at most kSerialLoopPoints points, host backends) and the
 // parallel one alike. Terms of ±1e16 among ones make the sum depend on the
@@ -58,18 +83,10 @@ TEST(Runtime, HostThreadsFlushSubnormalsToZero) {
 TEST(Parallel, SumsAddTheRowsInOrderOnTheSerialAndTheParallelPath) {
   using namespace drumseg;
   for (const int n : {40, 120}) {  // 1 600 points (serial on the host), 14 400 (parallel)
-    RealArray2D a("a", n + 2, n + 2);
-    auto h = Kokkos::create_mirror_view(a);
-    for (int j = 0; j < n + 2; ++j)
-      for (int i = 0; i < n + 2; ++i)
-        h(j, i) = (7 * j + 3 * i) % 11 == 0 ? ((j + i) % 2 ? 1e16 : -1e16) : 1 + 0.25 * (i % 3);
-    Kokkos::deep_copy(a, h);
-    double want = 0, reverse = 0;
-    for (int j = 1; j <= n; ++j) {
-      double row = 0;
-      for (int i = 1; i <= n; ++i) row += h(j, i);
-      want += row;
-    }
+    RealArray2D::HostMirror h;
+    const RealArray2D a = order_exposing(n, h);
+    const double want = rows_in_order(h, n, [](int) { return 1; }, [&](int) { return n; });
+    double reverse = 0;
     for (int j = n; j >= 1; --j)
       for (int i = n; i >= 1; --i) reverse += h(j, i);
     double got = -1;
@@ -90,12 +107,8 @@ TEST(Parallel, SumsAddTheRowsInOrderOnTheSerialAndTheParallelPath) {
 TEST(Parallel, DeviceSumsAreOneLoopInRowOrderAndRepeat) {
   using namespace drumseg;
   for (const int n : {40, 120, 300}) {  // serial on the host, then parallel
-    RealArray2D a("a", n + 2, n + 2);
-    auto h = Kokkos::create_mirror_view(a);
-    for (int j = 0; j < n + 2; ++j)
-      for (int i = 0; i < n + 2; ++i)
-        h(j, i) = (7 * j + 3 * i) % 11 == 0 ? ((j + i) % 2 ? 1e16 : -1e16) : 1 + 0.25 * (i % 3);
-    Kokkos::deep_copy(a, h);
+    RealArray2D::HostMirror h;
+    const RealArray2D a = order_exposing(n, h);
     Kokkos::View<double*, MemSpace> out("out", 5);
     const long loops0 = profile().loops, reads0 = profile().host_reads;
     for (int c = 0; c < 5; ++c) par_sum_2d_to("sum_to", 1, n - c, 1, n, SumOfView{a}, out, c);
@@ -103,12 +116,7 @@ TEST(Parallel, DeviceSumsAreOneLoopInRowOrderAndRepeat) {
     EXPECT_EQ(profile().host_reads - reads0, 0);
     auto got = Kokkos::create_mirror_view_and_copy(HostSpace(), out);
     for (int c = 0; c < 5; ++c) {
-      double want = 0;
-      for (int j = 1; j <= n - c; ++j) {
-        double row = 0;
-        for (int i = 1; i <= n; ++i) row += h(j, i);
-        want += row;
-      }
+      const double want = rows_in_order(h, n - c, [](int) { return 1; }, [&](int) { return n; });
       EXPECT_EQ(got(c), want) << "n = " << n << ", call " << c;
     }
   }
@@ -196,18 +204,10 @@ TEST(Parallel, RowSpansVisitTheOpenExtentOfEachRowOnce) {
     for (int j = 0; j < n + 2; ++j)
       for (int i = 0; i < n + 2; ++i) EXPECT_EQ(hh(j, i), hm(j, i) == 2 ? 1 : 0) << j << ", " << i;
     // The sum over the spans, in order, of values that expose the order.
-    RealArray2D a("a", n + 2, n + 2);
-    auto ha = Kokkos::create_mirror_view(a);
-    for (int j = 0; j < n + 2; ++j)
-      for (int i = 0; i < n + 2; ++i)
-        ha(j, i) = (7 * j + 3 * i) % 11 == 0 ? ((j + i) % 2 ? 1e16 : -1e16) : 1 + 0.25 * (i % 3);
-    Kokkos::deep_copy(a, ha);
-    double want = 0;
-    for (int j = 1; j <= n; ++j) {
-      double row = 0;
-      for (int i = hs(j - 1, 0); i <= hs(j - 1, 1); ++i) row += ha(j, i);
-      want += row;
-    }
+    RealArray2D::HostMirror ha;
+    const RealArray2D a = order_exposing(n, ha);
+    const double want = rows_in_order(
+        ha, n, [&](int j) { return hs(j - 1, 0); }, [&](int j) { return hs(j - 1, 1); });
     Kokkos::View<double*, MemSpace> out("out", 1);
     par_sum_spans_to("sum_spans", s, SumOfView{a}, out, 0);
     auto ho = Kokkos::create_mirror_view_and_copy(HostSpace(), out);
