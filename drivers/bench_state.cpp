@@ -129,7 +129,8 @@ int bench_state_command(const BenchOptions& opt) {
   const Config defaults;
   for (const char* key : {"numerics.viscous_preconditioner", "numerics.viscous_initial_guess",
                           "numerics.viscous_tolerance", "numerics.pressure_tolerance",
-                          "numerics.viscous_smoothing", "numerics.solver_checks",
+                          "numerics.viscous_smoothing", "numerics.coarsest_cells",
+                          "numerics.solver_checks",
                           "numerics.preconditioner_precision"}) {
     const std::string k = std::string(key) + "=";
     if (std::none_of(opt.overrides.begin(), opt.overrides.end(),

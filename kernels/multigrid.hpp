@@ -33,6 +33,12 @@ namespace drumseg {
 // One level of the hierarchy, in the scalar T of a V-cycle: MGLevel (Real)
 // holds the operator and the cycle's arrays; a float cycle works on float
 // copies that update_coarse_levels() converts.
+// The size at or below which the multigrids solve a level directly: on host
+// backends a sparse LDLᵀ of ≤ 1 024 cells (fewer iterations for the same
+// V-cycle cost), on devices a dense inverse of ≤ 256 cells, applied by one
+// kernel and rebuilt every step (numerics.coarsest_cells overrides it).
+inline constexpr int kDefaultCoarsestCells = kHostKernels ? 1024 : 256;
+
 template <class T>
 struct LevelArrays {
   int nx = 0, nz = 0;
@@ -57,7 +63,7 @@ class Multigrid {
     int post_smooth = 2;        // and after prolongation
     // Solve directly at or below this many cells: on the host a sparse LDLᵀ,
     // on a device a dense inverse (kept small).
-    int coarsest_cells = kHostKernels ? 1024 : 256;
+    int coarsest_cells = kDefaultCoarsestCells;
     // Arithmetic of vcycle(): Real, or float under the Krylov method's Real
     // (half the memory traffic); apply() and residual() are always Real.
     Precision precision = Precision::Double;

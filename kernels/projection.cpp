@@ -6,17 +6,19 @@
 namespace drumseg {
 
 namespace {
-Multigrid::Options pressure_multigrid(Precision precision) {
+Multigrid::Options pressure_multigrid(Precision precision, int coarsest_cells) {
   Multigrid::Options o;
   o.precision = precision;
+  if (coarsest_cells > 0) o.coarsest_cells = coarsest_cells;
   return o;
 }
 }  // namespace
 
-Projection::Projection(const Grid& grid, const CutCells& cut, Precision preconditioner)
+Projection::Projection(const Grid& grid, const CutCells& cut, Precision preconditioner,
+                       int coarsest_cells)
     : grid_(grid),
       cut_(cut),
-      mg_(grid.range.nx, grid.range.nz, pressure_multigrid(preconditioner)),
+      mg_(grid.range.nx, grid.range.nz, pressure_multigrid(preconditioner, coarsest_cells)),
       pcg_(mg_) {
   const int cx = grid.range.cells_x(), cz = grid.range.cells_z();
   inv_rho_x_ = RealArray2D("inv_rho_x", cz, cx + 1);
@@ -26,7 +28,8 @@ Projection::Projection(const Grid& grid, const CutCells& cut, Precision precondi
 }
 
 Projection::Projection(const Problem& p)
-    : Projection(p.grid, p.cut, p.config.numerics.preconditioner_precision) {
+    : Projection(p.grid, p.cut, p.config.numerics.preconditioner_precision,
+                 p.config.numerics.coarsest_cells) {
   RealArray2D rho("rho", p.grid.range.cells_z(), p.grid.range.cells_x());
   compute_density(p.fields, Mixture::from(p.config.mixture), rho);
   set_density(rho);

@@ -15,7 +15,9 @@ namespace drumseg {
 
 class Projection {
  public:
-  Projection(const Grid& grid, const CutCells& cut, Precision preconditioner = Precision::Double);
+  // coarsest_cells: the multigrid's direct-solve size (0: its backend default).
+  Projection(const Grid& grid, const CutCells& cut, Precision preconditioner = Precision::Double,
+             int coarsest_cells = 0);
   // For a problem, with the density of its current phase fractions set.
   explicit Projection(const Problem& p);
 

@@ -30,24 +30,29 @@ KrylovLayout face_layout(const IndexRange& r) {
   return l;
 }
 
-Multigrid::Options block_multigrid(int smoothing, Precision precision) {
+Multigrid::Options block_multigrid(int smoothing, Precision precision, int coarsest_cells) {
   Multigrid::Options o;
   o.pre_smooth = o.post_smooth = smoothing;
   o.precision = precision;
+  if (coarsest_cells > 0) o.coarsest_cells = coarsest_cells;
   return o;
 }
 
 }  // namespace
 
 ViscousSolver::ViscousSolver(const Grid& grid, const CutCells& cut, const DrumShape& drum,
-                             int smoothing, double link_fraction, Precision preconditioner)
+                             int smoothing, double link_fraction, Precision preconditioner,
+                             int coarsest_cells)
     : grid_(grid),
       cut_(cut),
       drum_(drum),
       smoothing_(smoothing),
+      coarsest_cells_(coarsest_cells),
       link_fraction_(static_cast<Real>(link_fraction)),
-      mg_u_(grid.range.nx + 1, grid.range.nz, block_multigrid(smoothing, preconditioner)),
-      mg_w_(grid.range.nx, grid.range.nz + 1, block_multigrid(smoothing, preconditioner)),
+      mg_u_(grid.range.nx + 1, grid.range.nz,
+            block_multigrid(smoothing, preconditioner, coarsest_cells)),
+      mg_w_(grid.range.nx, grid.range.nz + 1,
+            block_multigrid(smoothing, preconditioner, coarsest_cells)),
       pcg_(face_layout(grid.range),
            KrylovVector{RealArray2D("visc_like_u", grid.range.cells_z(), grid.range.cells_x() + 1),
                         RealArray2D("visc_like_w", grid.range.cells_z() + 1, grid.range.cells_x())},
@@ -82,8 +87,9 @@ void ViscousSolver::set_preconditioner(ViscousPreconditioner p) {
   symmetric_gauss_seidel_ = p == ViscousPreconditioner::BlockGaussSeidel;
   if (p == ViscousPreconditioner::CoupledMultigrid) {
     if (!coupled_)
-      coupled_ = std::make_unique<ViscousMultigrid>(grid_, drum_, open_u_, open_w_, nx_w_, nz_w_,
-                                                    uz_w_, wx_w_, smoothing_);
+      coupled_ = std::make_unique<ViscousMultigrid>(
+          grid_, drum_, open_u_, open_w_, nx_w_, nz_w_, uz_w_, wx_w_, smoothing_,
+          coarsest_cells_ > 0 ? coarsest_cells_ : kDefaultCoarsestCells);
   } else {
     coupled_.reset();
   }

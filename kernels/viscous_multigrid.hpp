@@ -43,6 +43,7 @@
 
 #include "drum.hpp"
 #include "grid.hpp"
+#include "multigrid.hpp"
 #include "parallel.hpp"
 
 namespace drumseg {
@@ -88,7 +89,7 @@ class ViscousMultigrid {
   ViscousMultigrid(const Grid& fine, const DrumShape& drum, const RealArray2D& open_u,
                    const RealArray2D& open_w, const RealArray3D& nxw, const RealArray3D& nzw,
                    const RealArray3D& uzw, const RealArray3D& wxw, int smoothing,
-                   int coarsest_cells = kHostKernels ? 1024 : 256);
+                   int coarsest_cells = kDefaultCoarsestCells);
   ~ViscousMultigrid();
 
   // The fine operator's weights (2η per cell, η per corner, viscosity.cpp)

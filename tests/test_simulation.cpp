@@ -88,3 +88,27 @@ TEST(Simulation, AToleranceBelowRoundOffFailsTheStepAsACheckFailure) {
   }
   EXPECT_TRUE(failed);
 }
+
+// numerics.coarsest_cells sets where both multigrids stop coarsening: at 160
+// cells across (161 × 140 cells) 1 024 leaves a coarsest level of 21 × 18 =
+// 378 cells, 64 two levels more (6 × 5), 65 536 the fine level alone. Both
+// the pressure and the coupled viscous multigrid follow it.
+TEST(Simulation, CoarsestCellsSetsWhereTheMultigridsStop) {
+  auto levels = [](const std::vector<std::string>& keys) {
+    Problem p = make_problem(small_drum(keys));
+    Simulation sim(p);
+    const int pressure = sim.flow()->projection().multigrid().levels();
+    const ViscousMultigrid* v = sim.flow()->viscous().coupled_multigrid();
+    return std::make_pair(pressure, v ? v->levels() : -1);
+  };
+  const auto base = levels({"numerics.cells_across=160", "numerics.coarsest_cells=1024"});
+  const auto fine = levels({"numerics.cells_across=160", "numerics.coarsest_cells=64"});
+  const auto coarse = levels({"numerics.cells_across=160", "numerics.coarsest_cells=65536"});
+  std::printf("levels (pressure, viscous): 1024 cells %d %d, 64 cells %d %d, 65536 cells %d %d\n",
+              base.first, base.second, fine.first, fine.second, coarse.first, coarse.second);
+  EXPECT_EQ(base.first, 4);
+  EXPECT_EQ(fine.first, base.first + 2);
+  EXPECT_EQ(fine.second, base.second + 2);
+  EXPECT_EQ(coarse.first, 1);
+  EXPECT_EQ(coarse.second, 1);
+}

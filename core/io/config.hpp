@@ -99,6 +99,7 @@ struct NumericsConfig {
   ViscousGuess viscous_initial_guess = ViscousGuess::Previous;
   SolverChecks solver_checks = SolverChecks::Auto;
   int viscous_smoothing = 2;  // RB-GS sweeps before/after each coarse correction
+  int coarsest_cells = 0;  // multigrids solve directly at or below this (0: the backend's size)
   double viscous_link_fraction = 0.5;  // smaller cut cells take the fullest neighbour's η
   TransportScheme transport_scheme = TransportScheme::SecondOrder;
   SlopeLimiter transport_limiter = SlopeLimiter::Koren;

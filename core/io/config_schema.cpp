@@ -450,6 +450,12 @@ std::vector<KeySpec> build() {
       [](auto& c) -> auto& { return c.numerics.viscous_smoothing; }, 1, 16,
       "red-black Gauss-Seidel sweeps before and after each coarse correction in the V-cycles "
       "that precondition the viscous CG"));
+  k.push_back(integer(
+      "numerics.coarsest_cells", [](auto& c) -> auto& { return c.numerics.coarsest_cells; }, 0,
+      1 << 16,
+      "the multigrids (pressure and viscous) coarsen down to a level of at most this many cells, "
+      "solved directly (0: 1024 on host backends, a sparse LDLT; 256 on devices, a dense inverse "
+      "rebuilt every step, 8 (2n)^2 bytes for the viscous one's n cells)"));
   k.push_back(real(
       "numerics.viscous_link_fraction",
       [](auto& c) -> auto& { return c.numerics.viscous_link_fraction; }, kUnit,
