@@ -68,14 +68,14 @@ PhaseTransport::PhaseTransport(const Problem& p)
   pair_f_ = RealArray3D("pair_velocity", std::max(1, law_.pairs()), cz, cx);
   diff_ = RealArray2D("diffusion_rate", cz, cx);
   inertial_ = RealArray2D("inertial_number", cz, cx);
-  face_ = RealArray3D("face_states", 4 * (phases_ + 1), cz, cx);
+  face_ = CellMajorArray("face_states", 4 * (phases_ + 1), cz, cx);
   const int stages = scheme_ == TransportScheme::SecondOrder ? 2 : 1;
   for (int s = 0; s < stages; ++s) {
     FaceFluxes& F = stage_[s];
-    F.fwd_x = RealArray3D("phase_flux_fwd_x", phases_, cz, cx + 1);
-    F.bwd_x = RealArray3D("phase_flux_bwd_x", phases_, cz, cx + 1);
-    F.fwd_z = RealArray3D("phase_flux_fwd_z", phases_, cz + 1, cx);
-    F.bwd_z = RealArray3D("phase_flux_bwd_z", phases_, cz + 1, cx);
+    F.fwd_x = CellMajorArray("phase_flux_fwd_x", phases_, cz, cx + 1);
+    F.bwd_x = CellMajorArray("phase_flux_bwd_x", phases_, cz, cx + 1);
+    F.fwd_z = CellMajorArray("phase_flux_fwd_z", phases_, cz + 1, cx);
+    F.bwd_z = CellMajorArray("phase_flux_bwd_z", phases_, cz + 1, cx);
     F.marker_x = RealArray2D("marker_flux_x", cz, cx + 1);
     F.marker_z = RealArray2D("marker_flux_z", cz + 1, cx);
   }
@@ -496,7 +496,7 @@ void PhaseTransport::face_fluxes_n(const Fields& f, double gx, double gz, const 
         // Face between A (side sa of it) and B (side sb), normal from A to B,
         // open length a h, volume flux U, ĝ·n = gn; into (jo, io) of out.
         auto one = [&](int ja, int ia, int jb, int ib, int sa, int sb, Real a, Real U, Real gn,
-                       const RealArray3D& fwd, const RealArray3D& bwd, const RealArray2D& mk,
+                       const CellMajorArray& fwd, const CellMajorArray& bwd, const RealArray2D& mk,
                        int jo, int io) {
           if (!(a > 0)) {
             for (int k = 0; k < nphase; ++k) fwd(k, jo, io) = 0, bwd(k, jo, io) = 0;

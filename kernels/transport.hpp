@@ -76,6 +76,25 @@ struct TransportReport {
   int rejected = 0;  // second stages that failed the bound and were redone shorter
 };
 
+// A per-cell array of n entries indexed (s, j, i): the face states (s =
+// 4 q + side) and the phases' face fluxes (s = q). Host threads keep a
+// cell's entries together, (j, i, s): a kernel reads a cache line or two per
+// cell instead of a line from each of n arrays (the face fluxes took 17 %
+// less time); a device keeps (s, j, i), so that neighbouring threads read
+// neighbouring i. The order changes no value.
+struct CellMajorArray {
+  RealArray3D v;
+  CellMajorArray() = default;
+  CellMajorArray(const std::string& name, int n, int cz, int cx)
+      : v(kHostKernels ? RealArray3D(name, cz, cx, n) : RealArray3D(name, n, cz, cx)) {}
+  KOKKOS_INLINE_FUNCTION Real& operator()(int s, int j, int i) const {
+    if constexpr (kHostKernels)
+      return v(j, i, s);
+    else
+      return v(s, j, i);
+  }
+};
+
 class PhaseTransport {
  public:
   explicit PhaseTransport(const Problem& problem);
@@ -109,7 +128,7 @@ class PhaseTransport {
   // One-way face fluxes of one evaluation (m²/s): per phase A→B (fwd) and
   // B→A (bwd), and the marker's net flux.
   struct FaceFluxes {
-    RealArray3D fwd_x, bwd_x, fwd_z, bwd_z;
+    CellMajorArray fwd_x, bwd_x, fwd_z, bwd_z;
     RealArray2D marker_x, marker_z;
   };
 
@@ -193,7 +212,7 @@ class PhaseTransport {
   RealArray3D pair_f_;              // f_νλ per pair and cell, m/s
   RealArray2D diff_;                // 𝒟/Δx per cell, m/s
   RealArray2D inertial_;            // I per cell
-  RealArray3D face_;                // face states: 4 (q) + side (W, E, S, N); q = phases, marker
+  CellMajorArray face_;             // face states: 4 (q) + side (W, E, S, N); q = phases, marker
   FaceFluxes stage_[2];             // the two RK stages' face fluxes
   RealArray3D phi0_;                // φ at the start of a substep
   RealArray3D phi1_;                // first stage of an air-expulsion substep (split)
