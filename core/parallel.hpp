@@ -482,6 +482,29 @@ void par_sum_spans_to(const std::string& name, const RowSpans& s, const F& f,
   detail::row_sums_total(name, s.jb, s.je, s, f, sc.rows, sc.done, out, slot);
 }
 
+// A per-cell array of n entries indexed (s, j, i) (face states, face
+// fluxes of the phases, stencil coefficients). Host threads keep a cell's
+// entries together, (j, i, s): a kernel reads a cache line or two per cell
+// instead of a line from each of n arrays (the transport's face fluxes took
+// 20 % less time); a device keeps (s, j, i), so that neighbouring threads
+// read neighbouring i. The order changes no value. V: the view (or its host
+// mirror, which has the same layout).
+template <class V>
+struct CellMajor {
+  V v;
+  CellMajor() = default;
+  explicit CellMajor(const V& view) : v(view) {}
+  CellMajor(const std::string& name, int n, int cz, int cx)
+      : v(kHostKernels ? V(name, cz, cx, n) : V(name, n, cz, cx)) {}
+  KOKKOS_INLINE_FUNCTION typename V::reference_type operator()(int s, int j, int i) const {
+    if constexpr (kHostKernels)
+      return v(j, i, s);
+    else
+      return v(s, j, i);
+  }
+};
+using CellMajorArray = CellMajor<RealArray3D>;
+
 // Set every element of a 2-D view to v: a kernel through par_for_2d (so small
 // views are filled on the calling thread on the host), where Kokkos::deep_copy
 // would launch its own fill and fence.

@@ -76,25 +76,6 @@ struct TransportReport {
   int rejected = 0;  // second stages that failed the bound and were redone shorter
 };
 
-// A per-cell array of n entries indexed (s, j, i): the face states (s =
-// 4 q + side) and the phases' face fluxes (s = q). Host threads keep a
-// cell's entries together, (j, i, s): a kernel reads a cache line or two per
-// cell instead of a line from each of n arrays (the face fluxes took 17 %
-// less time); a device keeps (s, j, i), so that neighbouring threads read
-// neighbouring i. The order changes no value.
-struct CellMajorArray {
-  RealArray3D v;
-  CellMajorArray() = default;
-  CellMajorArray(const std::string& name, int n, int cz, int cx)
-      : v(kHostKernels ? RealArray3D(name, cz, cx, n) : RealArray3D(name, n, cz, cx)) {}
-  KOKKOS_INLINE_FUNCTION Real& operator()(int s, int j, int i) const {
-    if constexpr (kHostKernels)
-      return v(j, i, s);
-    else
-      return v(s, j, i);
-  }
-};
-
 class PhaseTransport {
  public:
   explicit PhaseTransport(const Problem& problem);
