@@ -84,7 +84,7 @@ PhaseTransport::PhaseTransport(const Problem& p)
     marker0_ = RealArray2D("core_marker_stage0", cz, cx);
   }
   content_ = RealArray3D("phase_content", phases_ + 2, cz, cx);
-  loss_ = RealArray3D("phase_loss", phases_, cz, cx);
+  loss_ = CellMajorArray("phase_loss", phases_, cz, cx);
   line_face_ = Kokkos::View<int*, MemSpace>("line_face", cz + 1);
 
   // --- host set-up: widest face of each z-line, small-cell groups ----------

@@ -209,7 +209,7 @@ class PhaseTransport {
   RealArray3D content_;             // κ φ after an update: phases, marker, grain total
   RealArray2D kappa_eff_;           // κ of a cell's group (its own κ when not merged)
   DevArray2D<int> grouped_;         // 1 for the cells of a group
-  RealArray3D loss_;                // per phase and cell: outflow per unit time, m²/s
+  CellMajorArray loss_;             // per phase and cell: outflow per unit time, m²/s
   Kokkos::View<int*, MemSpace> line_face_;  // i of the widest open z-face of line j, −1 none
   Kokkos::View<int*, MemSpace> group_start_, group_cells_;  // CSR: group g's cells (j·cx + i)
   int groups_ = 0, merged_ = 0;
