@@ -128,13 +128,22 @@ struct RowScratch {
   }
 };
 
-// Σ f over the range on the calling thread: each row in i order, then the rows in j order.
-template <class F, class T>
-T serial_sum(int jb, int je, int ib, int ie, const F& f) {
+// The columns of row k (= j − jb) of a loop: [ib, ie] for a box, the row's
+// span for RowSpans (below).
+struct BoxColumns {
+  int ib, ie;
+  KOKKOS_INLINE_FUNCTION int first(int) const { return ib; }
+  KOKKOS_INLINE_FUNCTION int last(int) const { return ie; }
+};
+// Σ f over the rows [jb, je] and their columns on the calling thread: each
+// row in i order, then the rows in j order.
+template <class F, class T, class Columns>
+T serial_sum(int jb, int je, const Columns& cols, const F& f) {
   T result = T(0);
   for (int j = jb; j <= je; ++j) {
     T acc = T(0);
-    for (int i = ib; i <= ie; ++i) f(j, i, acc);
+    const int last = cols.last(j - jb);
+    for (int i = cols.first(j - jb); i <= last; ++i) f(j, i, acc);
     result += acc;
   }
   return result;
@@ -151,12 +160,6 @@ void row_sums(const std::string& name, int jb, int je, int ib, int ie, const F& 
         rows(k) = acc;
       });
 }
-// The columns of row k of a loop: [ib, ie] for a box, the row's span (RowSpans below).
-struct BoxColumns {
-  int ib, ie;
-  KOKKOS_INLINE_FUNCTION int first(int) const { return ib; }
-  KOKKOS_INLINE_FUNCTION int last(int) const { return ie; }
-};
 // The row sums of f (one thread per row, i in order over the row's
 // columns), and in the same kernel their total in row order into out(slot):
 // the thread that finishes the last row (counted in `done`) adds them up, so
@@ -192,6 +195,27 @@ void row_sums_total(const std::string& name, int jb, int je, const Columns& cols
         done(0) = 0;
       });
 }
+// out(slot) = Σ f over the rows [jb, je] and their columns, in the fixed
+// order, one loop; on host backends on the calling thread where the box
+// [jb, je] × [ib, ie] is small (par_sum_2d_to, par_sum_spans_to).
+template <class F, class T, class Columns>
+void sum_to(const std::string& name, int jb, int je, int ib, int ie, const Columns& cols,
+            const F& f, const Kokkos::View<T*, MemSpace>& out, int slot) {
+  if (je < jb || ie < ib) {  // an empty range: out(slot) = 0 (a loop of its own)
+    par_for_1d(
+        name + "_empty", 0, 0, KOKKOS_LAMBDA(int) { out(slot) = T(0); });
+    return;
+  }
+  count_loop();
+  if constexpr (kHostKernels) {
+    if (runs_serially(jb, je, ib, ie)) {
+      out(slot) = serial_sum<F, T>(jb, je, cols, f);
+      return;
+    }
+  }
+  const auto& s = RowScratch<T>::get(je - jb + 1);
+  row_sums_total(name, jb, je, cols, f, s.rows, s.done, out, slot);
+}
 }  // namespace detail
 
 // Sum over j in [jb, je], i in [ib, ie]; f(j, i, acc) adds into acc. The order
@@ -207,7 +231,7 @@ void par_sum_2d(const std::string& name, int jb, int je, int ib, int ie, const F
   count_host_read();
   if constexpr (kHostKernels) {
     if (runs_serially(jb, je, ib, ie)) {
-      result = detail::serial_sum<F, T>(jb, je, ib, ie, f);
+      result = detail::serial_sum<F, T>(jb, je, detail::BoxColumns{ib, ie}, f);
       return;
     }
   }
@@ -226,20 +250,7 @@ void par_sum_2d(const std::string& name, int jb, int je, int ib, int ie, const F
 template <class F, class T>
 void par_sum_2d_to(const std::string& name, int jb, int je, int ib, int ie, const F& f,
                    const Kokkos::View<T*, MemSpace>& out, int slot) {
-  if (je < jb || ie < ib) {  // an empty range: out(slot) = 0 (a loop of its own)
-    par_for_1d(
-        name + "_empty", 0, 0, KOKKOS_LAMBDA(int) { out(slot) = T(0); });
-    return;
-  }
-  count_loop();
-  if constexpr (kHostKernels) {
-    if (runs_serially(jb, je, ib, ie)) {
-      out(slot) = detail::serial_sum<F, T>(jb, je, ib, ie, f);
-      return;
-    }
-  }
-  const auto& s = detail::RowScratch<T>::get(je - jb + 1);
-  detail::row_sums_total(name, jb, je, detail::BoxColumns{ib, ie}, f, s.rows, s.done, out, slot);
+  detail::sum_to(name, jb, je, ib, ie, detail::BoxColumns{ib, ie}, f, out, slot);
 }
 
 namespace detail {
@@ -460,50 +471,27 @@ void par_for_spans_where(const std::string& name, const RowSpans& s, const Where
 template <class F, class T>
 void par_sum_spans_to(const std::string& name, const RowSpans& s, const F& f,
                       const Kokkos::View<T*, MemSpace>& out, int slot) {
-  if (s.je < s.jb) {
-    par_for_1d(
-        name + "_empty", 0, 0, KOKKOS_LAMBDA(int) { out(slot) = T(0); });
-    return;
-  }
-  count_loop();
-  if constexpr (kHostKernels) {
-    if (runs_serially(s.jb, s.je, s.ib, s.ie)) {
-      T result = T(0);
-      for (int j = s.jb; j <= s.je; ++j) {
-        T acc = T(0);
-        for (int i = s.first(j - s.jb); i <= s.last(j - s.jb); ++i) f(j, i, acc);
-        result += acc;
-      }
-      out(slot) = result;
-      return;
-    }
-  }
-  const auto& sc = detail::RowScratch<T>::get(s.je - s.jb + 1);
-  detail::row_sums_total(name, s.jb, s.je, s, f, sc.rows, sc.done, out, slot);
+  detail::sum_to(name, s.jb, s.je, s.ib, s.ie, s, f, out, slot);
 }
 
-// A per-cell array of n entries indexed (s, j, i) (face states, face
-// fluxes of the phases, stencil coefficients). Host threads keep a cell's
+// A per-cell array of n entries indexed (s, j, i) (the transport's face
+// states, the phases' face fluxes and losses). Host threads keep a cell's
 // entries together, (j, i, s): a kernel reads a cache line or two per cell
-// instead of a line from each of n arrays (the transport's face fluxes took
-// 20 % less time); a device keeps (s, j, i), so that neighbouring threads
-// read neighbouring i. The order changes no value. V: the view (or its host
-// mirror, which has the same layout).
-template <class V>
-struct CellMajor {
-  V v;
-  CellMajor() = default;
-  explicit CellMajor(const V& view) : v(view) {}
-  CellMajor(const std::string& name, int n, int cz, int cx)
-      : v(kHostKernels ? V(name, cz, cx, n) : V(name, n, cz, cx)) {}
-  KOKKOS_INLINE_FUNCTION typename V::reference_type operator()(int s, int j, int i) const {
+// instead of a line from each of n arrays (the face fluxes took 20 % less
+// time); a device keeps (s, j, i), so that neighbouring threads read
+// neighbouring i. The order changes no value.
+struct CellMajorArray {
+  RealArray3D v;
+  CellMajorArray() = default;
+  CellMajorArray(const std::string& name, int n, int cz, int cx)
+      : v(kHostKernels ? RealArray3D(name, cz, cx, n) : RealArray3D(name, n, cz, cx)) {}
+  KOKKOS_INLINE_FUNCTION Real& operator()(int s, int j, int i) const {
     if constexpr (kHostKernels)
       return v(j, i, s);
     else
       return v(s, j, i);
   }
 };
-using CellMajorArray = CellMajor<RealArray3D>;
 
 // Set every element of a 2-D view to v: a kernel through par_for_2d (so small
 // views are filled on the calling thread on the host), where Kokkos::deep_copy

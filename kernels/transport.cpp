@@ -717,7 +717,9 @@ void PhaseTransport::air_stage_n(const RealArray3D& src, const RealArray3D& base
 void PhaseTransport::air_stage(const RealArray3D& src, const RealArray3D& base, double w_base,
                                const RealArray3D& out, const RealArray2D& marker, double dt,
                                double gx, double gz, bool presence) {
-  with_phases([&](auto np) { air_stage_n<decltype(np)::value>(src, base, w_base, out, marker, dt, gx, gz, presence); });
+  with_phases([&](auto np) {
+    air_stage_n<decltype(np)::value>(src, base, w_base, out, marker, dt, gx, gz, presence);
+  });
 }
 
 // The cells an air-expulsion substep from φ can change: a face swaps only
