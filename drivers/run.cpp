@@ -253,7 +253,10 @@ class TimeLoop {
     const Config& cfg = p.config;
     tty_ = isatty(fileno(stdout));
     if (restart) {
-      c_ = read_checkpoint(dir + "/checkpoint.h5", p, sim_->flow_state_x(), sim_->flow_state_z());
+      SolverMemory memory;
+      c_ = read_checkpoint(dir + "/checkpoint.h5", p, sim_->flow_state_x(), sim_->flow_state_z(),
+                           &memory);
+      sim_->set_solver_memory(memory);
       sim_->set_reference_mass(c_.mass0);
       if (!c_.name.empty()) name_ = c_.name;  // the name the run started with
       writer_.adopt_existing(c_.snapshot_files);
@@ -334,7 +337,7 @@ class TimeLoop {
       c_.last_S = row_.S_species;
       update_session();
       write_checkpoint(dir_ + "/checkpoint.h5", p_, c_, sim_->flow_state_x(),
-                       sim_->flow_state_z(), to_toml(cfg));
+                       sim_->flow_state_z(), to_toml(cfg), sim_->solver_memory());
       last_checkpoint = wall();
     };
     StepReport rep;
@@ -559,6 +562,10 @@ Config restart_config(const RunOptions& opt, const std::string& checkpoint) {
   if (notes.predates_solver_levers)
     std::printf("restart: %s predates numerics.viscous_initial_guess; continuing from u* "
                 "with the tolerances it ran with, as it was run\n",
+                checkpoint.c_str());
+  if (notes.predates_deflation && Config().numerics.viscous_deflation != 0)
+    std::printf("restart: %s predates numerics.viscous_deflation; continuing with the plain "
+                "viscous CG, as it was run\n",
                 checkpoint.c_str());
   if (notes.predates_check_tolerance)
     std::printf("restart: %s predates run.check_tolerance; continuing with the checks at "

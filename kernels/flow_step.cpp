@@ -36,6 +36,9 @@ FlowSolver::FlowSolver(Problem& problem)
   saved_wv_ = RealArray2D("w_viscous_saved", r.cells_z() + 1, r.cells_x());
   saved_p_ = RealArray2D("pressure_saved", r.cells_z(), r.cells_x());
   viscous_.set_preconditioner(problem.config.numerics.viscous_preconditioner);
+  if (const NumericsConfig& n = problem.config.numerics; n.viscous_deflation > 0)
+    viscous_.set_deflation(n.viscous_deflation, n.viscous_deflation_harvest,
+                           n.viscous_deflation_threshold);
   const SolverChecks checks = problem.config.numerics.solver_checks;
   if (checks != SolverChecks::Auto) {
     const CheckSchedule s = checks == SolverChecks::Predicted ? CheckSchedule::Predicted

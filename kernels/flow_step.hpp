@@ -69,6 +69,7 @@ class FlowSolver {
 
   // The two solvers (for benchmarks).
   ViscousSolver& viscous() { return viscous_; }
+  const ViscousSolver& viscous() const { return viscous_; }
   Projection& projection() { return projection_; }
 
 

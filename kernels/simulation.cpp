@@ -129,4 +129,20 @@ void check_step(const PhaseCheck& c, double drift, double tol, long step, double
   }
 }
 
+SolverMemory Simulation::solver_memory() const {
+  SolverMemory m;
+  if (!flow_) return m;
+  const Pcg& k = flow_->viscous().krylov();
+  if (k.deflation_vectors() == 0) return m;
+  m.deflation_u = k.deflation_space(0);
+  m.deflation_w = k.deflation_space(1);
+  m.ritz = k.deflation_ritz_values();
+  return m;
+}
+
+void Simulation::set_solver_memory(const SolverMemory& m) {
+  if (!flow_) return;
+  flow_->viscous().krylov().set_deflation_space(m.deflation_u, m.deflation_w, m.ritz);
+}
+
 }  // namespace drumseg

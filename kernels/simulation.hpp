@@ -11,6 +11,7 @@
 #include <utility>
 #include <vector>
 
+#include "checkpoint.hpp"
 #include "diagnostics.hpp"
 #include "flow_step.hpp"
 #include "kinematic.hpp"
@@ -86,6 +87,10 @@ class Simulation {
   const std::vector<double>& reference_mass() const { return mass0_; }
   void set_reference_mass(const std::vector<double>& m) { mass0_ = m; }
   double mass_drift(const PhaseCheck& now) const;
+
+  // The solvers' memory between steps (checkpoint.hpp), and back.
+  SolverMemory solver_memory() const;
+  void set_solver_memory(const SolverMemory& m);
 
   FlowSolver* flow() { return flow_.get(); }
   PhaseTransport& transport() { return *transport_; }

@@ -311,6 +311,16 @@ void ViscousSolver::subtract_coupling(const RealArray2D& x, const RealArray2D& r
       });
 }
 
+void ViscousSolver::set_deflation(int vectors, int harvest, double threshold) {
+  pcg_.set_deflation(vectors, harvest, threshold);
+  pcg_.set_deflation_apply([this](const CellMajorArray& w0, const CellMajorArray& w1, int n,
+                                  const CellMajorArray& aw0, const CellMajorArray& aw1) {
+    if (!coupled_) return false;
+    coupled_->apply_many(w0, w1, n, aw0, aw1);
+    return true;
+  });
+}
+
 PcgResult ViscousSolver::solve(const RealArray2D& u, const RealArray2D& w, double rel_tol,
                                int max_iterations, const RealArray2D* guess_u,
                                const RealArray2D* guess_w) {

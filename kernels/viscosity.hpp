@@ -146,6 +146,10 @@ class ViscousSolver {
 
  public:
   Pcg& krylov() { return pcg_; }
+  const Pcg& krylov() const { return pcg_; }
+  // Deflation of the CG (Pcg::set_deflation), its space applied through the
+  // coupled multigrid's fine stencils where that is the preconditioner.
+  void set_deflation(int vectors, int harvest, double threshold);
 };
 
 }  // namespace drumseg

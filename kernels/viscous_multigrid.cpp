@@ -642,4 +642,33 @@ void ViscousMultigrid::apply(const RealArray2D& u, const RealArray2D& w, const R
       });
 }
 
+namespace vmg {
+// Vector a of a cell-major array, read as a 2-D one.
+struct Slice {
+  CellMajorArray v;
+  int a;
+  KOKKOS_INLINE_FUNCTION Real operator()(int j, int i) const { return v(a, j, i); }
+};
+}  // namespace vmg
+
+void ViscousMultigrid::apply_many(const CellMajorArray& u, const CellMajorArray& w, int n,
+                                  const CellMajorArray& lu, const CellMajorArray& lw) const {
+  const ViscousLevel& f = levels_[0];
+  const IndexRange r = f.grid.range;
+  const auto su = f.su, sw = f.sw, sx = f.sx;
+  const auto ou = f.open_u, ow = f.open_w;
+  par_for_spans(
+      "vmg_apply_many", f.span_uw, KOKKOS_LAMBDA(const int j, const int i) {
+        for (int a = 0; a < n; ++a) {
+          const vmg::Slice us{u, a}, ws{w, a};
+          if (j <= r.je)
+            lu(a, j, i) =
+                ou(j, i) > 0 ? us(j, i) / su(0, j, i) + vmg::off_u(su, sx, us, ws, j, i) : Real(0);
+          if (i <= r.ie)
+            lw(a, j, i) =
+                ow(j, i) > 0 ? ws(j, i) / sw(0, j, i) + vmg::off_w(sw, sx, us, ws, j, i) : Real(0);
+        }
+      });
+}
+
 }  // namespace drumseg

@@ -106,6 +106,10 @@ class ViscousMultigrid {
   void apply(const RealArray2D& u, const RealArray2D& w, const RealArray2D& lu,
              const RealArray2D& lw);
 
+  // The same on n vectors at once, cell-major (the deflated CG's space).
+  void apply_many(const CellMajorArray& u, const CellMajorArray& w, int n, const CellMajorArray& lu,
+                  const CellMajorArray& lw) const;
+
   int levels() const { return static_cast<int>(levels_.size()); }
   const ViscousLevel& level(int l) const { return levels_[l]; }
 

@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Checkpoint/restart: a run to 2T in one go, one to T restarted to 2T, one
 # killed with SIGKILL and one stopped with SIGTERM, both restarted: all four
-# end with the same fields, bit for bit, and the same time series. Reused
+# end with the same fields, bit for bit, and the same time series; so do a
+# run with the deflated viscous CG and its restart. Reused
 # output folders: a fresh run over a finished or failed run deletes its
 # files, over an unfinished one it is refused, into a live one always.
 # Usage: restart.sh DRUMSEG SOURCE_DIR WORK_DIR
@@ -225,4 +226,17 @@ wait $live && st=0 || st=$?
 "$drumseg" run --restart "$work/live" --set run.end_time=0 > "$work/live4.log" 2>&1 && st=0 || st=$?
 [ $st -eq 2 ] && grep -q "before the checkpoint" "$work/live4.log" ||
   { echo "restart after the live run ended: status $st"; cat "$work/live4.log"; exit 1; }
-echo "restart: OK (T = $T s + restart to $T2 s, SIGKILL and SIGTERM restarts: identical to one run; reused folders)"
+# With the deflated viscous CG its space W is part of the checkpoint: a run
+# restarted at T gives the fields of the run in one go, bit for bit (without
+# W restored they differ).
+defl=(--set numerics.viscous_deflation=16)
+"$drumseg" run "$cfg" --out "$work/defl_once" "${common[@]}" "${defl[@]}" --set run.end_time=$T2 > "$work/defl_once.log"
+"$drumseg" run "$cfg" --out "$work/defl_split" "${common[@]}" "${defl[@]}" --set run.end_time=$T > "$work/defl1.log"
+h5ls "$work/defl_split/checkpoint.h5" | grep -q "^deflation_u " || { echo "no deflation space in the checkpoint"; exit 1; }
+"$drumseg" run --restart "$work/defl_split" --set run.end_time=$T2 > "$work/defl2.log"
+for d in phase_fraction velocity_x velocity_z pressure viscous_velocity_x viscous_velocity_z; do
+  h5diff "$work/defl_once/checkpoint.h5" "$work/defl_split/checkpoint.h5" "/$d" "/$d" \
+    || { echo "deflation: /$d differs from the run in one go"; exit 1; }
+done
+cmp "$work/defl_once/steps.csv" "$work/defl_split/steps.csv"
+echo "restart: OK (T = $T s + restart to $T2 s, SIGKILL and SIGTERM restarts, the deflated CG's too: identical to one run; reused folders)"

@@ -467,3 +467,104 @@ TEST(ViscousCoupledMultigrid, SingleLevelIsTheDirectSolve) {
   EXPECT_LE(worst, 1e-9 * scale);
   EXPECT_EQ(stale, 0);
 }
+
+namespace {
+
+// A block of bed under the free surface cut free from the rest by a weak
+// layer two cells thick (η = 1e-2 against the bed's 1e5): it can slide and
+// turn at little cost, which gives M A a few isolated eigenvalues of about
+// 1e-3 below its bulk ([0.1, 1]; the drum's sliding blocks at the avalanche
+// onset).
+void cut_free_block(const Problem& p, const RealArray2D& eta) {
+  const IndexRange r = p.grid.range;
+  const Grid g = p.grid;
+  const double x0 = g.x_face(r.is), x1 = g.x_face(r.ie + 1);
+  const double xl = x0 + 0.35 * (x1 - x0), xr = x0 + 0.65 * (x1 - x0);
+  const double top = p.surface_height, bottom = top - 0.15 * (x1 - x0), w = 2 * g.dx;
+  par_for_2d(
+      "cut_free_block", r.js, r.je, r.is, r.ie, KOKKOS_LAMBDA(int j, int i) {
+        const double x = g.x_centre(i), z = g.z_centre(j);
+        const bool around = x > xl - w && x < xr + w && z > bottom - w && z < top;
+        const bool inside = x > xl && x < xr && z > bottom;
+        if (around && !inside && eta(j, i) > 1) eta(j, i) = 1e-2;
+      });
+}
+
+// ||a − b|| / ||a|| over both velocity components.
+double relative_difference(const Fields& a, const Fields& b) {
+  double d = 0, n = 0;
+  for (int c = 0; c < 2; ++c) {
+    auto ha = Kokkos::create_mirror_view_and_copy(HostSpace(), c ? a.velocity_z : a.velocity_x);
+    auto hb = Kokkos::create_mirror_view_and_copy(HostSpace(), c ? b.velocity_z : b.velocity_x);
+    for (size_t j = 0; j < ha.extent(0); ++j)
+      for (size_t i = 0; i < ha.extent(1); ++i)
+        d += (ha(j, i) - hb(j, i)) * (ha(j, i) - hb(j, i)), n += ha(j, i) * ha(j, i);
+  }
+  return std::sqrt(d / n);
+}
+
+}  // namespace
+
+// Deflation (Pcg::set_deflation): a sequence of solves with the same
+// operator and new right-hand sides, as the time steps make. From the second
+// solve on the Ritz vectors harvested from the ones before take the block's
+// modes out of the CG, which then needs far fewer iterations for the same
+// solution; the kept Ritz values lie between the floor and the threshold.
+// With a threshold below every Ritz value nothing is kept and the iterates
+// are bitwise those of the plain CG.
+TEST(ViscousDeflation, RecycledRitzVectorsCutTheIterationsOfLaterSolves) {
+  const Problem p = problem({"numerics.cells_across=128"});
+  RealArray2D eta, rho;
+  properties(p, 1e5, 1e-3, eta, rho);
+  cut_free_block(p, eta);
+  ViscousSolver plain(p.grid, p.cut, p.drum, 2, 0.5), deflated(p.grid, p.cut, p.drum, 2, 0.5),
+      empty(p.grid, p.cut, p.drum, 2, 0.5), one_by_one(p.grid, p.cut, p.drum, 2, 0.5);
+  deflated.set_deflation(8, 24, 0.05);
+  empty.set_deflation(8, 24, 1e-300);
+  // W applied vector by vector through the CG's operator (the path of the
+  // block preconditioners) instead of the multigrid's stencils at once.
+  one_by_one.set_deflation(8, 24, 0.05);
+  one_by_one.krylov().set_deflation_apply(
+      [](const CellMajorArray&, const CellMajorArray&, int, const CellMajorArray&,
+         const CellMajorArray&) { return false; });
+  for (ViscousSolver* s : {&plain, &deflated, &empty, &one_by_one}) {
+    s->set_preconditioner(ViscousPreconditioner::CoupledMultigrid);
+    s->set_coefficients(eta, rho, 1e-3);
+  }
+  int its_plain[4], its_deflated[4];
+  for (int k = 0; k < 4; ++k) {
+    Fields a = make_fields(p.grid, 2), b = make_fields(p.grid, 2), c = make_fields(p.grid, 2),
+           d = make_fields(p.grid, 2);
+    for (Fields* f : {&a, &b, &c, &d}) fill_random_velocity(*f, p.cut, 0.1, 11 + k);
+    const PcgResult rp = plain.solve(a.velocity_x, a.velocity_z, 1e-10, 400);
+    const PcgResult rd = deflated.solve(b.velocity_x, b.velocity_z, 1e-10, 400);
+    const PcgResult re = empty.solve(c.velocity_x, c.velocity_z, 1e-10, 400);
+    const PcgResult r1 = one_by_one.solve(d.velocity_x, d.velocity_z, 1e-10, 400);
+    ASSERT_TRUE(rp.converged && rd.converged && re.converged && r1.converged) << k;
+    // The two ways of applying W differ by round-off only.
+    EXPECT_LE(std::abs(r1.iterations - rd.iterations), 1) << k;
+    EXPECT_LT(relative_difference(a, d), 1e-6) << k;
+    its_plain[k] = rp.iterations, its_deflated[k] = rd.iterations;
+    // The same solution to the tolerance's order (both residuals ≤ 1e-10).
+    EXPECT_LT(relative_difference(a, b), 1e-6) << k;
+    // Nothing kept: bitwise the plain CG.
+    EXPECT_EQ(re.iterations, rp.iterations) << k;
+    EXPECT_EQ(relative_difference(a, c), 0) << k;
+    EXPECT_EQ(empty.krylov().deflation_vectors(), 0);
+    const auto& theta = deflated.krylov().deflation_ritz_values();
+    ASSERT_EQ(int(theta.size()), deflated.krylov().deflation_vectors());
+    EXPECT_GT(deflated.krylov().deflation_vectors(), 0) << k;
+    for (size_t c2 = 0; c2 < theta.size(); ++c2) {
+      EXPECT_GT(theta[c2], 1e-8);
+      EXPECT_LT(theta[c2], 0.05);
+      if (c2 > 0) {
+        EXPECT_GE(theta[c2], theta[c2 - 1]);
+      }
+    }
+  }
+  std::printf("viscous CG with a cut-free block, 128 cells: plain %d %d %d %d, deflated %d %d %d %d\n",
+              its_plain[0], its_plain[1], its_plain[2], its_plain[3], its_deflated[0],
+              its_deflated[1], its_deflated[2], its_deflated[3]);
+  EXPECT_EQ(its_deflated[0], its_plain[0]);  // nothing to deflate yet: the same CG
+  for (int k = 2; k < 4; ++k) EXPECT_LE(its_deflated[k], 0.7 * its_plain[k]) << k;
+}

@@ -132,7 +132,7 @@ std::vector<RunSession> sessions_from_text(const std::string& text, const std::s
 
 void write_checkpoint(const std::string& path, const Problem& p, const RunCounters& c,
                       const RealArray2D& viscous_u, const RealArray2D& viscous_w,
-                      const std::string& config_toml) {
+                      const std::string& config_toml, const SolverMemory& memory) {
   const std::string tmp = path + ".tmp";
   {
     H5Handle file(H5Fcreate(tmp.c_str(), H5F_ACC_TRUNC, H5P_DEFAULT, H5P_DEFAULT), H5Fclose,
@@ -145,6 +145,12 @@ void write_checkpoint(const std::string& path, const Problem& p, const RunCounte
     if (!c.last_S.empty()) dataset(file, "last_S", {hsize_t(c.last_S.size())}, c.last_S);
     each_field(p.fields, viscous_u, viscous_w,
                [&](const char* name, const auto& v) { put(file, name, v); });
+    if (const int n = memory.vectors(); n > 0) {
+      attr_scalar(file, "deflation_vectors", static_cast<long long>(n));
+      put(file, "deflation_u", memory.deflation_u);
+      put(file, "deflation_w", memory.deflation_w);
+      dataset(file, "deflation_ritz", {hsize_t(n)}, memory.ritz);
+    }
     check(H5Fflush(file, H5F_SCOPE_GLOBAL), "flush " + tmp);
   }
   commit_file(tmp, path);
@@ -161,7 +167,7 @@ double read_checkpoint_time(const std::string& path) {
 }
 
 RunCounters read_checkpoint(const std::string& path, Problem& p, const RealArray2D& viscous_u,
-                            const RealArray2D& viscous_w) {
+                            const RealArray2D& viscous_w, SolverMemory* memory) {
   H5Handle file = open_file(path);
   RunCounters c;
   each_counter(c, [&](const char* name, auto& v) {
@@ -186,6 +192,19 @@ RunCounters read_checkpoint(const std::string& path, Problem& p, const RealArray
     c.last_S = read_dataset(file, "last_S", {hsize_t(p.fields.species)});
   each_field(p.fields, viscous_u, viscous_w,
              [&](const char* name, const auto& v) { get(file, name, v); });
+  if (memory) {
+    *memory = SolverMemory();
+    if (H5Aexists(file, "deflation_vectors") > 0) {
+      const auto n = static_cast<size_t>(read_attr_llong(file, "deflation_vectors"));
+      memory->deflation_u =
+          RealArray3D("deflation_u", n, viscous_u.extent(0), viscous_u.extent(1));
+      memory->deflation_w =
+          RealArray3D("deflation_w", n, viscous_w.extent(0), viscous_w.extent(1));
+      get(file, "deflation_u", memory->deflation_u);
+      get(file, "deflation_w", memory->deflation_w);
+      memory->ritz = read_dataset(file, "deflation_ritz", {hsize_t(n)});
+    }
+  }
   return c;
 }
 

@@ -45,17 +45,27 @@ struct RunCounters {
   std::vector<RunSession> sessions;  // up to the checkpoint, oldest first
 };
 
+// What a solver carries from step to step besides the fields, so that a
+// continued run stays bitwise: the viscous CG's deflation space (Pcg), its
+// vectors as (n, rows, columns) per velocity component and their Ritz values.
+struct SolverMemory {
+  RealArray3D deflation_u, deflation_w;  // empty: none
+  std::vector<double> ritz;
+  int vectors() const { return deflation_u.data() ? int(deflation_u.extent(0)) : 0; }
+};
+
 void write_checkpoint(const std::string& path, const Problem& p, const RunCounters& c,
                       const RealArray2D& viscous_u, const RealArray2D& viscous_w,
-                      const std::string& config_toml);
+                      const std::string& config_toml, const SolverMemory& memory = {});
 
 // The resolved configuration stored in a checkpoint (TOML text), and its time.
 std::string read_checkpoint_config(const std::string& path);
 double read_checkpoint_time(const std::string& path);
 
 // Puts the checkpoint's fields into p (made from the same configuration) and
-// the viscous velocity into viscous_u/w; returns the counters.
+// the viscous velocity into viscous_u/w, the solvers' memory into *memory
+// (if given; none from a checkpoint without it); returns the counters.
 RunCounters read_checkpoint(const std::string& path, Problem& p, const RealArray2D& viscous_u,
-                            const RealArray2D& viscous_w);
+                            const RealArray2D& viscous_w, SolverMemory* memory = nullptr);
 
 }  // namespace drumseg

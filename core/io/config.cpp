@@ -355,6 +355,9 @@ Config run_config_from_text(const std::string& text, const std::string& source,
   n.predates_solver_levers = !text_sets_key(text, "numerics.viscous_initial_guess") &&
                              !overridden("numerics.viscous_initial_guess");
   if (n.predates_solver_levers) cfg.numerics.viscous_initial_guess = ViscousGuess::Explicit;
+  n.predates_deflation = !text_sets_key(text, "numerics.viscous_deflation") &&
+                         !overridden("numerics.viscous_deflation");
+  if (n.predates_deflation) cfg.numerics.viscous_deflation = 0;
   if (!text_sets_key(text, "numerics.pressure_tolerance") && !overridden("numerics.pressure_tolerance"))
     cfg.numerics.pressure_tolerance = 1e-12;
   if (notes) *notes = n;

@@ -100,6 +100,9 @@ struct NumericsConfig {
   SolverChecks solver_checks = SolverChecks::Auto;
   int viscous_smoothing = 2;  // RB-GS sweeps before/after each coarse correction
   int coarsest_cells = 0;  // multigrids solve directly at or below this (0: the backend's size)
+  int viscous_deflation = 0;  // recycled Ritz vectors deflated in the viscous CG (0: none)
+  int viscous_deflation_harvest = 16;  // preconditioned residuals each harvest looks at
+  double viscous_deflation_threshold = 0.05;  // keep Ritz vectors of M A below this
   double viscous_link_fraction = 0.5;  // smaller cut cells take the fullest neighbour's η
   TransportScheme transport_scheme = TransportScheme::SecondOrder;
   SlopeLimiter transport_limiter = SlopeLimiter::Koren;
@@ -182,6 +185,7 @@ bool text_sets_key(const std::string& text, const std::string& key);
 // numerics.air_expulsion with the air expulsion coupled; without
 // numerics.viscous_initial_guess from u* (and, without
 // numerics.pressure_tolerance, at 1e-12); without
+// numerics.viscous_deflation with the plain viscous CG; without
 // run.check_tolerance it ran under the fixed 1e-10 of those versions (unless
 // an override gives it: then the override's value). `notes`, when given, lists
 // what applied.
@@ -190,6 +194,7 @@ struct RunConfigNotes {
   bool predates_transport_scheme = false;  // ran the first-order transport
   bool predates_air_expulsion = false;     // ran with the air expulsion coupled
   bool predates_solver_levers = false;     // ran from u* at a pressure tolerance of 1e-12
+  bool predates_deflation = false;         // ran the viscous CG without deflation
 };
 Config run_config_from_text(const std::string& text, const std::string& source,
                             const std::vector<std::string>& overrides = {},

@@ -456,6 +456,21 @@ std::vector<KeySpec> build() {
       "the multigrids (pressure and viscous) coarsen down to a level of at most this many cells, "
       "solved directly (0: 1024 on host backends, a sparse LDLT; 256 on devices, a dense inverse "
       "rebuilt every step, 8 (2n)^2 bytes for the viscous one's n cells)"));
+  k.push_back(integer(
+      "numerics.viscous_deflation",
+      [](auto& c) -> auto& { return c.numerics.viscous_deflation; }, 0, 16,
+      "the viscous CG deflates up to this many approximate eigenvectors of its preconditioned "
+      "operator, recycled from the previous solves (0: none, the plain CG)"));
+  k.push_back(integer(
+      "numerics.viscous_deflation_harvest",
+      [](auto& c) -> auto& { return c.numerics.viscous_deflation_harvest; }, 1, 32,
+      "preconditioned residuals of each viscous solve kept for the Rayleigh-Ritz step that "
+      "renews the deflated vectors"));
+  k.push_back(real(
+      "numerics.viscous_deflation_threshold",
+      [](auto& c) -> auto& { return c.numerics.viscous_deflation_threshold; }, kPositive,
+      "Ritz values of the preconditioned viscous operator (its bulk lies in about [0.1, 1]) "
+      "below which their vectors are deflated"));
   k.push_back(real(
       "numerics.viscous_link_fraction",
       [](auto& c) -> auto& { return c.numerics.viscous_link_fraction; }, kUnit,
