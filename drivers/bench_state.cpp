@@ -145,7 +145,9 @@ int bench_state_command(const BenchOptions& opt) {
     throw InputError("--state", opt.state, "the drum benchmark needs a drum run's checkpoint");
   Problem p = make_problem(cfg);
   Simulation sim(p);
-  RunCounters c = read_checkpoint(opt.state, p, sim.flow_state_x(), sim.flow_state_z());
+  SolverMemory memory;  // a deflated run's space W: the steps go on as the run would
+  RunCounters c = read_checkpoint(opt.state, p, sim.flow_state_x(), sim.flow_state_z(), &memory);
+  sim.set_solver_memory(memory);
   sim.set_reference_mass(c.mass0);
   const auto& r = p.grid.range;
   const double cells = double(r.nx) * r.nz;
@@ -286,7 +288,8 @@ int bench_state_command(const BenchOptions& opt) {
   time_vcycle(sim.flow()->projection().multigrid(), "pressure");
 
   if (!opt.save_state.empty()) {
-    write_checkpoint(opt.save_state, p, c, sim.flow_state_x(), sim.flow_state_z(), to_toml(cfg));
+    write_checkpoint(opt.save_state, p, c, sim.flow_state_x(), sim.flow_state_z(), to_toml(cfg),
+                     sim.solver_memory());
     std::printf("wrote %s\n", opt.save_state.c_str());
   }
   if (!opt.reference.empty()) {

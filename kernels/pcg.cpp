@@ -195,15 +195,16 @@ void Pcg::set_deflation_space(const RealArray3D& w0, const RealArray3D& w1,
     return !like.data() || (w.data() && int(w.extent(0)) == n && w.extent(1) == like.extent(0) &&
                             w.extent(2) == like.extent(1));
   };
-  if (n > defl_k_ || int(ritz.size()) != n || !fits(w0, r_.c0) || !fits(w1, r_.c1))
+  if (int(ritz.size()) != n || !fits(w0, r_.c0) || !fits(w1, r_.c1))
     throw std::invalid_argument("Pcg::set_deflation_space: " + std::to_string(n) +
-                                " vectors do not fit a space of " + std::to_string(defl_k_) +
-                                " of these unknowns");
-  defl_n_ = n;
-  defl_theta_ = ritz;
-  if (n == 0) return;
-  copy_space(wt0_[wbuf_], w0, n, false);
-  if (r_.c1.data()) copy_space(wt1_[wbuf_], w1, n, false);
+                                " vectors that are not of these unknowns' shape");
+  // A smaller space than stored (or none) keeps the vectors of the smallest θ.
+  const int kept = std::min(n, defl_k_);
+  defl_n_ = kept;
+  defl_theta_.assign(ritz.begin(), ritz.begin() + kept);
+  if (kept == 0) return;
+  copy_space(wt0_[wbuf_], w0, kept, false);
+  if (r_.c1.data()) copy_space(wt1_[wbuf_], w1, kept, false);
 }
 
 void Pcg::copy_slice(int a, const KrylovVector& v, bool to_vector) const {

@@ -85,11 +85,15 @@ class Pcg {
   // of up to k vectors and the directions A-orthogonal to it, so that the
   // eigenvalues of M A that W holds no longer slow it down. W is recycled:
   // after each solve a Rayleigh–Ritz step for A w = θ M⁻¹ w over W and the
-  // first m preconditioned residuals z_j (all its matrices follow from the
-  // iteration's scalars: M⁻¹ z_j = r_j, the z_j are M⁻¹-orthogonal and
-  // orthogonal to W, the directions A-conjugate) keeps the Ritz vectors whose
-  // θ lie below `threshold` (at most k) for the next solve. A W of 0 vectors
-  // costs the harvest only. k = 0: the plain PCG above, unchanged.
+  // first m preconditioned residuals z_j keeps the Ritz vectors whose θ lie
+  // below `threshold` (at most k) for the next solve. Its matrices follow
+  // from the iteration's scalars (M⁻¹ z_j = r_j, the z_j are M⁻¹-orthogonal
+  // to each other and to W, the directions A-conjugate) except Wᵀ M⁻¹ W,
+  // taken as I: exact for the M of the solve whose harvest made W, an
+  // approximation once the time step has rebuilt M (then the θ are
+  // estimates). The deflation itself stays exact: E and A W are formed anew
+  // for each solve's operator. A W of 0 vectors costs the harvest only.
+  // k = 0: the plain PCG, unchanged.
   static constexpr int kMaxDeflation = 16;
   static constexpr int kMaxHarvest = 32;
   void set_deflation(int vectors, int harvest, double threshold);
@@ -98,8 +102,8 @@ class Pcg {
   const std::vector<double>& deflation_ritz_values() const { return defl_theta_; }
   void clear_deflation() { defl_n_ = 0, defl_theta_.clear(); }
   // W for a checkpoint: component c's vectors as (n, rows, columns) (a copy;
-  // empty without vectors), and back (at most k vectors of the unknowns'
-  // shape, with their Ritz values).
+  // empty without vectors), and back (vectors of the unknowns' shape with
+  // their Ritz values, ascending; beyond k only the first k are kept).
   RealArray3D deflation_space(int c) const;
   void set_deflation_space(const RealArray3D& w0, const RealArray3D& w1,
                            const std::vector<double>& ritz);

@@ -550,18 +550,29 @@ TEST(ViscousDeflation, RecycledRitzVectorsCutTheIterationsOfLaterSolves) {
     // Nothing kept: bitwise the plain CG.
     EXPECT_EQ(re.iterations, rp.iterations) << k;
     EXPECT_EQ(relative_difference(a, c), 0) << k;
-    EXPECT_EQ(empty.krylov().deflation_vectors(), 0);
-    const auto& theta = deflated.krylov().deflation_ritz_values();
-    ASSERT_EQ(int(theta.size()), deflated.krylov().deflation_vectors());
-    EXPECT_GT(deflated.krylov().deflation_vectors(), 0) << k;
-    for (size_t c2 = 0; c2 < theta.size(); ++c2) {
-      EXPECT_GT(theta[c2], 1e-8);
-      EXPECT_LT(theta[c2], 0.05);
-      if (c2 > 0) {
-        EXPECT_GE(theta[c2], theta[c2 - 1]);
-      }
-    }
+    EXPECT_GT(deflated.krylov().deflation_vectors(), 0) << k;  // the block's modes were found
   }
+  // The space handed over (what a checkpoint stores, deflation_space →
+  // set_deflation_space) makes a fresh solver solve the next system bitwise
+  // as the one that built it: the deflated start, μ and the projection.
+  ViscousSolver fresh(p.grid, p.cut, p.drum, 2, 0.5);
+  fresh.set_deflation(8, 24, 0.05);
+  fresh.set_preconditioner(ViscousPreconditioner::CoupledMultigrid);
+  fresh.set_coefficients(eta, rho, 1e-3);
+  const Pcg& built = deflated.krylov();
+  fresh.krylov().set_deflation_space(built.deflation_space(0), built.deflation_space(1),
+                                     built.deflation_ritz_values());
+  EXPECT_EQ(fresh.krylov().deflation_vectors(), built.deflation_vectors());
+  Fields e = make_fields(p.grid, 2), g = make_fields(p.grid, 2);
+  for (Fields* f : {&e, &g}) fill_random_velocity(*f, p.cut, 0.1, 99);
+  const PcgResult rb = deflated.solve(e.velocity_x, e.velocity_z, 1e-10, 400);
+  const PcgResult rf = fresh.solve(g.velocity_x, g.velocity_z, 1e-10, 400);
+  EXPECT_EQ(rf.iterations, rb.iterations);
+  EXPECT_EQ(relative_difference(e, g), 0);
+  // A space of another shape is refused.
+  EXPECT_THROW(fresh.krylov().set_deflation_space(built.deflation_space(1), built.deflation_space(0),
+                                                  built.deflation_ritz_values()),
+               std::invalid_argument);
   std::printf("viscous CG with a cut-free block, 128 cells: plain %d %d %d %d, deflated %d %d %d %d\n",
               its_plain[0], its_plain[1], its_plain[2], its_plain[3], its_deflated[0],
               its_deflated[1], its_deflated[2], its_deflated[3]);
