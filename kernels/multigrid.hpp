@@ -38,6 +38,8 @@ namespace drumseg {
 // V-cycle cost), on devices a dense inverse of ≤ 256 cells, applied by one
 // kernel and rebuilt every step (numerics.coarsest_cells overrides it).
 inline constexpr int kDefaultCoarsestCells = kHostKernels ? 1024 : 256;
+// numerics.coarsest_cells as the multigrids take it: 0 is the default.
+inline int coarsest_cells_or_default(int n) { return n > 0 ? n : kDefaultCoarsestCells; }
 
 template <class T>
 struct LevelArrays {

@@ -134,8 +134,8 @@ void Pcg::set_deflation(int vectors, int harvest, double threshold) {
   defl_k_ = std::clamp(vectors, 0, kMaxDeflation);
   defl_m_ = defl_k_ > 0 ? std::clamp(harvest, 1, kMaxHarvest) : 0;
   defl_threshold_ = threshold;
-  defl_n_ = 0, wbuf_ = 0;
-  defl_theta_.clear();
+  clear_deflation();
+  wbuf_ = 0;
   if (defl_k_ == 0) return;
   auto cell_major = [&](const RealArray2D& a, const char* name) {
     return a.data() ? CellMajorArray(name, defl_k_, a.extent(0), a.extent(1)) : CellMajorArray();
@@ -151,6 +151,9 @@ void Pcg::set_deflation(int vectors, int harvest, double threshold) {
   hist_ = Kokkos::View<double**, MemSpace>("pcg_history", defl_m_ + 1, 2 + kMaxDeflation);
   dsum_ = Kokkos::View<DotSums*, MemSpace>("pcg_dot_sums", 1);
   gram_ = Kokkos::View<GramSums*, MemSpace>("pcg_gram_sums", 1);
+  gram_host_ = Kokkos::create_mirror_view(gram_);
+  dscal_host_ = Kokkos::create_mirror_view(dscal_);
+  hist_host_ = Kokkos::create_mirror_view(hist_);
 }
 
 KrylovVector Pcg::slot(const RealArray3D& s0, const RealArray3D& s1, int k) const {
@@ -250,7 +253,8 @@ void Pcg::deflate_start(const KrylovVector& x) {
         }
       },
       gram_, 0);
-  auto gh = Kokkos::create_mirror_view_and_copy(HostSpace(), gram_);
+  Kokkos::deep_copy(gram_host_, gram_);
+  const auto& gh = gram_host_;
   count_host_read();
   // E and its pseudo-inverse (eigenvalues below 1e-12 of the largest left
   // out: a W whose vectors became dependent deflates their span once).
@@ -269,7 +273,7 @@ void Pcg::deflate_start(const KrylovVector& x) {
   const Eigen::VectorXd c = Ep * g;
   e_.assign(E.data(), E.data() + n * n);
   epinv_.assign(Ep.data(), Ep.data() + n * n);  // symmetric: either order
-  auto sh = Kokkos::create_mirror_view(dscal_);
+  const auto& sh = dscal_host_;
   for (int a = 0; a < n; ++a) {
     for (int b = 0; b < n; ++b) sh(kEp + a * K + b) = Ep(a, b);
     sh(kMu + a) = c(a);
@@ -360,7 +364,8 @@ void Pcg::harvest(int iterations, double pap) {
   const int n = defl_n_;
   int mz = std::min(iterations, defl_m_);
   if (mz <= 0) return;
-  auto h = Kokkos::create_mirror_view_and_copy(HostSpace(), hist_);
+  Kokkos::deep_copy(hist_host_, hist_);
+  const auto& h = hist_host_;
   count_host_read();
   // π_j = p_j·A p_j: row j + 1 holds it, the last one is `pap`.
   auto pi = [&](int j) { return j + 1 <= iterations - 1 ? h(j + 1, 1) : pap; };
@@ -408,7 +413,7 @@ void Pcg::harvest(int iterations, double pap) {
     defl_n_ = 0;
     return;
   }
-  auto sh = Kokkos::create_mirror_view(dscal_);
+  const auto& sh = dscal_host_;
   for (int a = 0; a < nb; ++a)
     for (int c = 0; c < nn; ++c) sh(kY + a * K + c) = es.eigenvectors()(a, keep[c]);
   Kokkos::deep_copy(Kokkos::subview(dscal_, std::make_pair(kY, kScal)),

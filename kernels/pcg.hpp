@@ -178,6 +178,10 @@ class Pcg {
   Kokkos::View<GramSums*, MemSpace> gram_;
   Kokkos::View<double*, MemSpace> dscal_;
   Kokkos::View<double**, MemSpace> hist_;
+  // Their host sides, made once (on a device no allocation per solve).
+  typename Kokkos::View<GramSums*, MemSpace>::HostMirror gram_host_;
+  typename Kokkos::View<double*, MemSpace>::HostMirror dscal_host_;
+  typename Kokkos::View<double**, MemSpace>::HostMirror hist_host_;
   std::vector<double> e_, epinv_, defl_theta_;
 };
 

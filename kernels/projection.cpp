@@ -9,7 +9,7 @@ namespace {
 Multigrid::Options pressure_multigrid(Precision precision, int coarsest_cells) {
   Multigrid::Options o;
   o.precision = precision;
-  if (coarsest_cells > 0) o.coarsest_cells = coarsest_cells;
+  o.coarsest_cells = coarsest_cells_or_default(coarsest_cells);
   return o;
 }
 }  // namespace

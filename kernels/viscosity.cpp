@@ -34,7 +34,7 @@ Multigrid::Options block_multigrid(int smoothing, Precision precision, int coars
   Multigrid::Options o;
   o.pre_smooth = o.post_smooth = smoothing;
   o.precision = precision;
-  if (coarsest_cells > 0) o.coarsest_cells = coarsest_cells;
+  o.coarsest_cells = coarsest_cells_or_default(coarsest_cells);
   return o;
 }
 
@@ -89,7 +89,7 @@ void ViscousSolver::set_preconditioner(ViscousPreconditioner p) {
     if (!coupled_)
       coupled_ = std::make_unique<ViscousMultigrid>(
           grid_, drum_, open_u_, open_w_, nx_w_, nz_w_, uz_w_, wx_w_, smoothing_,
-          coarsest_cells_ > 0 ? coarsest_cells_ : kDefaultCoarsestCells);
+          coarsest_cells_or_default(coarsest_cells_));
   } else {
     coupled_.reset();
   }

@@ -162,6 +162,18 @@ KOKKOS_INLINE_FUNCTION Real off_w(const S& sw, const S& sx, const X& u, const X&
          sx(1, j, i + 1) * u(j, i + 1) + sx(3, j - 1, i + 1) * u(j - 1, i + 1);
 }
 
+// (A x) of the u- and w-rows at (j, i); 0 where closed.
+template <class S, class O, class X>
+KOKKOS_INLINE_FUNCTION Real apply_u(const S& su, const S& sx, const O& ou, const X& u, const X& w,
+                                    int j, int i) {
+  return ou(j, i) > 0 ? u(j, i) / su(0, j, i) + off_u(su, sx, u, w, j, i) : Real(0);
+}
+template <class S, class O, class X>
+KOKKOS_INLINE_FUNCTION Real apply_w(const S& sw, const S& sx, const O& ow, const X& u, const X& w,
+                                    int j, int i) {
+  return ow(j, i) > 0 ? w(j, i) / sw(0, j, i) + off_w(sw, sx, u, w, j, i) : Real(0);
+}
+
 // One colour class of one component: the points with (i + j) mod 2 = colour.
 void smooth(const ViscousLevel& L, bool u_component, int colour) {
   const auto u = L.xu, w = L.xw, bu = L.bu, bw = L.bw;
@@ -633,12 +645,8 @@ void ViscousMultigrid::apply(const RealArray2D& u, const RealArray2D& w, const R
   const auto ou = f.open_u, ow = f.open_w;
   par_for_2d(
       "vmg_apply", r.js, r.je + 1, r.is, r.ie + 1, KOKKOS_LAMBDA(const int j, const int i) {
-        if (j <= r.je)
-          lu(j, i) =
-              ou(j, i) > 0 ? u(j, i) / su(0, j, i) + vmg::off_u(su, sx, u, w, j, i) : Real(0);
-        if (i <= r.ie)
-          lw(j, i) =
-              ow(j, i) > 0 ? w(j, i) / sw(0, j, i) + vmg::off_w(sw, sx, u, w, j, i) : Real(0);
+        if (j <= r.je) lu(j, i) = vmg::apply_u(su, sx, ou, u, w, j, i);
+        if (i <= r.ie) lw(j, i) = vmg::apply_w(sw, sx, ow, u, w, j, i);
       });
 }
 
@@ -661,12 +669,8 @@ void ViscousMultigrid::apply_many(const CellMajorArray& u, const CellMajorArray&
       "vmg_apply_many", f.span_uw, KOKKOS_LAMBDA(const int j, const int i) {
         for (int a = 0; a < n; ++a) {
           const vmg::Slice us{u, a}, ws{w, a};
-          if (j <= r.je)
-            lu(a, j, i) =
-                ou(j, i) > 0 ? us(j, i) / su(0, j, i) + vmg::off_u(su, sx, us, ws, j, i) : Real(0);
-          if (i <= r.ie)
-            lw(a, j, i) =
-                ow(j, i) > 0 ? ws(j, i) / sw(0, j, i) + vmg::off_w(sw, sx, us, ws, j, i) : Real(0);
+          if (j <= r.je) lu(a, j, i) = vmg::apply_u(su, sx, ou, us, ws, j, i);
+          if (i <= r.ie) lw(a, j, i) = vmg::apply_w(sw, sx, ow, us, ws, j, i);
         }
       });
 }
