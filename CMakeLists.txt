@@ -74,6 +74,7 @@ add_library(drumseg_core STATIC
   kernels/mg_pcg.cpp
   kernels/pcg.cpp
   kernels/projection.cpp
+  kernels/shear_cell.cpp
   kernels/simulation.cpp
   kernels/transport.cpp
   kernels/viscosity.cpp
@@ -108,7 +109,7 @@ target_include_directories(drumseg_synthetic PUBLIC ${CMAKE_SOURCE_DIR}/tests/su
 target_link_libraries(drumseg_synthetic PUBLIC drumseg_core)
 
 # --- The executable ----------------------------------------------------------
-add_executable(drumseg drivers/main.cpp drivers/run.cpp drivers/bench.cpp drivers/bench_state.cpp drivers/shear_cell.cpp
+add_executable(drumseg drivers/main.cpp drivers/run.cpp drivers/bench.cpp drivers/bench_state.cpp
                        drivers/batch.cpp)
 target_link_libraries(drumseg PRIVATE drumseg_core drumseg_synthetic CLI11::CLI11)
 # MPI (optional, e.g. Debian's OpenMPI): `mpirun -n R drumseg batch` hands the

@@ -3,6 +3,7 @@
 #include <cmath>
 
 #include "parallel.hpp"
+#include "rheology.hpp"
 
 namespace drumseg {
 
@@ -14,11 +15,6 @@ KOKKOS_INLINE_FUNCTION Real w_at_u_face(const RealArray2D& w, int j, int i) {
 }
 KOKKOS_INLINE_FUNCTION Real u_at_w_face(const RealArray2D& u, int j, int i) {
   return Real(0.25) * (u(j - 1, i) + u(j - 1, i + 1) + u(j, i) + u(j, i + 1));
-}
-
-// Factor that takes a speed down by delta, never below zero (never reversing).
-KOKKOS_INLINE_FUNCTION Real reduce(Real speed, Real delta) {
-  return speed > delta ? (speed - delta) / speed : Real(0);
 }
 
 }  // namespace
@@ -56,14 +52,14 @@ void apply_sidewall_friction(const RealArray2D& u, const RealArray2D& w, const R
           const Real rf = Real(0.5) * (rho(j, i - 1) + rho(j, i));
           const Real wv = w_at_u_face(w0, j, i), uv = u0(j, i);
           const Real speed = std::sqrt(uv * uv + wv * wv);
-          u(j, i) = uv * reduce(speed, k * (pf > 0 ? pf : 0) / rf);
+          u(j, i) = uv * coulomb_split_factor(speed, k * (pf > 0 ? pf : 0) / rf);
         }
         if (i <= r.ie && az(j, i) > 0) {
           const Real pf = Real(0.5) * (p(j - 1, i) + p(j, i));
           const Real rf = Real(0.5) * (rho(j - 1, i) + rho(j, i));
           const Real uv = u_at_w_face(u0, j, i), wv = w0(j, i);
           const Real speed = std::sqrt(uv * uv + wv * wv);
-          w(j, i) = wv * reduce(speed, k * (pf > 0 ? pf : 0) / rf);
+          w(j, i) = wv * coulomb_split_factor(speed, k * (pf > 0 ? pf : 0) / rf);
         }
       });
 }

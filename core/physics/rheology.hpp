@@ -69,6 +69,14 @@ KOKKOS_INLINE_FUNCTION Real granular_viscosity(const FrictionLaw& mu, Real mean_
   return eta < eta_max ? eta : eta_max;
 }
 
+// The sidewall Coulomb friction as an exact split (docs/physics.md §2): the
+// factor that takes a speed down by delta = 2 μ_W p₊ Δt/(ρ W), never below zero
+// (the friction stops slow material, it never reverses it).
+template <class T>
+KOKKOS_INLINE_FUNCTION T coulomb_split_factor(T speed, T delta) {
+  return speed > delta ? (speed - delta) / speed : T(0);
+}
+
 // Mixture density and viscosity from the grain fraction φ^g (docs/physics.md §2).
 struct Mixture {
   Real grain_density = 0;  // ρ^g = Φ ρ*

@@ -1,11 +1,16 @@
 // The shear-cell verification of docs/physics.md §6.3 (`problem.kind = "shear_cell"`): a
 // gravity-free column of grains under a plate moving at V₀, at the imposed
 // pressure p₀, with sidewall friction, run to steady state with the solver's
-// own material laws (FrictionLaw, granular_viscosity, the η_max cap) and the
-// exact split of the sidewall friction, then compared with the exact profile
+// own material laws (FrictionLaw, granular_viscosity, the η_max cap) and its
+// split of the sidewall friction (coulomb_split_factor, as kernels/forces.cpp),
+// then compared with the exact profile
 //   h = [1 + W₀(−exp(−βγ²V₀ − 1))]/(βγ),
 //   u(z) = −ln(1 − βγ(z+h))/(βγ²) − (z+h)/γ  for −h ≤ z ≤ 0, 0 below.
 // Writes DIR/profile.csv (z_m,u_mps,u_exact_mps).
+//
+// A 1-D column of its own, not the 2-D step: the 2-D solver has no periodic
+// boundary, no wall that moves against the others and no pressure datum other
+// than the free surface (docs/verification.md, "The shear cell is a column").
 #include "shear_cell.hpp"
 
 #include <cmath>
@@ -101,8 +106,7 @@ ShearCellResult run_shear_cell(const Config& cfg, const std::string& dir) {
     // Sidewall friction, the exact split: the speed drops by δ, never reversing.
     double change = 0;
     for (int j = 0; j < n; ++j) {
-      const double s =
-          std::fabs(next[j]) > delta ? (std::fabs(next[j]) - delta) / std::fabs(next[j]) : 0;
+      const double s = coulomb_split_factor(std::fabs(next[j]), delta);
       change = std::max(change, std::fabs(next[j] * s - u[j]));
       u[j] = next[j] * s;
       pre[j] = next[j];
