@@ -103,6 +103,20 @@ TEST(CutCells, CircleAreaAndClosure) {
     EXPECT_LT(worst_cell_closure(g, cut, ncut), 1e-12) << n << " cells";
     EXPECT_GT(ncut, 4 * n / 2);  // a circle cuts about 2√2·n cells at least 2n
     EXPECT_NEAR(total_wall_length(cut), 2 * M_PI * 0.145, 1e-10 * 2 * M_PI * 0.145);
+    // A cell that does not reach into the disk holds none of it: κ = 0 exactly
+    // (the signed pieces of the disk's area cancel there only to round-off).
+    auto kappa = Kokkos::create_mirror_view_and_copy(HostSpace(), cut.volume_fraction);
+    int outside = 0, wrong = 0;
+    for (int j = 0; j < int(kappa.extent(0)); ++j)
+      for (int i = 0; i < int(kappa.extent(1)); ++i) {
+        const double xl = g.x_face(i), xh = g.x_face(i + 1), zl = g.z_face(j), zh = g.z_face(j + 1);
+        const double nx = xl > 0 ? xl : (xh < 0 ? xh : 0), nz = zl > 0 ? zl : (zh < 0 ? zh : 0);
+        if (nx * nx + nz * nz < 0.145 * 0.145) continue;
+        ++outside;
+        wrong += kappa(j, i) != 0;
+      }
+    EXPECT_GT(outside, n) << n << " cells";
+    EXPECT_EQ(wrong, 0) << n << " cells: exterior cells with a volume fraction";
   }
 }
 
