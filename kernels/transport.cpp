@@ -265,7 +265,8 @@ namespace {
 // from the one-sided differences a (behind) and b (ahead); both 0 at extrema.
 // Koren: the third-order upwind-biased face value φ + (a + 2b)/6 (east) and
 // φ − (2a + b)/6 (west), limited to within 2a and 2b; MC: the slope
-// minmod(2a, 2b, (a + b)/2); van Leer: the harmonic mean 2ab/(a + b). Each
+// minmod(2a, 2b, (a + b)/2); van Leer: the harmonic mean 2ab/(a + b);
+// superbee: max(min(2a, b), min(a, 2b)), the most compressive TVD slope. Each
 // keeps the face values between the neighbours and in [0, 2φ] for φ ≥ 0.
 KOKKOS_INLINE_FUNCTION void face_offsets(SlopeLimiter lim, Real a, Real b, Real& lo, Real& hi) {
   lo = hi = 0;
@@ -280,8 +281,11 @@ KOKKOS_INLINE_FUNCTION void face_offsets(SlopeLimiter lim, Real a, Real b, Real&
     lo = -sg * Real(0.5) * min3(2 * bb, (2 * aa + bb) / 3, 2 * aa);
     return;
   }
-  const Real s = lim == SlopeLimiter::VanLeer ? 2 * a * b / (a + b)
-                                              : sg * min3(2 * aa, 2 * bb, Real(0.5) * (aa + bb));
+  auto max2 = [](Real x, Real y) { return x > y ? x : y; };
+  auto min2 = [](Real x, Real y) { return x < y ? x : y; };
+  const Real s = lim == SlopeLimiter::VanLeer    ? 2 * a * b / (a + b)
+                 : lim == SlopeLimiter::Superbee ? sg * max2(min2(2 * aa, bb), min2(aa, 2 * bb))
+                                                 : sg * min3(2 * aa, 2 * bb, Real(0.5) * (aa + bb));
   hi = Real(0.5) * s;
   lo = -hi;
 }

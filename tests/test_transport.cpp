@@ -197,7 +197,8 @@ struct Column {
 
 // The steady closed column of docs/physics.md §6.4 at `cells` cells over height H:
 // constant f and 𝒟, small grains sink; returns max |c − c_exact| over full cells.
-double column_error(int cells, double H, double f, double D, double T, const char* scheme) {
+double column_error(int cells, double H, double f, double D, double T, const char* scheme,
+                    const char* limiter = "koren") {
   const double w = 8 * H / cells;  // eight cells wide
   char verts[256];
   std::snprintf(verts, sizeof verts, "drum.vertices=[[%.17g,%.17g],[%.17g,%.17g],[%.17g,%.17g],[%.17g,%.17g]]",
@@ -206,7 +207,8 @@ double column_error(int cells, double H, double f, double D, double T, const cha
       "", "column",
       {"drum.shape=\"vertices\"", verts, "drum.rotation_rpm=0", "numerics.cells_across=8",
        "segregation.air_velocity=0", "drum.fill=0.5",
-       std::string("numerics.transport_scheme=\"") + scheme + "\""}));
+       std::string("numerics.transport_scheme=\"") + scheme + "\"",
+       std::string("numerics.transport_limiter=\"") + limiter + "\""}));
   // All grains, 50:50.
   auto phi = Kokkos::create_mirror_view_and_copy(HostSpace(), p.fields.phase_fraction);
   auto kappa = Kokkos::create_mirror_view_and_copy(HostSpace(), p.cut.volume_fraction);
@@ -237,8 +239,8 @@ double column_error(int cells, double H, double f, double D, double T, const cha
     const double exact = 1 / (1 + std::exp(z / ell));  // small-rich at the bottom, z0 = 0
     err = std::max(err, std::fabs(phi(0, j, i) / (phi(0, j, i) + phi(1, j, i)) - exact));
   }
-  std::printf("column %s, %d cells (dz/l = %.3f): %d substeps, max |c - c_exact| = %.4g\n",
-              scheme, cells, H / cells / ell, substeps, err);
+  std::printf("column %s (%s), %d cells (dz/l = %.3f): %d substeps, max |c - c_exact| = %.4g\n",
+              scheme, limiter, cells, H / cells / ell, substeps, err);
   return err;
 }
 
@@ -278,9 +280,11 @@ struct Carried {
   double lo = 1, hi = 0, drift = 0;
 };
 template <class Profile>
-Carried carry_along_channel(const std::string& scheme, Profile profile) {
+Carried carry_along_channel(const std::string& scheme, Profile profile,
+                            const std::string& limiter = "koren") {
   const double dx = kChannelDx, L = kChannelL, U = 1;
-  Problem p = channel_problem("channel", {"numerics.transport_scheme=\"" + scheme + "\""});
+  Problem p = channel_problem("channel", {"numerics.transport_scheme=\"" + scheme + "\"",
+                                          "numerics.transport_limiter=\"" + limiter + "\""});
   const auto& r = p.grid.range;
   auto phi = Kokkos::create_mirror_view_and_copy(HostSpace(), p.fields.phase_fraction);
   auto kappa = Kokkos::create_mirror_view_and_copy(HostSpace(), p.cut.volume_fraction);
@@ -319,6 +323,34 @@ Carried carry_along_channel(const std::string& scheme, Profile profile) {
   return out;
 }
 
+// The 16-cell square of species 0 that the front tests carry.
+double square(double x) { return x > 32 && x < 48 ? 1.0 : 0.0; }
+
+// The square's fronts after it was carried: 0.05–0.95 widths in cells of the
+// leading and the trailing front, and how far its middle moved.
+struct Fronts {
+  double lead, trail, moved;
+};
+Fronts fronts(const Carried& s) {
+  auto crossing = [&](double level, bool rising) {
+    for (size_t k = 0; k + 1 < s.c.size(); ++k)
+      if (rising ? (s.c[k] < level && s.c[k + 1] >= level) : (s.c[k] >= level && s.c[k + 1] < level))
+        return s.x[k] + (level - s.c[k]) / (s.c[k + 1] - s.c[k]);
+    return 1e30;
+  };
+  return {crossing(0.05, false) - crossing(0.95, false), crossing(0.95, true) - crossing(0.05, true),
+          0.5 * (crossing(0.5, true) + crossing(0.5, false)) - 40};
+}
+
+// The largest error of a carried Gaussian (σ = 4 cells, peak 0.8, from x = 40)
+// against the exact one, 64 cells on.
+double gaussian(double x, double x0) { return 0.8 * std::exp(-0.5 * (x - x0) * (x - x0) / 16); }
+double gaussian_error(const Carried& s) {
+  double e = 0;
+  for (size_t m = 0; m < s.x.size(); ++m) e = std::max(e, std::fabs(s.c[m] - gaussian(s.x[m], 104)));
+  return e;
+}
+
 }  // namespace
 
 TEST(Transport, SharpSquareStaysSharpAfterOneDomainWidth) {
@@ -328,16 +360,9 @@ TEST(Transport, SharpSquareStaysSharpAfterOneDomainWidth) {
   // the next test); SSP-RK2 does not, and Koren's face values keep it to
   // about 6 cells.
   for (const char* scheme : {"second_order", "first_order"}) {
-    const Carried s = carry_along_channel(scheme, [](double x) { return x > 32 && x < 48 ? 1.0 : 0.0; });
-    auto crossing = [&](double level, bool rising) {
-      for (size_t k = 0; k + 1 < s.c.size(); ++k)
-        if (rising ? (s.c[k] < level && s.c[k + 1] >= level) : (s.c[k] >= level && s.c[k + 1] < level))
-          return s.x[k] + (level - s.c[k]) / (s.c[k + 1] - s.c[k]);
-      return 1e30;
-    };
-    const double lead = crossing(0.05, false) - crossing(0.95, false);
-    const double trail = crossing(0.95, true) - crossing(0.05, true);
-    const double moved = 0.5 * (crossing(0.5, true) + crossing(0.5, false)) - 40;
+    const Carried s = carry_along_channel(scheme, square);
+    const Fronts fr = fronts(s);
+    const double lead = fr.lead, trail = fr.trail, moved = fr.moved;
     std::printf("square, %s, after %d substeps: 0.05-0.95 width %.2f cells (leading), %.2f "
                 "(trailing); centre moved %.3f cells (exact 64); min %.3g max 1 - %.3g; mass "
                 "drift %.2g\n",
@@ -356,15 +381,11 @@ TEST(Transport, SmoothProfileKeepsItsShapeAtSecondOrder) {
   // A Gaussian of species 0 (σ = 4 cells) carried 64 cells: the second-order
   // scheme's largest error is a fraction of the first-order one's, which
   // flattens the peak and squares the flanks.
-  auto gauss = [](double x0) {
-    return [x0](double x) { return 0.8 * std::exp(-0.5 * (x - x0) * (x - x0) / 16); };
-  };
   double err[2];
   int k = 0;
   for (const char* scheme : {"second_order", "first_order"}) {
-    const Carried s = carry_along_channel(scheme, gauss(40));
-    double e = 0;
-    for (size_t m = 0; m < s.x.size(); ++m) e = std::max(e, std::fabs(s.c[m] - gauss(104)(s.x[m])));
+    const Carried s = carry_along_channel(scheme, [](double x) { return gaussian(x, 40); });
+    const double e = gaussian_error(s);
     std::printf("gaussian, %s, after %d substeps: max error %.4f (peak 0.8)\n", scheme, s.substeps, e);
     EXPECT_NEAR(s.drift, 0, 1e-13);
     err[k++] = e;
@@ -656,4 +677,37 @@ TEST(Transport, SplitAirExpulsionConservesNextToSmallCellGroups) {
   EXPECT_LT(drift, 1e-13);
   EXPECT_GE(lo, -1e-13);
   EXPECT_LT(dev, 1e-13);
+}
+
+TEST(Transport, SuperbeeKeepsFrontsSharperThanKoren) {
+  // numerics.transport_limiter = "superbee", the most compressive TVD slope:
+  // the square's fronts against Koren's, with bounds and conservation; what
+  // it costs on smooth profiles (the Gaussian squared) and on the closed
+  // column's logistic profile.
+  const Carried k = carry_along_channel("second_order", square);
+  const Carried sb = carry_along_channel("second_order", square, "superbee");
+  const Fronts fk = fronts(k), fs = fronts(sb);
+  std::printf("square, koren: widths %.2f / %.2f cells; superbee: %.2f / %.2f, moved %.3f; "
+              "min %.3g max 1 - %.3g; mass drift %.2g\n",
+              fk.lead, fk.trail, fs.lead, fs.trail, fs.moved, sb.lo, 1 - sb.hi, sb.drift);
+  const Carried gk = carry_along_channel("second_order", [](double x) { return gaussian(x, 40); });
+  const Carried gs =
+      carry_along_channel("second_order", [](double x) { return gaussian(x, 40); }, "superbee");
+  std::printf("gaussian: max error koren %.4f, superbee %.4f\n", gaussian_error(gk), gaussian_error(gs));
+  const double H = 0.02, f = 5e-3, D = 2e-5, T = 15;
+  const double e1 = column_error(25, H, f, D, T, "second_order", "superbee");
+  const double e2 = column_error(50, H, f, D, T, "second_order", "superbee");
+  std::printf("column superbee: error ratio %.2f\n", e1 / e2);
+  // Measured: widths 3.90 against 6.15 cells; Gaussian 0.145 against 0.089;
+  // column 6.8e-4, 1.7e-4 (Koren 1.3e-3, 3.4e-4), ratio 3.92.
+  EXPECT_LT(fs.lead, 0.7 * fk.lead);
+  EXPECT_LT(fs.trail, 0.7 * fk.trail);
+  EXPECT_NEAR(fs.moved, 64, 0.5);
+  EXPECT_GE(sb.lo, -1e-14);
+  EXPECT_LE(sb.hi, 1 + 1e-14);
+  EXPECT_NEAR(sb.drift, 0, 1e-13);
+  EXPECT_GT(gaussian_error(gs), gaussian_error(gk));  // it squares smooth profiles
+  EXPECT_LT(gaussian_error(gs), 0.2);
+  EXPECT_LT(e2, 2.5e-4);
+  EXPECT_GT(e1 / e2, 3.5);
 }

@@ -1,12 +1,13 @@
 #!/usr/bin/env bash
 # The prescribed-flow drum study (docs/verification.md): S(t) of
 # configs/verify/kinematic_drum.toml over one revolution on several grids,
-# with the second-order transport (the default) and the first-order one.
+# with the second-order transport (the default, Koren's limiter), the same with
+# the superbee limiter, and the first-order one.
 #
 #   tools/kinematic_study.sh [OUT] [GRIDS] [SCHEMES]
 #     OUT      run folders (default runs/kinematic)
 #     GRIDS    cells across the 0.2 m drum (default "100 200 400": Δx = 2, 1, 0.5 mm; 800 = 0.25 mm)
-#     SCHEMES  default "second_order first_order"
+#     SCHEMES  default "second_order first_order"; also "superbee" (second order, superbee limiter)
 #
 # A finished grid is skipped, an interrupted one continued from its checkpoint.
 # Then docs/kinematic/S_kinematic.csv and docs/kinematic/S_kinematic.png are
@@ -26,14 +27,19 @@ for n in $GRIDS; do
     if [ -f "$dir/checkpoint.h5" ]; then
       "$BIN" run --restart "$dir"
     else
+      if [ "$s" = superbee ]; then
+        scheme=(--set numerics.transport_scheme='"second_order"' --set numerics.transport_limiter='"superbee"')
+      else
+        scheme=(--set numerics.transport_scheme="\"$s\"")
+      fi
       "$BIN" run "$ROOT/configs/verify/kinematic_drum.toml" --out "$dir" \
-        --set numerics.cells_across="$n" --set numerics.transport_scheme="\"$s\""
+        --set numerics.cells_across="$n" "${scheme[@]}"
     fi
   done
 done
 mkdir -p "$ROOT/docs/kinematic"
 /usr/bin/python3 "$ROOT/tools/plot_kinematic.py" "$OUT" "$ROOT/docs/kinematic"
-for s in second_order first_order; do
+for s in second_order superbee first_order; do
   best=""
   for d in "$OUT"/${s}_n*; do
     grep -q '"status": "finished"' "$d/summary.json" 2>/dev/null || continue

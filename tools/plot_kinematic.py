@@ -6,7 +6,8 @@
 Reads RUNS_DIR/<scheme>_n<cells>/{timeseries.csv,steps.csv,summary.json} (a
 run still going shows as far as it got) and writes OUT_DIR/S_kinematic.csv
 (one row per run: S at 4, 8, ..., 24 s, cost) and OUT_DIR/S_kinematic.png
-(S(t) per grid, second order solid, first order dashed). Needs Debian's
+(S(t) per grid: second order solid, with the superbee limiter dotted, first
+order dashed). Needs Debian's
 python3-matplotlib.
 """
 import csv
@@ -41,7 +42,7 @@ def at(ts, S, t):
 def main(runs, out):
     found = []
     for name in sorted(os.listdir(runs)):
-        m = re.fullmatch(r"(second_order|first_order)_n(\d+)", name)
+        m = re.fullmatch(r"(second_order|superbee|first_order)_n(\d+)", name)
         d = os.path.join(runs, name)
         if not m or not os.path.exists(os.path.join(d, "timeseries.csv")):
             continue
@@ -66,7 +67,8 @@ def main(runs, out):
         w.writerow(["scheme", "cells_across", "dx_mm", "status", "t_end_s"]
                    + [f"S_{t}s" for t in TIMES]
                    + ["steps", "substeps_per_step", "wall_s"])
-        for r in sorted(found, key=lambda r: (r["scheme"] != "second_order", r["cells"])):
+        order = {"second_order": 0, "superbee": 1, "first_order": 2}
+        for r in sorted(found, key=lambda r: (order[r["scheme"]], r["cells"])):
             vals = [at(r["t"], r["S"], t) for t in TIMES]
             w.writerow([r["scheme"], r["cells"], f"{1e3 * r['dx']:.3g}" if r["dx"] else "",
                         r["status"], f"{r['t'][-1]:.4g}"]
@@ -79,8 +81,10 @@ def main(runs, out):
     for r in sorted(found, key=lambda r: r["cells"]):
         c = colours.setdefault(r["cells"], palette[len(colours) % len(palette)])
         dx = f"{1e3 * r['dx']:.3g} mm" if r["dx"] else f"{r['cells']} cells"
-        ax.plot(r["t"], r["S"], color=c, ls="-" if r["scheme"] == "second_order" else "--",
-                label=f"{dx}, {r['scheme'].replace('_', ' ')}")
+        style = {"second_order": "-", "superbee": ":", "first_order": "--"}[r["scheme"]]
+        name = {"second_order": "second order (Koren)", "superbee": "second order, superbee",
+                "first_order": "first order"}[r["scheme"]]
+        ax.plot(r["t"], r["S"], color=c, ls=style, label=f"{dx}, {name}")
     ax.set_xlabel("t (s)")
     ax.set_ylabel("S")
     ax.set_title("Prescribed-flow drum: segregation intensity S(t)")

@@ -19,7 +19,7 @@ enum class ProblemKind { Drum, ShearCell, Kinematic };
 // states, per-concentration limiting and SSP-RK2 substeps, or the first-order
 // scheme of drumseg <= 0.9 (cell-centre swaps, one limiter for all phases, Euler).
 enum class TransportScheme { SecondOrder, FirstOrder };
-enum class SlopeLimiter { Koren, MonotonizedCentral, VanLeer };
+enum class SlopeLimiter { Koren, MonotonizedCentral, VanLeer, Superbee };
 // A run-time choice of arithmetic for work that only has to be close
 // (numerics.preconditioner_precision: the multigrid V-cycles under the
 // double conjugate gradients).

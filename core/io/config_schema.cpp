@@ -487,9 +487,11 @@ std::vector<KeySpec> build() {
       "numerics.transport_limiter", [](auto& c) -> auto& { return c.numerics.transport_limiter; },
       {{"koren", SlopeLimiter::Koren},
        {"mc", SlopeLimiter::MonotonizedCentral},
-       {"van_leer", SlopeLimiter::VanLeer}},
+       {"van_leer", SlopeLimiter::VanLeer},
+       {"superbee", SlopeLimiter::Superbee}},
       "face states of the second-order transport: Koren's limited third-order upwind-biased "
-      "reconstruction, or linear with monotonized central or van Leer slopes"));
+      "reconstruction, or linear with monotonized central, van Leer or (compressive) superbee "
+      "slopes"));
   k.push_back(choice<Precision>(
       "numerics.preconditioner_precision",
       [](auto& c) -> auto& { return c.numerics.preconditioner_precision; },
