@@ -695,11 +695,12 @@ TEST(Transport, SuperbeeKeepsFrontsSharperThanKoren) {
       carry_along_channel("second_order", [](double x) { return gaussian(x, 40); }, "superbee");
   std::printf("gaussian: max error koren %.4f, superbee %.4f\n", gaussian_error(gk), gaussian_error(gs));
   const double H = 0.02, f = 5e-3, D = 2e-5, T = 15;
-  const double e1 = column_error(25, H, f, D, T, "second_order", "superbee");
+  // §6.9 with the default limiter: second order from 50 to 100 cells.
   const double e2 = column_error(50, H, f, D, T, "second_order", "superbee");
-  std::printf("column superbee: error ratio %.2f\n", e1 / e2);
+  const double e3 = column_error(100, H, f, D, T, "second_order", "superbee");
+  std::printf("column superbee: error ratio %.2f\n", e2 / e3);
   // Measured: widths 3.90 against 6.15 cells; Gaussian 0.145 against 0.089;
-  // column 6.8e-4, 1.7e-4 (Koren 1.3e-3, 3.4e-4), ratio 3.92.
+  // column 1.7e-4, 4.3e-5 at 50, 100 cells (Koren 3.4e-4, 8.7e-5), ratio 4.03.
   EXPECT_LT(fs.lead, 0.7 * fk.lead);
   EXPECT_LT(fs.trail, 0.7 * fk.trail);
   EXPECT_NEAR(fs.moved, 64, 0.5);
@@ -708,6 +709,6 @@ TEST(Transport, SuperbeeKeepsFrontsSharperThanKoren) {
   EXPECT_NEAR(sb.drift, 0, 1e-13);
   EXPECT_GT(gaussian_error(gs), gaussian_error(gk));  // it squares smooth profiles
   EXPECT_LT(gaussian_error(gs), 0.2);
-  EXPECT_LT(e2, 2.5e-4);
-  EXPECT_GT(e1 / e2, 3.5);
+  EXPECT_LT(e3, 6e-5);
+  EXPECT_GT(e2 / e3, 3.5);
 }

@@ -105,7 +105,7 @@ struct NumericsConfig {
   double viscous_deflation_threshold = 0.05;  // keep Ritz vectors of M A below this
   double viscous_link_fraction = 0.5;  // smaller cut cells take the fullest neighbour's η
   TransportScheme transport_scheme = TransportScheme::SecondOrder;
-  SlopeLimiter transport_limiter = SlopeLimiter::Koren;
+  SlopeLimiter transport_limiter = SlopeLimiter::Superbee;
   AirExpulsion air_expulsion = AirExpulsion::Split;
   Precision preconditioner_precision = Precision::Double;  // of the multigrid V-cycles
 };

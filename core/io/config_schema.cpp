@@ -489,8 +489,9 @@ std::vector<KeySpec> build() {
        {"mc", SlopeLimiter::MonotonizedCentral},
        {"van_leer", SlopeLimiter::VanLeer},
        {"superbee", SlopeLimiter::Superbee}},
-      "face states of the second-order transport: Koren's limited third-order upwind-biased "
-      "reconstruction, or linear with monotonized central, van Leer or (compressive) superbee "
+      "face states of the second-order transport: linear with the compressive superbee slope "
+      "(sharpest fronts), Koren's limited third-order upwind-biased reconstruction (more "
+      "accurate on smooth profiles), or linear with monotonized central or van Leer "
       "slopes"));
   k.push_back(choice<Precision>(
       "numerics.preconditioner_precision",
