@@ -54,28 +54,26 @@ struct DrumShape {
   // small cell far from the axis keeps its full relative precision.
   KOKKOS_INLINE_FUNCTION double area_inside(const ClipPolygon& p, const Vec2& origin) const {
     if (kind == Kind::Circle) {
-      // Convex p with every vertex in the disk lies in it.
+      // p in the drum's coordinates, whether every vertex lies in the disk
+      // (then the convex p does) and p's bounding box.
+      ClipPolygon a = p;
       bool all_in = true;
+      double xlo = 1e300, xhi = -1e300, zlo = 1e300, zhi = -1e300;
       for (int k = 0; k < p.n; ++k) {
         const Vec2 q{p.v[k].x + origin.x, p.v[k].z + origin.z};
+        a.v[k] = q;
         all_in = all_in && dot(q, q) <= radius * radius;
+        xlo = q.x < xlo ? q.x : xlo, xhi = q.x > xhi ? q.x : xhi;
+        zlo = q.z < zlo ? q.z : zlo, zhi = q.z > zhi ? q.z : zhi;
       }
       if (all_in) return polygon_area(p);
-      // No point of p's bounding box in the disk: none of p is. Exactly 0,
+      // No point of the bounding box in the disk: none of p is. Exactly 0,
       // where the signed pieces below would cancel only to round-off (about
       // 1e-13 of a cell at R = 0.1 m, Δx = 1 mm), leaving exterior cells with
       // a volume fraction above 0.
-      double xlo = 1e300, xhi = -1e300, zlo = 1e300, zhi = -1e300;
-      for (int k = 0; k < p.n; ++k) {
-        const double x = p.v[k].x + origin.x, z = p.v[k].z + origin.z;
-        xlo = x < xlo ? x : xlo, xhi = x > xhi ? x : xhi;
-        zlo = z < zlo ? z : zlo, zhi = z > zhi ? z : zhi;
-      }
       const double nx = xlo > 0 ? xlo : (xhi < 0 ? xhi : 0.0);
       const double nz = zlo > 0 ? zlo : (zhi < 0 ? zhi : 0.0);
       if (nx * nx + nz * nz >= radius * radius) return 0.0;
-      ClipPolygon a = p;
-      for (int k = 0; k < p.n; ++k) a.v[k] = {p.v[k].x + origin.x, p.v[k].z + origin.z};
       return disk_polygon_area(radius, a);
     }
     ClipPolygon c = p;
