@@ -1,13 +1,15 @@
 #!/usr/bin/env bash
 # The prescribed-flow drum study (docs/verification.md): S(t) of
 # configs/verify/kinematic_drum.toml over one revolution on several grids,
-# with the second-order transport (the default, Koren's limiter), the same with
-# the superbee limiter, and the first-order one.
+# with the second-order transport and Koren's limiter ("second_order"), the
+# same with the superbee limiter (the default, "superbee"), and the first-order
+# scheme ("first_order"). Each run names its limiter, so a run is the same
+# whatever the default.
 #
 #   tools/kinematic_study.sh [OUT] [GRIDS] [SCHEMES]
 #     OUT      run folders (default runs/kinematic)
 #     GRIDS    cells across the 0.2 m drum (default "100 200 400": Δx = 2, 1, 0.5 mm; 800 = 0.25 mm)
-#     SCHEMES  default "second_order first_order"; also "superbee" (second order, superbee limiter)
+#     SCHEMES  default "second_order first_order"; also "superbee"
 #
 # A finished grid is skipped, an interrupted one continued from its checkpoint.
 # Then docs/kinematic/S_kinematic.csv and docs/kinematic/S_kinematic.png are
@@ -27,11 +29,11 @@ for n in $GRIDS; do
     if [ -f "$dir/checkpoint.h5" ]; then
       "$BIN" run --restart "$dir"
     else
-      if [ "$s" = superbee ]; then
-        scheme=(--set numerics.transport_scheme='"second_order"' --set numerics.transport_limiter='"superbee"')
-      else
-        scheme=(--set numerics.transport_scheme="\"$s\"")
-      fi
+      case $s in
+        superbee) scheme=(--set numerics.transport_scheme='"second_order"' --set numerics.transport_limiter='"superbee"') ;;
+        second_order) scheme=(--set numerics.transport_scheme='"second_order"' --set numerics.transport_limiter='"koren"') ;;
+        *) scheme=(--set numerics.transport_scheme="\"$s\"") ;;
+      esac
       "$BIN" run "$ROOT/configs/verify/kinematic_drum.toml" --out "$dir" \
         --set numerics.cells_across="$n" "${scheme[@]}"
     fi

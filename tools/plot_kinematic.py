@@ -22,6 +22,10 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
 TIMES = [4, 8, 12, 16, 20, 24]
+# Run-folder prefix: (order in the table, line style, legend name).
+SCHEMES = {"second_order": (0, "-", "second order (Koren)"),
+           "superbee": (1, ":", "second order, superbee"),
+           "first_order": (2, "--", "first order")}
 
 
 def read_csv(path):
@@ -42,7 +46,7 @@ def at(ts, S, t):
 def main(runs, out):
     found = []
     for name in sorted(os.listdir(runs)):
-        m = re.fullmatch(r"(second_order|superbee|first_order)_n(\d+)", name)
+        m = re.fullmatch(r"(" + "|".join(SCHEMES) + r")_n(\d+)", name)
         d = os.path.join(runs, name)
         if not m or not os.path.exists(os.path.join(d, "timeseries.csv")):
             continue
@@ -67,8 +71,7 @@ def main(runs, out):
         w.writerow(["scheme", "cells_across", "dx_mm", "status", "t_end_s"]
                    + [f"S_{t}s" for t in TIMES]
                    + ["steps", "substeps_per_step", "wall_s"])
-        order = {"second_order": 0, "superbee": 1, "first_order": 2}
-        for r in sorted(found, key=lambda r: (order[r["scheme"]], r["cells"])):
+        for r in sorted(found, key=lambda r: (SCHEMES[r["scheme"]][0], r["cells"])):
             vals = [at(r["t"], r["S"], t) for t in TIMES]
             w.writerow([r["scheme"], r["cells"], f"{1e3 * r['dx']:.3g}" if r["dx"] else "",
                         r["status"], f"{r['t'][-1]:.4g}"]
@@ -81,9 +84,7 @@ def main(runs, out):
     for r in sorted(found, key=lambda r: r["cells"]):
         c = colours.setdefault(r["cells"], palette[len(colours) % len(palette)])
         dx = f"{1e3 * r['dx']:.3g} mm" if r["dx"] else f"{r['cells']} cells"
-        style = {"second_order": "-", "superbee": ":", "first_order": "--"}[r["scheme"]]
-        name = {"second_order": "second order (Koren)", "superbee": "second order, superbee",
-                "first_order": "first order"}[r["scheme"]]
+        _, style, name = SCHEMES[r["scheme"]]
         ax.plot(r["t"], r["S"], color=c, ls=style, label=f"{dx}, {name}")
     ax.set_xlabel("t (s)")
     ax.set_ylabel("S")
