@@ -493,6 +493,58 @@ struct CellMajorArray {
   }
 };
 
+// One team of threads running a sequence of small loops, each ended by a
+// team barrier: on a device one block does in one launch what would be a
+// launch per loop (the coarse multigrid levels, whose loops are too small to
+// fill a device). f(team) calls the team_for_* loops below.
+using TeamMember = Kokkos::TeamPolicy<ExecSpace>::member_type;
+
+template <class F>
+void par_team(const std::string& name, const F& f) {
+  count_loop();
+  using Policy = Kokkos::TeamPolicy<ExecSpace>;
+  const int size = Policy(1, 1).team_size_max(f, Kokkos::ParallelForTag());
+  Kokkos::parallel_for(name, Policy(1, size), f);
+}
+
+// f(j, i) over j in [jb, je], i in [ib, ie] by the team's threads, then a
+// barrier (what the threads wrote is seen by all of them after it).
+template <class F>
+KOKKOS_INLINE_FUNCTION void team_for_2d(const TeamMember& t, int jb, int je, int ib, int ie,
+                                        const F& f) {
+  const int ni = ie - ib + 1, nj = je - jb + 1;
+  if (ni > 0 && nj > 0)
+    Kokkos::parallel_for(Kokkos::TeamThreadRange(t, ni * nj),
+                         [&](const int k) { f(jb + k / ni, ib + k % ni); });
+  t.team_barrier();
+}
+
+// f(k) over k in [kb, ke], then a barrier.
+template <class F>
+KOKKOS_INLINE_FUNCTION void team_for_1d(const TeamMember& t, int kb, int ke, const F& f) {
+  if (ke >= kb) Kokkos::parallel_for(Kokkos::TeamThreadRange(t, kb, ke + 1), f);
+  t.team_barrier();
+}
+
+// f(j, i) at the points of the spans (with colour ≥ 0 those with (i + j) mod
+// 2 = colour, as par_for_spans), then a barrier: the same points par_for_spans
+// visits, so a loop gives the same values whichever of the two runs it.
+template <class F>
+KOKKOS_INLINE_FUNCTION void team_for_spans(const TeamMember& t, const RowSpans& s, const F& f,
+                                           int colour = -1) {
+  const int jb = s.jb, ib = s.ib;
+  if (colour < 0) {
+    team_for_2d(t, s.jb, s.je, s.ib, s.ie, [&](const int j, const int i) {
+      if (i >= s.first(j - jb) && i <= s.last(j - jb)) f(j, i);
+    });
+  } else {
+    team_for_2d(t, s.jb, s.je, 0, (s.ie - s.ib) / 2, [&](const int j, const int k) {
+      const int i = ib + 2 * k + ((ib + j + colour) & 1);
+      if (i >= s.first(j - jb) && i <= s.last(j - jb)) f(j, i);
+    });
+  }
+}
+
 // Set every element of a 2-D view to v: a kernel through par_for_2d (so small
 // views are filled on the calling thread on the host), where Kokkos::deep_copy
 // would launch its own fill and fence.

@@ -130,6 +130,7 @@ int bench_state_command(const BenchOptions& opt) {
   for (const char* key : {"numerics.viscous_preconditioner", "numerics.viscous_initial_guess",
                           "numerics.viscous_tolerance", "numerics.pressure_tolerance",
                           "numerics.viscous_smoothing", "numerics.coarsest_cells",
+                          "numerics.coarse_cycle",
                           "numerics.viscous_deflation", "numerics.viscous_deflation_harvest",
                           "numerics.viscous_deflation_threshold",
                           "numerics.solver_checks",

@@ -13,11 +13,11 @@ FlowSolver::FlowSolver(Problem& problem)
     : p_(problem),
       model_(ViscosityModel::from(problem.config)),
       projection_(problem.grid, problem.cut, problem.config.numerics.preconditioner_precision,
-                  problem.config.numerics.coarsest_cells),
+                  CoarseLevels::from(problem.config.numerics)),
       viscous_(problem.grid, problem.cut, problem.drum, problem.config.numerics.viscous_smoothing,
                problem.config.numerics.viscous_link_fraction,
                problem.config.numerics.preconditioner_precision,
-               problem.config.numerics.coarsest_cells) {
+               CoarseLevels::from(problem.config.numerics)) {
   const IndexRange r = p_.grid.range;
   rho_ = RealArray2D("rho", r.cells_z(), r.cells_x());
   eta_ = RealArray2D("eta", r.cells_z(), r.cells_x());

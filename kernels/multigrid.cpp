@@ -1,6 +1,7 @@
 #include "multigrid.hpp"
 
 #include <Eigen/SparseCholesky>
+#include <algorithm>
 #include <Eigen/SparseCore>
 #include <stdexcept>
 
@@ -63,28 +64,61 @@ KOKKOS_INLINE_FUNCTION Real resistance_fraction(Real c_inner, Real c_face, Real 
 
 }  // namespace
 
+// x = A⁻¹ b at coarsest-level cell (j, i) from the dense inverse (rows and
+// columns numbered (j − 1) nx + (i − 1)), in a fixed order: the coarsest
+// solve of a device, per level or in the fused coarse cycle.
+template <class T>
+KOKKOS_INLINE_FUNCTION void dense_solve_at(const Kokkos::View<Real**, Layout, MemSpace>& inv,
+                                           const LevelArrays<T>& lv, int j, int i) {
+  const int nx = lv.nx, n = lv.nx * lv.nz, row = (j - 1) * nx + (i - 1);
+  Real s = 0;
+  for (int m = 0; m < n; ++m) s += inv(row, m) * lv.b(1 + m / nx, 1 + m % nx);
+  lv.x(j, i) = T(s);
+}
+
 // Direct solve of the coarsest level, regularised by a relative 1e-10 on the
 // diagonal so that the pure-Neumann (pressure) operator factorises: Eigen's
 // sparse LDLᵀ, on the host, once per operator. Where the kernels run on the
 // host, each V-cycle's coarsest solve is the LDLᵀ solve in place (no copy).
-// On a device, the factorisation gives the dense inverse, which goes to the
-// device once: each coarsest solve is then one kernel, x = A⁻¹ b in a fixed
-// order, with no host round trip (the device's coarsest level is kept small
-// for it, Multigrid::Options). The regularisation puts a large constant mode
-// into A⁻¹ (a pure-Neumann solve removes the mean afterwards); its rounding
-// in the product is ~1e-8 of the solution at these sizes, a preconditioner's
-// accuracy.
+// On a device (or where the coarse levels run fused, which applies it inside
+// the fused kernel), the factorisation gives the dense inverse, which goes to
+// the device once per operator: each coarsest solve is then one kernel,
+// x = A⁻¹ b in a fixed order, with no host round trip (the device's coarsest
+// level is kept small for it, Multigrid::Options). The regularisation puts a
+// large constant mode into A⁻¹ (a pure-Neumann solve removes the mean
+// afterwards); its rounding in the product is ~1e-8 of the solution at these
+// sizes, a preconditioner's accuracy. Its arrays are allocated once, with the
+// hierarchy: a new operator is only factorised.
 class CoarseSolver {
  public:
-  explicit CoarseSolver(const MGLevel& lv) : nx_(lv.nx), nz_(lv.nz) {
-    auto d = Kokkos::create_mirror_view_and_copy(HostSpace(), lv.diag);
-    auto cx = Kokkos::create_mirror_view_and_copy(HostSpace(), lv.cx);
-    auto cz = Kokkos::create_mirror_view_and_copy(HostSpace(), lv.cz);
-    count_host_read();
+  CoarseSolver(const MGLevel& lv, bool dense)
+      : nx_(lv.nx),
+        nz_(lv.nz),
+        dense_(dense || !kHostKernels),
+        d_(Kokkos::create_mirror_view(lv.diag)),
+        cx_(Kokkos::create_mirror_view(lv.cx)),
+        cz_(Kokkos::create_mirror_view(lv.cz)) {
     const int n = nx_ * nz_;
-    std::vector<Eigen::Triplet<double>> t;
+    rhs_.resize(n);
+    if (!dense_) return;
+    inverse_ = Kokkos::View<Real**, Layout, MemSpace>(
+        Kokkos::view_alloc(Kokkos::WithoutInitializing, "mg_coarse_inverse"), n, n);
+    inverse_h_ = Kokkos::create_mirror_view(inverse_);
+  }
+
+  void factorise(const MGLevel& lv) {
+    if constexpr (!kHostKernels) {  // (on the host the mirrors are the level's arrays)
+      Kokkos::deep_copy(d_, lv.diag);
+      Kokkos::deep_copy(cx_, lv.cx);
+      Kokkos::deep_copy(cz_, lv.cz);
+    }
+    count_host_read();
+    const auto d = d_, cx = cx_, cz = cz_;
+    const int n = nx_ * nz_;
+    std::vector<Eigen::Triplet<double>>& t = triplets_;
+    t.clear();
     auto id = [&](int j, int i) { return (j - 1) * nx_ + (i - 1); };
-    std::vector<char> active(n, 0);
+    active_.assign(n, 0);
     for (int j = 1; j <= nz_; ++j)
       for (int i = 1; i <= nx_; ++i) {
         const double s = d(j, i) + cx(j, i) + cx(j, i + 1) + cz(j, i) + cz(j + 1, i);
@@ -92,7 +126,7 @@ class CoarseSolver {
           t.emplace_back(id(j, i), id(j, i), 1.0);
           continue;
         }
-        active[id(j, i)] = 1;
+        active_[id(j, i)] = 1;
         t.emplace_back(id(j, i), id(j, i), s * (1 + 1e-10));
         if (i > 1 && cx(j, i) > 0) t.emplace_back(id(j, i), id(j, i - 1), -cx(j, i));
         if (i < nx_ && cx(j, i + 1) > 0) t.emplace_back(id(j, i), id(j, i + 1), -cx(j, i + 1));
@@ -104,58 +138,115 @@ class CoarseSolver {
     ldlt_.compute(A);
     if (ldlt_.info() != Eigen::Success)
       throw std::runtime_error("multigrid: coarsest-level factorisation failed");
-    if constexpr (kHostKernels) {
-      rhs_.resize(n);
-      return;
-    }
-    // The dense inverse; inactive cells (identity rows) keep x = 0.
-    inverse_ = Kokkos::View<Real**, Layout, MemSpace>(
-        Kokkos::view_alloc(Kokkos::WithoutInitializing, "mg_coarse_inverse"), n, n);
-    auto h = Kokkos::create_mirror_view(inverse_);
+    if (!dense_) return;
+    // The dense inverse; inactive cells (identity rows) keep x = 0. On a
+    // connected part of the level without D (pure Neumann, the pressure's)
+    // A is singular, and A⁻¹ of the regularised matrix holds its constant
+    // mode amplified 1e10 times: a product with it would lose ten digits to
+    // that mode's rounding in every entry. There the columns are those of
+    // the pseudo-inverse instead: solved for e_c less its part's mean, their
+    // part's mean removed, so the constant mode never enters the product
+    // (A⁺ b, the mean-free solution of a consistent b).
+    label_parts(d, cx, cz);
+    auto h = inverse_h_;
     Eigen::VectorXd e = Eigen::VectorXd::Zero(n);
     for (int c = 0; c < n; ++c) {
-      if (!active[c]) {
+      if (!active_[c]) {
         for (int r = 0; r < n; ++r) h(r, c) = 0;
         continue;
       }
-      e[c] = 1;
-      const Eigen::VectorXd col = ldlt_.solve(e);
-      e[c] = 0;
-      for (int r = 0; r < n; ++r) h(r, c) = active[r] ? Real(col[r]) : Real(0);
+      const int k = part_[c];
+      const bool neumann = part_singular_[k];
+      const double share = 1.0 / part_size_[k];
+      if (neumann)
+        for (int r = 0; r < n; ++r) e[r] = part_[r] == k ? -share : 0;
+      e[c] += 1;
+      Eigen::VectorXd col = ldlt_.solve(e);
+      for (int r = 0; r < n; ++r) e[r] = 0;
+      if (neumann) {
+        double mean = 0;
+        for (int r = 0; r < n; ++r)
+          if (part_[r] == k) mean += col[r];
+        mean *= share;
+        for (int r = 0; r < n; ++r)
+          if (part_[r] == k) col[r] -= mean;
+      }
+      for (int r = 0; r < n; ++r) h(r, c) = active_[r] ? Real(col[r]) : Real(0);
     }
     for (int r = 0; r < n; ++r)  // exactly symmetric, as the preconditioner must be
       for (int c = r + 1; c < n; ++c) h(r, c) = h(c, r) = Real(0.5) * (h(r, c) + h(c, r));
     Kokkos::deep_copy(inverse_, h);
   }
 
-  // x = A⁻¹ b on the coarsest level, in the cycle's scalar T (the
+  // x = A⁻¹ b on the coarsest level lv, in the cycle's scalar T (the
   // factorisation and the inverse are double).
   template <class T>
-  void solve(const DevArray2D<T>& b, const DevArray2D<T>& x) {
-    const int nx = nx_, n = nx_ * nz_;
+  void solve(const LevelArrays<T>& lv) {
     if constexpr (kHostKernels) {  // b, x are host memory
-      for (int j = 1; j <= nz_; ++j)
-        for (int i = 1; i <= nx_; ++i) rhs_[(j - 1) * nx_ + (i - 1)] = b(j, i);
-      const Eigen::VectorXd sol = ldlt_.solve(rhs_);
-      for (int j = 1; j <= nz_; ++j)
-        for (int i = 1; i <= nx_; ++i) x(j, i) = T(sol[(j - 1) * nx_ + (i - 1)]);
-      return;
+      if (!dense_) {
+        const auto b = lv.b, x = lv.x;
+        for (int j = 1; j <= nz_; ++j)
+          for (int i = 1; i <= nx_; ++i) rhs_[(j - 1) * nx_ + (i - 1)] = b(j, i);
+        const Eigen::VectorXd sol = ldlt_.solve(rhs_);
+        for (int j = 1; j <= nz_; ++j)
+          for (int i = 1; i <= nx_; ++i) x(j, i) = T(sol[(j - 1) * nx_ + (i - 1)]);
+        return;
+      }
     }
     const auto inv = inverse_;
+    const LevelArrays<T> L = lv;
     par_for_2d(
-        "mg_coarse_solve", 1, nz_, 1, nx_, KOKKOS_LAMBDA(const int j, const int i) {
-          const int row = (j - 1) * nx + (i - 1);
-          Real s = 0;
-          for (int m = 0; m < n; ++m) s += inv(row, m) * b(1 + m / nx, 1 + m % nx);
-          x(j, i) = T(s);
-        });
+        "mg_coarse_solve", 1, nz_, 1, nx_,
+        KOKKOS_LAMBDA(const int j, const int i) { dense_solve_at(inv, L, j, i); });
   }
 
+  const Kokkos::View<Real**, Layout, MemSpace>& inverse() const { return inverse_; }
+
  private:
+  // The connected parts of the active cells (through open faces), each
+  // marked singular where it has no D: part_ per cell (−1 inactive).
+  template <class H>
+  void label_parts(const H& d, const H& cx, const H& cz) {
+    const int n = nx_ * nz_;
+    part_.assign(n, -1);
+    part_size_.clear();
+    part_singular_.clear();
+    std::vector<int> stack;
+    for (int start = 0; start < n; ++start) {
+      if (!active_[start] || part_[start] >= 0) continue;
+      const int k = static_cast<int>(part_size_.size());
+      part_size_.push_back(0);
+      part_singular_.push_back(1);
+      part_[start] = k;
+      stack.assign(1, start);
+      while (!stack.empty()) {
+        const int c = stack.back();
+        stack.pop_back();
+        ++part_size_[k];
+        const int j = c / nx_ + 1, i = c % nx_ + 1;
+        if (d(j, i) > 0) part_singular_[k] = 0;
+        auto visit = [&](bool open, int m) {
+          if (open && active_[m] && part_[m] < 0) part_[m] = k, stack.push_back(m);
+        };
+        visit(i > 1 && cx(j, i) > 0, c - 1);
+        visit(i < nx_ && cx(j, i + 1) > 0, c + 1);
+        visit(j > 1 && cz(j, i) > 0, c - nx_);
+        visit(j < nz_ && cz(j + 1, i) > 0, c + nx_);
+      }
+    }
+  }
+
   int nx_, nz_;
+  bool dense_;
+  std::vector<int> part_, part_size_;
+  std::vector<char> part_singular_;
+  RealArray2D::HostMirror d_, cx_, cz_;
+  std::vector<Eigen::Triplet<double>> triplets_;
+  std::vector<char> active_;
   Eigen::SimplicialLDLT<Eigen::SparseMatrix<double>> ldlt_;
   Eigen::VectorXd rhs_;
   Kokkos::View<Real**, Layout, MemSpace> inverse_;
+  Kokkos::View<Real**, Layout, MemSpace>::HostMirror inverse_h_;
 };
 
 Multigrid::Multigrid(int nx, int nz) : Multigrid(nx, nz, Options()) {}
@@ -168,6 +259,17 @@ Multigrid::Multigrid(int nx, int nz, Options opt) : opt_(opt) {
     levels_.push_back(make_level((f.nx + 1) / 2, (f.nz + 1) / 2));
   }
   make_float_levels();
+  // The fused coarse cycle takes the levels of at most kFusedLevelCells cells
+  // above the coarsest (at least one; never the fine level, which works on
+  // the caller's arrays).
+  fused_from_ = levels();
+  if (opt_.fuse_coarse_levels) {
+    int l = levels() - 1;
+    while (l > 1 && long(levels_[l - 1].nx) * levels_[l - 1].nz <= kFusedLevelCells) --l;
+    if (l < levels() - 1) fused_from_ = l;
+    fused_from_ = std::max(fused_from_, levels() - kMaxFusedLevels);
+  }
+  coarse_ = std::make_unique<CoarseSolver>(levels_.back(), opt_.dense_coarsest || fused_from_ < levels());
 }
 
 Multigrid::~Multigrid() = default;
@@ -270,7 +372,7 @@ void Multigrid::update_coarse_levels() {
     set_row_spans(
         "mg_spans", lv.spans, KOKKOS_LAMBDA(int j, int i) { return inv(j, i) > 0; }, true);
   }
-  coarse_ = std::make_unique<CoarseSolver>(levels_.back());
+  coarse_->factorise(levels_.back());
   convert_operators();
 }
 
@@ -327,45 +429,188 @@ void Multigrid::residual(const RealArray2D& b, const RealArray2D& x, const RealA
 
 namespace mg_cycle {
 
+// The cycle's work at one point, shared by the kernels of one level and the
+// fused coarse cycle (FusedCycle), so both give the same values.
+
+// From x = 0 the first red half-sweep is x = b / (D + ΣC) on the red cells
+// (their neighbours are all black, still 0): written with the zeros of the
+// black cells and of the ghost layer, over (0 .. nz + 1) × (0 .. nx + 1).
+template <class T>
+KOKKOS_INLINE_FUNCTION void first_sweep_at(const LevelArrays<T>& lv, int j, int i) {
+  // Red: i = 2k + 1 + ((j + 1) mod 2), i.e. (i + j) even (smooth()).
+  const bool red = j >= 1 && j <= lv.nz && i >= 1 && i <= lv.nx && ((i + j) & 1) == 0;
+  lv.x(j, i) = red ? lv.inv_total(j, i) * lv.b(j, i) : T(0);
+}
+
+// The Gauss–Seidel update of cell (j, i).
+template <class T>
+KOKKOS_INLINE_FUNCTION void smooth_at(const LevelArrays<T>& lv, int j, int i) {
+  const auto &x = lv.x, &cx = lv.cx, &cz = lv.cz;
+  x(j, i) = lv.inv_total(j, i) * (lv.b(j, i) + cx(j, i) * x(j, i - 1) + cx(j, i + 1) * x(j, i + 1) +
+                                  cz(j, i) * x(j - 1, i) + cz(j + 1, i) * x(j + 1, i));
+}
+
+// Coarse b at (J, I) = the transpose of the prolongation applied to the
+// fine residual (a gather, deterministic).
+template <class T>
+KOKKOS_INLINE_FUNCTION void restrict_at(const LevelArrays<T>& f, const LevelArrays<T>& c, int J,
+                                        int I) {
+  const auto &r = f.r, &wx = f.w_x, &wz = f.w_z, &wxz = f.w_xz;
+  const auto& cb = c.b;
+  const int fnx = f.nx, fnz = f.nz, cnx = c.nx, cnz = c.nz;
+  if (!(c.inv_total(J, I) > 0)) {  // inactive coarse cell: no correction
+    cb(J, I) = 0;
+    return;
+  }
+  // Fine rows 2J−1, 2J (columns 2I−1, 2I) have J (I) as parent; rows
+  // 2J−2 and 2J+1 have it as the neighbour they interpolate from.
+  const int j0 = 2 * J - 2, i0 = 2 * I - 2;
+  T s = 0;
+  if (J > 1 && J < cnz && I > 1 && I < cnx) {
+    // Away from the level's edges every one of the 4 × 4 fine cells
+    // exists: the same sum, in the same order, without the tests.
+    for (int a = 0; a < 4; ++a) {
+      const int j = j0 + a;
+      if (a == 1 || a == 2) {
+        s += wx(j, i0) * r(j, i0);
+        s += (1 - wx(j, i0 + 1) - wz(j, i0 + 1) - wxz(j, i0 + 1)) * r(j, i0 + 1);
+        s += (1 - wx(j, i0 + 2) - wz(j, i0 + 2) - wxz(j, i0 + 2)) * r(j, i0 + 2);
+        s += wx(j, i0 + 3) * r(j, i0 + 3);
+      } else {
+        s += wxz(j, i0) * r(j, i0);
+        s += wz(j, i0 + 1) * r(j, i0 + 1);
+        s += wz(j, i0 + 2) * r(j, i0 + 2);
+        s += wxz(j, i0 + 3) * r(j, i0 + 3);
+      }
+    }
+    cb(J, I) = s;
+    return;
+  }
+  for (int a = 0; a < 4; ++a) {
+    const int j = j0 + a;
+    if (j < 1 || j > fnz) continue;
+    const bool parent_row = a == 1 || a == 2;
+    for (int b = 0; b < 4; ++b) {
+      const int i = i0 + b;
+      if (i < 1 || i > fnx) continue;
+      const bool parent_col = b == 1 || b == 2;
+      const T w = parent_row ? (parent_col ? 1 - wx(j, i) - wz(j, i) - wxz(j, i) : wx(j, i))
+                             : (parent_col ? wz(j, i) : wxz(j, i));
+      s += w * r(j, i);
+    }
+  }
+  cb(J, I) = s;
+}
+
+// Fine x += P (coarse x) at (j, i).
+template <class T>
+KOKKOS_INLINE_FUNCTION void prolong_at(const LevelArrays<T>& f, const LevelArrays<T>& c, int j,
+                                       int i) {
+  const auto &wx = f.w_x, &wz = f.w_z, &wxz = f.w_xz;
+  const auto& cxv = c.x;
+  const int PJ = (j + 1) / 2, PI = (i + 1) / 2;
+  const int sj = (j % 2) ? -1 : 1, si = (i % 2) ? -1 : 1;
+  // Parent, x-, z- and diagonal neighbour (see above). A neighbour beyond
+  // the coarse level is its ghost layer, which is 0 (and so is the weight
+  // towards it).
+  T s = (1 - wx(j, i) - wz(j, i) - wxz(j, i)) * cxv(PJ, PI);
+  s += wx(j, i) * cxv(PJ, PI + si);
+  s += wz(j, i) * cxv(PJ + sj, PI);
+  s += wxz(j, i) * cxv(PJ + sj, PI + si);
+  f.x(j, i) += s;
+}
+
+// Red: (i + j) even, black: odd. The half-sweeps of smooth() in order.
+KOKKOS_INLINE_FUNCTION int half_sweep_colour(int half, bool red_first) {
+  return (half == 0) == red_first ? 0 : 1;
+}
+
 template <class T>
 void first_sweep(const LevelArrays<T>& lv) {
-  // From x = 0 the first red half-sweep is x = b / (D + ΣC) on the red
-  // cells (their neighbours are all black, still 0): one kernel writes it
-  // and the zeros of the black cells and of the ghost layer.
-  const auto inv = lv.inv_total, x = lv.x, b = lv.b;
-  const int nx = lv.nx, nz = lv.nz;
+  const LevelArrays<T> L = lv;
   par_for_2d(
-      "mg_first_sweep", 0, nz + 1, 0, nx + 1, KOKKOS_LAMBDA(const int j, const int i) {
-        // Red: i = 2k + 1 + ((j + 1) mod 2), i.e. (i + j) even (smooth()).
-        const bool red = j >= 1 && j <= nz && i >= 1 && i <= nx && ((i + j) & 1) == 0;
-        x(j, i) = red ? inv(j, i) * b(j, i) : T(0);
-      });
+      "mg_first_sweep", 0, lv.nz + 1, 0, lv.nx + 1,
+      KOKKOS_LAMBDA(const int j, const int i) { first_sweep_at(L, j, i); });
 }
 
 template <class T>
 void smooth(const LevelArrays<T>& lv, int sweeps, bool red_first, bool skip_first_half) {
-  const auto inv = lv.inv_total, cx = lv.cx, cz = lv.cz, x = lv.x, b = lv.b;
+  const LevelArrays<T> L = lv;
   for (int s = 0; s < sweeps; ++s)
     for (int half = 0; half < 2; ++half) {
       if (s == 0 && half == 0 && skip_first_half) continue;
-      // Red: (i + j) even, black: odd.
-      const int color = (half == 0) == red_first ? 0 : 1;
       par_for_spans(
-          "mg_smooth", lv.spans,
-          KOKKOS_LAMBDA(const int j, const int i) {
-            x(j, i) = inv(j, i) * (b(j, i) + cx(j, i) * x(j, i - 1) + cx(j, i + 1) * x(j, i + 1) +
-                                   cz(j, i) * x(j - 1, i) + cz(j + 1, i) * x(j + 1, i));
-          },
-          color);
+          "mg_smooth", lv.spans, KOKKOS_LAMBDA(const int j, const int i) { smooth_at(L, j, i); },
+          half_sweep_colour(half, red_first));
     }
 }
 
+// The V-cycle from level lv[0] down to the coarsest, lv[count − 1], in one
+// team kernel (par_team): on a device one launch instead of ≈ 11 per level,
+// for the levels too small to fill it (Options::fuse_coarse_levels). Each
+// loop is the one a level's kernel runs, over the same points, ended by a
+// barrier, so the values are those of the cycle run level by level with the
+// coarsest level's dense inverse.
+template <class T>
+struct FusedCycle {
+  LevelArrays<T> lv[kMaxFusedLevels];
+  int count = 0;
+  int pre_smooth = 2, post_smooth = 2;
+  Kokkos::View<Real**, Layout, MemSpace> inverse;  // of the coarsest level
+
+  KOKKOS_INLINE_FUNCTION void smooth(const TeamMember& t, const LevelArrays<T>& L, int sweeps,
+                                     bool red_first, bool skip_first_half) const {
+    for (int s = 0; s < sweeps; ++s)
+      for (int half = 0; half < 2; ++half) {
+        if (s == 0 && half == 0 && skip_first_half) continue;
+        team_for_spans(
+            t, L.spans, [&](const int j, const int i) { smooth_at(L, j, i); },
+            half_sweep_colour(half, red_first));
+      }
+  }
+
+  KOKKOS_INLINE_FUNCTION void operator()(const TeamMember& t) const {
+    for (int l = 0; l + 1 < count; ++l) {
+      const LevelArrays<T>& L = lv[l];
+      if (pre_smooth > 0) {
+        team_for_2d(t, 0, L.nz + 1, 0, L.nx + 1,
+                    [&](const int j, const int i) { first_sweep_at(L, j, i); });
+        smooth(t, L, pre_smooth, true, /*skip_first_half=*/true);
+      } else {
+        team_for_2d(t, 0, L.nz + 1, 0, L.nx + 1, [&](const int j, const int i) { L.x(j, i) = 0; });
+      }
+      team_for_spans(t, L.spans, [&](const int j, const int i) {
+        L.r(j, i) = L.b(j, i) - apply_at(L.diag, L.cx, L.cz, L.x, j, i);
+      });
+      const LevelArrays<T>& C = lv[l + 1];
+      team_for_spans(t, C.spans, [&](const int J, const int I) { restrict_at(L, C, J, I); });
+    }
+    const LevelArrays<T>& Z = lv[count - 1];
+    team_for_2d(t, 1, Z.nz, 1, Z.nx, [&](const int j, const int i) { dense_solve_at(inverse, Z, j, i); });
+    for (int l = count - 2; l >= 0; --l) {
+      const LevelArrays<T>& L = lv[l];
+      const LevelArrays<T>& C = lv[l + 1];
+      team_for_spans(t, L.spans, [&](const int j, const int i) { prolong_at(L, C, j, i); });
+      smooth(t, L, post_smooth, false, false);
+    }
+  }
+};
+
 template <class T>
 void cycle(std::vector<LevelArrays<T>>& levels, int l, const Multigrid::Options& opt,
-           CoarseSolver& coarse) {
+           CoarseSolver& coarse, int fused_from) {
   LevelArrays<T>& lv = levels[l];
   if (l + 1 == static_cast<int>(levels.size())) {
-    coarse.solve(lv.b, lv.x);
+    coarse.solve(lv);
+    return;
+  }
+  if (l == fused_from) {
+    FusedCycle<T> f;
+    f.count = static_cast<int>(levels.size()) - l;
+    for (int k = 0; k < f.count; ++k) f.lv[k] = levels[l + k];
+    f.pre_smooth = opt.pre_smooth, f.post_smooth = opt.post_smooth;
+    f.inverse = coarse.inverse();
+    par_team("mg_fused_cycle", f);
     return;
   }
   if (opt.pre_smooth > 0) {
@@ -376,73 +621,17 @@ void cycle(std::vector<LevelArrays<T>>& levels, int l, const Multigrid::Options&
   }
   residual(lv, lv.b, lv.x, lv.r);
   LevelArrays<T>& c = levels[l + 1];
-  const int fnx = lv.nx, fnz = lv.nz, cnx = c.nx, cnz = c.nz;
-  const auto cd = c.diag, ccx = c.cx, ccz = c.cz;
-  const auto wx = lv.w_x, wz = lv.w_z, wxz = lv.w_xz;
-  {  // restriction: transpose of the prolongation (a gather, deterministic)
-    const auto r = lv.r, cb = c.b, cinv = c.inv_total;
+  {
+    const LevelArrays<T> F = lv, C = c;
     par_for_spans(
-        "mg_restrict", c.spans, KOKKOS_LAMBDA(const int J, const int I) {
-          if (!(cinv(J, I) > 0)) {  // inactive coarse cell: no correction
-            cb(J, I) = 0;
-            return;
-          }
-          // Fine rows 2J−1, 2J (columns 2I−1, 2I) have J (I) as parent; rows
-          // 2J−2 and 2J+1 have it as the neighbour they interpolate from.
-          const int j0 = 2 * J - 2, i0 = 2 * I - 2;
-          T s = 0;
-          if (J > 1 && J < cnz && I > 1 && I < cnx) {
-            // Away from the level's edges every one of the 4 × 4 fine cells
-            // exists: the same sum, in the same order, without the tests.
-            for (int a = 0; a < 4; ++a) {
-              const int j = j0 + a;
-              if (a == 1 || a == 2) {
-                s += wx(j, i0) * r(j, i0);
-                s += (1 - wx(j, i0 + 1) - wz(j, i0 + 1) - wxz(j, i0 + 1)) * r(j, i0 + 1);
-                s += (1 - wx(j, i0 + 2) - wz(j, i0 + 2) - wxz(j, i0 + 2)) * r(j, i0 + 2);
-                s += wx(j, i0 + 3) * r(j, i0 + 3);
-              } else {
-                s += wxz(j, i0) * r(j, i0);
-                s += wz(j, i0 + 1) * r(j, i0 + 1);
-                s += wz(j, i0 + 2) * r(j, i0 + 2);
-                s += wxz(j, i0 + 3) * r(j, i0 + 3);
-              }
-            }
-            cb(J, I) = s;
-            return;
-          }
-          for (int a = 0; a < 4; ++a) {
-            const int j = j0 + a;
-            if (j < 1 || j > fnz) continue;
-            const bool parent_row = a == 1 || a == 2;
-            for (int b = 0; b < 4; ++b) {
-              const int i = i0 + b;
-              if (i < 1 || i > fnx) continue;
-              const bool parent_col = b == 1 || b == 2;
-              const T w = parent_row ? (parent_col ? 1 - wx(j, i) - wz(j, i) - wxz(j, i) : wx(j, i))
-                                     : (parent_col ? wz(j, i) : wxz(j, i));
-              s += w * r(j, i);
-            }
-          }
-          cb(J, I) = s;
-        });
+        "mg_restrict", c.spans,
+        KOKKOS_LAMBDA(const int J, const int I) { restrict_at(F, C, J, I); });
   }
-  cycle(levels, l + 1, opt, coarse);
-  {  // prolongation: x_f += P x_c
-    const auto x = lv.x, cxv = c.x;
+  cycle(levels, l + 1, opt, coarse, fused_from);
+  {
+    const LevelArrays<T> F = lv, C = c;
     par_for_spans(
-        "mg_prolong", lv.spans, KOKKOS_LAMBDA(const int j, const int i) {
-          const int PJ = (j + 1) / 2, PI = (i + 1) / 2;
-          const int sj = (j % 2) ? -1 : 1, si = (i % 2) ? -1 : 1;
-          // Parent, x-, z- and diagonal neighbour (see above). A neighbour
-          // beyond the coarse level is its ghost layer, which is 0 (and so
-          // is the weight towards it).
-          T s = (1 - wx(j, i) - wz(j, i) - wxz(j, i)) * cxv(PJ, PI);
-          s += wx(j, i) * cxv(PJ, PI + si);
-          s += wz(j, i) * cxv(PJ + sj, PI);
-          s += wxz(j, i) * cxv(PJ + sj, PI + si);
-          x(j, i) += s;
-        });
+        "mg_prolong", lv.spans, KOKKOS_LAMBDA(const int j, const int i) { prolong_at(F, C, j, i); });
   }
   smooth(lv, opt.post_smooth, false, false);
 }
@@ -491,7 +680,7 @@ void Multigrid::vcycle(const RealArray2D& b, const RealArray2D& x) {
     // b in, the cycle in float, x out (x's ghost layer comes back 0).
     LevelArrays<float>& f = float_levels_[0];
     mg_cycle::convert(b, f.b);
-    mg_cycle::cycle(float_levels_, 0, opt_, *coarse_);
+    mg_cycle::cycle(float_levels_, 0, opt_, *coarse_, fused_from_);
     mg_cycle::convert(f.x, x);
     return;
   }
@@ -501,7 +690,7 @@ void Multigrid::vcycle(const RealArray2D& b, const RealArray2D& x) {
   MGLevel& f = levels_[0];
   const RealArray2D own_b = f.b, own_x = f.x;
   f.b = b, f.x = x;
-  mg_cycle::cycle(levels_, 0, opt_, *coarse_);
+  mg_cycle::cycle(levels_, 0, opt_, *coarse_, fused_from_);
   f.b = own_b, f.x = own_x;
 }
 

@@ -18,7 +18,10 @@
 // bilinear prolongation (weights from the fine conductances, so a correction
 // does not leak across the 1500:1 density jump) with its transpose as
 // restriction; the coarsest level is solved directly (Eigen's LDLᵀ on the
-// host; its dense inverse applied by a kernel on a device).
+// host; its dense inverse, or pseudo-inverse for a pure-Neumann operator,
+// applied by a kernel on a device). On a device the levels of at most
+// kFusedLevelCells cells and the coarsest run as one team kernel, the fused
+// coarse cycle (one launch per V-cycle for them instead of ≈ 11 per level).
 #pragma once
 
 #include <memory>
@@ -40,6 +43,29 @@ namespace drumseg {
 inline constexpr int kDefaultCoarsestCells = kHostKernels ? 1024 : 256;
 // numerics.coarsest_cells as the multigrids take it: 0 is the default.
 inline int coarsest_cells_or_default(int n) { return n > 0 ? n : kDefaultCoarsestCells; }
+
+// The fused coarse cycle (Options::fuse_coarse_levels): the levels of at
+// most this many cells, and the coarsest below them, run as one team kernel
+// (at most kMaxFusedLevels of them). A device runs them so by default: their
+// loops are too small to fill it, and each would be a launch.
+inline constexpr long kFusedLevelCells = 4096;
+inline constexpr int kMaxFusedLevels = 8;
+inline constexpr bool kDefaultFusedCoarseLevels = !kHostKernels;
+
+// The multigrids' coarse levels as numerics.coarsest_cells and
+// numerics.coarse_cycle set them (for both the pressure and the viscous one).
+struct CoarseLevels {
+  int coarsest_cells = 0;  // 0: kDefaultCoarsestCells
+  CoarseCycle cycle = CoarseCycle::Auto;
+  // The coarsest level by its dense inverse also where the levels run one
+  // by one on the host (as a device solves it; for tests).
+  bool dense_coarsest = false;
+  int cells() const { return coarsest_cells_or_default(coarsest_cells); }
+  bool fused() const {
+    return cycle == CoarseCycle::Auto ? kDefaultFusedCoarseLevels : cycle == CoarseCycle::Fused;
+  }
+  static CoarseLevels from(const NumericsConfig& n) { return {n.coarsest_cells, n.coarse_cycle, false}; }
+};
 
 template <class T>
 struct LevelArrays {
@@ -66,6 +92,12 @@ class Multigrid {
     // Solve directly at or below this many cells: on the host a sparse LDLᵀ,
     // on a device a dense inverse (kept small).
     int coarsest_cells = kDefaultCoarsestCells;
+    // The levels of ≤ kFusedLevelCells cells and the coarsest in one team
+    // kernel (the coarsest then solved by its dense inverse, also on the host).
+    bool fuse_coarse_levels = kDefaultFusedCoarseLevels;
+    // The coarsest level by its dense inverse also where the levels run one
+    // by one on the host (as a device solves it; for tests).
+    bool dense_coarsest = false;
     // Arithmetic of vcycle(): Real, or float under the Krylov method's Real
     // (half the memory traffic); apply() and residual() are always Real.
     Precision precision = Precision::Double;
@@ -93,6 +125,8 @@ class Multigrid {
   void residual(const RealArray2D& b, const RealArray2D& x, const RealArray2D& r) const;
 
   int levels() const { return static_cast<int>(levels_.size()); }
+  // The first level of the fused coarse cycle (levels() if none).
+  int fused_from() const { return fused_from_; }
 
   Precision precision() const { return opt_.precision; }
 
@@ -104,6 +138,7 @@ class Multigrid {
   std::vector<MGLevel> levels_;
   std::vector<LevelArrays<float>> float_levels_;  // only for Precision::Float
   std::unique_ptr<CoarseSolver> coarse_;
+  int fused_from_ = 0;
 };
 
 // Array with the level layout, zero-initialised.

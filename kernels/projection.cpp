@@ -6,19 +6,21 @@
 namespace drumseg {
 
 namespace {
-Multigrid::Options pressure_multigrid(Precision precision, int coarsest_cells) {
+Multigrid::Options pressure_multigrid(Precision precision, const CoarseLevels& coarse) {
   Multigrid::Options o;
   o.precision = precision;
-  o.coarsest_cells = coarsest_cells_or_default(coarsest_cells);
+  o.coarsest_cells = coarse.cells();
+  o.fuse_coarse_levels = coarse.fused();
+  o.dense_coarsest = coarse.dense_coarsest;
   return o;
 }
 }  // namespace
 
 Projection::Projection(const Grid& grid, const CutCells& cut, Precision preconditioner,
-                       int coarsest_cells)
+                       const CoarseLevels& coarse)
     : grid_(grid),
       cut_(cut),
-      mg_(grid.range.nx, grid.range.nz, pressure_multigrid(preconditioner, coarsest_cells)),
+      mg_(grid.range.nx, grid.range.nz, pressure_multigrid(preconditioner, coarse)),
       pcg_(mg_) {
   const int cx = grid.range.cells_x(), cz = grid.range.cells_z();
   inv_rho_x_ = RealArray2D("inv_rho_x", cz, cx + 1);
@@ -29,7 +31,7 @@ Projection::Projection(const Grid& grid, const CutCells& cut, Precision precondi
 
 Projection::Projection(const Problem& p)
     : Projection(p.grid, p.cut, p.config.numerics.preconditioner_precision,
-                 p.config.numerics.coarsest_cells) {
+                 CoarseLevels::from(p.config.numerics)) {
   RealArray2D rho("rho", p.grid.range.cells_z(), p.grid.range.cells_x());
   compute_density(p.fields, Mixture::from(p.config.mixture), rho);
   set_density(rho);

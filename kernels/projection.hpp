@@ -15,9 +15,10 @@ namespace drumseg {
 
 class Projection {
  public:
-  // coarsest_cells: the multigrid's direct-solve size (0: its backend default).
+  // coarse: where the multigrid stops coarsening and how it runs its coarse
+  // levels (the backend's defaults unless set).
   Projection(const Grid& grid, const CutCells& cut, Precision preconditioner = Precision::Double,
-             int coarsest_cells = 0);
+             const CoarseLevels& coarse = {});
   // For a problem, with the density of its current phase fractions set.
   explicit Projection(const Problem& p);
 

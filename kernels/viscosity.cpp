@@ -30,11 +30,13 @@ KrylovLayout face_layout(const IndexRange& r) {
   return l;
 }
 
-Multigrid::Options block_multigrid(int smoothing, Precision precision, int coarsest_cells) {
+Multigrid::Options block_multigrid(int smoothing, Precision precision, const CoarseLevels& coarse) {
   Multigrid::Options o;
   o.pre_smooth = o.post_smooth = smoothing;
   o.precision = precision;
-  o.coarsest_cells = coarsest_cells_or_default(coarsest_cells);
+  o.coarsest_cells = coarse.cells();
+  o.fuse_coarse_levels = coarse.fused();
+  o.dense_coarsest = coarse.dense_coarsest;
   return o;
 }
 
@@ -42,17 +44,17 @@ Multigrid::Options block_multigrid(int smoothing, Precision precision, int coars
 
 ViscousSolver::ViscousSolver(const Grid& grid, const CutCells& cut, const DrumShape& drum,
                              int smoothing, double link_fraction, Precision preconditioner,
-                             int coarsest_cells)
+                             const CoarseLevels& coarse)
     : grid_(grid),
       cut_(cut),
       drum_(drum),
       smoothing_(smoothing),
-      coarsest_cells_(coarsest_cells),
+      coarse_(coarse),
       link_fraction_(static_cast<Real>(link_fraction)),
       mg_u_(grid.range.nx + 1, grid.range.nz,
-            block_multigrid(smoothing, preconditioner, coarsest_cells)),
+            block_multigrid(smoothing, preconditioner, coarse)),
       mg_w_(grid.range.nx, grid.range.nz + 1,
-            block_multigrid(smoothing, preconditioner, coarsest_cells)),
+            block_multigrid(smoothing, preconditioner, coarse)),
       pcg_(face_layout(grid.range),
            KrylovVector{RealArray2D("visc_like_u", grid.range.cells_z(), grid.range.cells_x() + 1),
                         RealArray2D("visc_like_w", grid.range.cells_z() + 1, grid.range.cells_x())},
@@ -88,8 +90,7 @@ void ViscousSolver::set_preconditioner(ViscousPreconditioner p) {
   if (p == ViscousPreconditioner::CoupledMultigrid) {
     if (!coupled_)
       coupled_ = std::make_unique<ViscousMultigrid>(
-          grid_, drum_, open_u_, open_w_, nx_w_, nz_w_, uz_w_, wx_w_, smoothing_,
-          coarsest_cells_or_default(coarsest_cells_));
+          grid_, drum_, open_u_, open_w_, nx_w_, nz_w_, uz_w_, wx_w_, smoothing_, coarse_);
   } else {
     coupled_.reset();
   }

@@ -50,10 +50,11 @@ class ViscousSolver {
   // link_fraction: cells with a smaller fluid fraction take the viscosity of
   // their fullest neighbour (0: no linking).
   // preconditioner: the arithmetic of the V-cycles.
-  // coarsest_cells: the multigrids' direct-solve size (0: their backend default).
+  // coarse: where the multigrids stop coarsening and how they run their
+  // coarse levels (the backend's defaults unless set).
   ViscousSolver(const Grid& grid, const CutCells& cut, const DrumShape& drum, int smoothing = 2,
                 double link_fraction = 0, Precision preconditioner = Precision::Double,
-                int coarsest_cells = 0);
+                const CoarseLevels& coarse = {});
 
   // Coefficients for cell viscosities η (Pa s, linked as above), densities ρ
   // (kg/m^3) and Δt; rebuilds the preconditioner's multigrid hierarchies.
@@ -120,7 +121,7 @@ class ViscousSolver {
   CutCells cut_;
   DrumShape drum_;
   int smoothing_ = 2;
-  int coarsest_cells_ = 0;
+  CoarseLevels coarse_;
   // Geometry (static): which velocity points are unknowns (inside the drum),
   // and the difference weights (a_lo, a_hi) of each term: normal terms per
   // cell (x: u, z: w), shear terms per corner (z-difference of u, x-difference

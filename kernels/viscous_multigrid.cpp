@@ -1,6 +1,7 @@
 #include "viscous_multigrid.hpp"
 
 #include <Eigen/SparseCholesky>
+#include <algorithm>
 #include <Eigen/SparseCore>
 #include <cmath>
 #include <stdexcept>
@@ -174,67 +175,158 @@ KOKKOS_INLINE_FUNCTION Real apply_w(const S& sw, const S& sx, const O& ow, const
   return ow(j, i) > 0 ? w(j, i) / sw(0, j, i) + off_w(sw, sx, u, w, j, i) : Real(0);
 }
 
-// One colour class of one component: the points with (i + j) mod 2 = colour.
-void smooth(const ViscousLevel& L, bool u_component, int colour) {
-  const auto u = L.xu, w = L.xw, bu = L.bu, bw = L.bw;
-  const auto su = L.su, sw = L.sw, sx = L.sx;
-  if (u_component) {
-    par_for_spans(
-        "vmg_smooth_u", L.span_u,
-        KOKKOS_LAMBDA(const int j, const int i) {
-          u(j, i) = su(0, j, i) * (bu(j, i) - off_u(su, sx, u, w, j, i));
-        },
-        colour);
-  } else {
-    par_for_spans(
-        "vmg_smooth_w", L.span_w,
-        KOKKOS_LAMBDA(const int j, const int i) {
-          w(j, i) = sw(0, j, i) * (bw(j, i) - off_w(sw, sx, u, w, j, i));
-        },
-        colour);
-  }
+// What the V-cycle reads and writes on one level (a part of ViscousLevel,
+// small enough for the fused coarse cycle to carry several levels).
+struct CycleArrays {
+  IndexRange r;
+  RealArray2D ou, ow, xu, xw, bu, bw, ru, rw;
+  RealArray3D su, sw, sx;
+  RowSpans span_u, span_w, span_uw;
+};
+inline CycleArrays cycle_arrays(const ViscousLevel& L) {
+  return {L.grid.range, L.open_u, L.open_w, L.xu, L.xw, L.bu, L.bw, L.ru, L.rw,
+          L.su,         L.sw,     L.sx,     L.span_u, L.span_w, L.span_uw};
+}
+
+// The cycle's work at one point, shared by the kernels of one level and the
+// fused coarse cycle (FusedCycle), so both give the same values.
+
+// Gauss–Seidel updates of u and of w at (j, i).
+KOKKOS_INLINE_FUNCTION void smooth_u_at(const CycleArrays& L, int j, int i) {
+  L.xu(j, i) = L.su(0, j, i) * (L.bu(j, i) - off_u(L.su, L.sx, L.xu, L.xw, j, i));
+}
+KOKKOS_INLINE_FUNCTION void smooth_w_at(const CycleArrays& L, int j, int i) {
+  L.xw(j, i) = L.sw(0, j, i) * (L.bw(j, i) - off_w(L.sw, L.sx, L.xu, L.xw, j, i));
 }
 
 // From x = 0 the first colour class (u, colour 0) is x = b / diagonal (its
-// neighbours, of the other colour or of w, are still 0): one kernel writes it
-// and the zeros of everything else, ghost layers included.
-void first_sweep(const ViscousLevel& L) {
-  const auto u = L.xu, w = L.xw, bu = L.bu;
-  const auto su = L.su;
-  const int cz = int(w.extent(0)), cx = int(u.extent(1));
-  const IndexRange r = L.grid.range;
-  par_for_2d(
-      "vmg_first_sweep", 0, cz - 1, 0, cx - 1, KOKKOS_LAMBDA(const int j, const int i) {
-        if (j < int(u.extent(0))) {
-          const bool first =
-              j >= r.js && j <= r.je && i >= r.is && i <= r.ie + 1 && ((i + j) & 1) == 0;
-          u(j, i) = first ? su(0, j, i) * bu(j, i) : Real(0);
-        }
-        if (i < int(w.extent(1))) w(j, i) = 0;
-      });
+// neighbours, of the other colour or of w, are still 0): written with the
+// zeros of everything else, ghost layers included, over (0 .. cz − 1) ×
+// (0 .. cx − 1) of the w- and u-arrays' extents.
+KOKKOS_INLINE_FUNCTION void first_sweep_at(const CycleArrays& L, int j, int i) {
+  const IndexRange& r = L.r;
+  if (j < int(L.xu.extent(0))) {
+    const bool first = j >= r.js && j <= r.je && i >= r.is && i <= r.ie + 1 && ((i + j) & 1) == 0;
+    L.xu(j, i) = first ? L.su(0, j, i) * L.bu(j, i) : Real(0);
+  }
+  if (i < int(L.xw.extent(1))) L.xw(j, i) = 0;
 }
 
-// (ru, rw) = (bu, bw) − A (xu, xw), 0 where closed.
-void residual(const ViscousLevel& L) {
-  const IndexRange r = L.grid.range;
-  const auto u = L.xu, w = L.xw, bu = L.bu, bw = L.bw, ru = L.ru, rw = L.rw;
-  const auto su = L.su, sw = L.sw, sx = L.sx;
-  const auto ou = L.open_u, ow = L.open_w;
-  par_for_spans(
-      "vmg_residual", L.span_uw, KOKKOS_LAMBDA(const int j, const int i) {
-        if (j <= r.je)
-          ru(j, i) =
-              ou(j, i) > 0 ? bu(j, i) - u(j, i) / su(0, j, i) - off_u(su, sx, u, w, j, i) : Real(0);
-        if (i <= r.ie)
-          rw(j, i) =
-              ow(j, i) > 0 ? bw(j, i) - w(j, i) / sw(0, j, i) - off_w(sw, sx, u, w, j, i) : Real(0);
-      });
+// (ru, rw) = (bu, bw) − A (xu, xw) at (j, i), 0 where closed.
+KOKKOS_INLINE_FUNCTION void residual_at(const CycleArrays& L, int j, int i) {
+  const auto &u = L.xu, &w = L.xw;
+  const auto &su = L.su, &sw = L.sw, &sx = L.sx;
+  if (j <= L.r.je)
+    L.ru(j, i) = L.ou(j, i) > 0 ? L.bu(j, i) - u(j, i) / su(0, j, i) - off_u(su, sx, u, w, j, i)
+                                : Real(0);
+  if (i <= L.r.ie)
+    L.rw(j, i) = L.ow(j, i) > 0 ? L.bw(j, i) - w(j, i) / sw(0, j, i) - off_w(sw, sx, u, w, j, i)
+                                : Real(0);
 }
 
 // Index maps between a level (range rf) and the next coarser one (rc): the
 // fine cell (or face) at the lower-left of coarse cell (or face) J, I.
 KOKKOS_INLINE_FUNCTION int fine_of(int fine_start, int coarse_start, int c) {
   return fine_start + 2 * (c - coarse_start);
+}
+
+// Coarse (cu, cw) = Pᵀ (fu, fw) at coarse point (J, I), where it is open
+// (ou, ow of the coarse level; 0 elsewhere).
+KOKKOS_INLINE_FUNCTION void restrict_at(const IndexRange& rf, const IndexRange& rc,
+                                        const RealArray2D& ou, const RealArray2D& ow,
+                                        const RealArray2D& fu, const RealArray2D& fw,
+                                        const RealArray2D& cu, const RealArray2D& cw, int J,
+                                        int I) {
+  const int j0 = fine_of(rf.js, rc.js, J), i0 = fine_of(rf.is, rc.is, I);
+  // Across a coarse face's rows: ¼ ¾ ¾ ¼; along from face to face: ½ 1 ½.
+  const Real across[4] = {0.25, 0.75, 0.75, 0.25}, along[3] = {0.5, 1, 0.5};
+  if (J <= rc.je) {  // u at coarse face (J, I): fine faces i0 − 1 .. i0 + 1, rows j0 − 1 .. j0 + 2
+    Real s = 0;
+    if (ou(J, I) > 0)
+      for (int a = 0; a < 4; ++a)
+        for (int b = 0; b < 3; ++b) s += across[a] * along[b] * fu(j0 - 1 + a, i0 - 1 + b);
+    cu(J, I) = s;
+  }
+  if (I <= rc.ie) {  // w at coarse face (J, I): fine faces j0 − 1 .. j0 + 1, columns i0 − 1 .. i0 + 2
+    Real s = 0;
+    if (ow(J, I) > 0)
+      for (int a = 0; a < 3; ++a)
+        for (int b = 0; b < 4; ++b) s += along[a] * across[b] * fw(j0 - 1 + a, i0 - 1 + b);
+    cw(J, I) = s;
+  }
+}
+
+// Fine x += P (coarse x) at fine point (j, i), where it is open.
+KOKKOS_INLINE_FUNCTION void prolong_at(const CycleArrays& C, const CycleArrays& F, int j, int i) {
+  const IndexRange &rf = F.r, &rc = C.r;
+  const auto &cu = C.xu, &cw = C.xw;
+  if (j <= rf.je && F.ou(j, i) > 0) {
+    // Coarse row of this fine row and the one beside it; coarse face on or
+    // left of this fine face.
+    const int lj = j - rf.js, li = i - rf.is;
+    const int J = rc.js + lj / 2, Jn = (lj & 1) ? J + 1 : J - 1, I = rc.is + li / 2;
+    const Real left = Real(0.75) * cu(J, I) + Real(0.25) * cu(Jn, I);
+    if (li & 1) {
+      const Real right = Real(0.75) * cu(J, I + 1) + Real(0.25) * cu(Jn, I + 1);
+      F.xu(j, i) += Real(0.5) * (left + right);
+    } else {
+      F.xu(j, i) += left;
+    }
+  }
+  if (i <= rf.ie && F.ow(j, i) > 0) {
+    const int lj = j - rf.js, li = i - rf.is;
+    const int I = rc.is + li / 2, In = (li & 1) ? I + 1 : I - 1, J = rc.js + lj / 2;
+    const Real low = Real(0.75) * cw(J, I) + Real(0.25) * cw(J, In);
+    if (lj & 1) {
+      const Real high = Real(0.75) * cw(J + 1, I) + Real(0.25) * cw(J + 1, In);
+      F.xw(j, i) += Real(0.5) * (low + high);
+    } else {
+      F.xw(j, i) += low;
+    }
+  }
+}
+
+// x = A⁻¹ b at unknown q of the coarsest level from the dense inverse
+// (`where` gives each unknown's component and point), in a fixed order.
+KOKKOS_INLINE_FUNCTION void dense_solve_at(const Kokkos::View<Real**, Layout, MemSpace>& inv,
+                                           const Kokkos::View<int**, Layout, MemSpace>& wh,
+                                           const CycleArrays& L, int q) {
+  const int n = int(inv.extent(0));
+  Real s = 0;
+  // inv is exactly symmetric: inv(m, q) = inv(q, m), read so that
+  // neighbouring threads read neighbouring entries.
+  for (int m = 0; m < n; ++m)
+    s += inv(m, q) * (wh(m, 0) == 0 ? L.bu(wh(m, 1), wh(m, 2)) : L.bw(wh(m, 1), wh(m, 2)));
+  if (wh(q, 0) == 0)
+    L.xu(wh(q, 1), wh(q, 2)) = s;
+  else
+    L.xw(wh(q, 1), wh(q, 2)) = s;
+}
+
+// One colour class of one component: the points with (i + j) mod 2 = colour.
+void smooth(const ViscousLevel& level, bool u_component, int colour) {
+  const CycleArrays L = cycle_arrays(level);
+  if (u_component)
+    par_for_spans(
+        "vmg_smooth_u", L.span_u, KOKKOS_LAMBDA(const int j, const int i) { smooth_u_at(L, j, i); },
+        colour);
+  else
+    par_for_spans(
+        "vmg_smooth_w", L.span_w, KOKKOS_LAMBDA(const int j, const int i) { smooth_w_at(L, j, i); },
+        colour);
+}
+
+void first_sweep(const ViscousLevel& level) {
+  const CycleArrays L = cycle_arrays(level);
+  par_for_2d(
+      "vmg_first_sweep", 0, int(L.xw.extent(0)) - 1, 0, int(L.xu.extent(1)) - 1,
+      KOKKOS_LAMBDA(const int j, const int i) { first_sweep_at(L, j, i); });
+}
+
+void residual(const ViscousLevel& level) {
+  const CycleArrays L = cycle_arrays(level);
+  par_for_spans(
+      "vmg_residual", L.span_uw, KOKKOS_LAMBDA(const int j, const int i) { residual_at(L, j, i); });
 }
 
 // Coarse (cu, cw) = Pᵀ (fu, fw) at the coarse level's open points (0 elsewhere).
@@ -244,60 +336,82 @@ void restrict_to(const ViscousLevel& F, const RealArray2D& fu, const RealArray2D
   const auto ou = C.open_u, ow = C.open_w;
   par_for_spans(
       "vmg_restrict", C.span_uw, KOKKOS_LAMBDA(const int J, const int I) {
-        const int j0 = fine_of(rf.js, rc.js, J), i0 = fine_of(rf.is, rc.is, I);
-        // Across a coarse face's rows: ¼ ¾ ¾ ¼; along from face to face: ½ 1 ½.
-        const Real across[4] = {0.25, 0.75, 0.75, 0.25}, along[3] = {0.5, 1, 0.5};
-        if (J <=
-            rc.je) {  // u at coarse face (J, I): fine faces i0 − 1 .. i0 + 1, rows j0 − 1 .. j0 + 2
-          Real s = 0;
-          if (ou(J, I) > 0)
-            for (int a = 0; a < 4; ++a)
-              for (int b = 0; b < 3; ++b) s += across[a] * along[b] * fu(j0 - 1 + a, i0 - 1 + b);
-          cu(J, I) = s;
-        }
-        if (I <= rc.ie) {  // w at coarse face (J, I): fine faces j0 − 1 .. j0 + 1, columns i0 − 1
-                           // .. i0 + 2
-          Real s = 0;
-          if (ow(J, I) > 0)
-            for (int a = 0; a < 3; ++a)
-              for (int b = 0; b < 4; ++b) s += along[a] * across[b] * fw(j0 - 1 + a, i0 - 1 + b);
-          cw(J, I) = s;
-        }
+        restrict_at(rf, rc, ou, ow, fu, fw, cu, cw, J, I);
       });
 }
 
 // Fine x += P (coarse x) at the fine level's open points.
-void prolong(const ViscousLevel& C, const ViscousLevel& F) {
-  const IndexRange rf = F.grid.range, rc = C.grid.range;
-  const auto cu = C.xu, cw = C.xw, u = F.xu, w = F.xw, ou = F.open_u, ow = F.open_w;
+void prolong(const ViscousLevel& coarse, const ViscousLevel& fine) {
+  const CycleArrays C = cycle_arrays(coarse), F = cycle_arrays(fine);
   par_for_spans(
-      "vmg_prolong", F.span_uw, KOKKOS_LAMBDA(const int j, const int i) {
-        if (j <= rf.je && ou(j, i) > 0) {
-          // Coarse row of this fine row and the one beside it; coarse face
-          // on or left of this fine face.
-          const int lj = j - rf.js, li = i - rf.is;
-          const int J = rc.js + lj / 2, Jn = (lj & 1) ? J + 1 : J - 1, I = rc.is + li / 2;
-          const Real left = Real(0.75) * cu(J, I) + Real(0.25) * cu(Jn, I);
-          if (li & 1) {
-            const Real right = Real(0.75) * cu(J, I + 1) + Real(0.25) * cu(Jn, I + 1);
-            u(j, i) += Real(0.5) * (left + right);
-          } else {
-            u(j, i) += left;
-          }
-        }
-        if (i <= rf.ie && ow(j, i) > 0) {
-          const int lj = j - rf.js, li = i - rf.is;
-          const int I = rc.is + li / 2, In = (li & 1) ? I + 1 : I - 1, J = rc.js + lj / 2;
-          const Real low = Real(0.75) * cw(J, I) + Real(0.25) * cw(J, In);
-          if (lj & 1) {
-            const Real high = Real(0.75) * cw(J + 1, I) + Real(0.25) * cw(J + 1, In);
-            w(j, i) += Real(0.5) * (low + high);
-          } else {
-            w(j, i) += low;
-          }
-        }
-      });
+      "vmg_prolong", F.span_uw, KOKKOS_LAMBDA(const int j, const int i) { prolong_at(C, F, j, i); });
 }
+
+// The smoothing of cycle(): before the coarse correction u (colours 0, 1),
+// then w, `sweeps` times, the first u class of the first sweep left out (the
+// first sweep wrote it); after it, the reverse order.
+KOKKOS_INLINE_FUNCTION int smoothing_classes(int sweeps, bool before) {
+  return before ? 4 * sweeps - 1 : 4 * sweeps;
+}
+// Class k of that order: its component (true: u) and colour.
+KOKKOS_INLINE_FUNCTION void smoothing_class(int k, bool before, bool& u, int& colour) {
+  if (before) {
+    const int c = (k + 1) % 4;  // 1, 2, 3, then 0, 1, 2, 3, …
+    u = c < 2, colour = c & 1;
+  } else {
+    const int c = k % 4;  // w 1, w 0, u 1, u 0
+    u = c >= 2, colour = 1 - (c & 1);
+  }
+}
+
+// The V-cycle from level lv[0] down to the coarsest, lv[count − 1], in one
+// team kernel (par_team): on a device one launch instead of ≈ 19 per level,
+// for the levels too small to fill it. Each loop is the one a level's kernel
+// runs, over the same points, ended by a barrier, so the values are those of
+// the cycle run level by level with the coarsest level's dense inverse.
+struct FusedCycle {
+  CycleArrays lv[kMaxFusedLevels];
+  int count = 0, sweeps = 2;
+  Kokkos::View<Real**, Layout, MemSpace> inverse;
+  Kokkos::View<int**, Layout, MemSpace> where;
+
+  KOKKOS_INLINE_FUNCTION void smooth(const TeamMember& t, const CycleArrays& L, bool before) const {
+    const int n = smoothing_classes(sweeps, before);
+    for (int k = 0; k < n; ++k) {
+      bool u;
+      int colour;
+      smoothing_class(k, before, u, colour);
+      if (u)
+        team_for_spans(
+            t, L.span_u, [&](const int j, const int i) { smooth_u_at(L, j, i); }, colour);
+      else
+        team_for_spans(
+            t, L.span_w, [&](const int j, const int i) { smooth_w_at(L, j, i); }, colour);
+    }
+  }
+
+  KOKKOS_INLINE_FUNCTION void operator()(const TeamMember& t) const {
+    for (int l = 0; l + 1 < count; ++l) {
+      const CycleArrays& L = lv[l];
+      team_for_2d(t, 0, int(L.xw.extent(0)) - 1, 0, int(L.xu.extent(1)) - 1,
+                  [&](const int j, const int i) { first_sweep_at(L, j, i); });
+      smooth(t, L, true);
+      team_for_spans(t, L.span_uw, [&](const int j, const int i) { residual_at(L, j, i); });
+      const CycleArrays& C = lv[l + 1];
+      team_for_spans(t, C.span_uw, [&](const int J, const int I) {
+        restrict_at(L.r, C.r, C.ou, C.ow, L.ru, L.rw, C.bu, C.bw, J, I);
+      });
+    }
+    const CycleArrays& Z = lv[count - 1];
+    team_for_1d(t, 0, int(inverse.extent(0)) - 1,
+                [&](const int q) { dense_solve_at(inverse, where, Z, q); });
+    for (int l = count - 2; l >= 0; --l) {
+      const CycleArrays &L = lv[l], &C = lv[l + 1];
+      team_for_spans(t, L.span_uw, [&](const int j, const int i) { prolong_at(C, L, j, i); });
+      smooth(t, L, false);
+    }
+  }
+};
 
 // The coarse level's open points: a coarse face is open where one of the
 // fine faces on it is.
@@ -365,13 +479,16 @@ void set_spans(ViscousLevel& L) {
 // Direct solve of the coarsest level: Eigen's sparse LDLᵀ of its stencils on
 // the host (the pattern analysed once, the factorisation redone per
 // operator). On host backends each solve is the LDLᵀ solve in place; on a
-// device the dense inverse goes to the device once per operator and each
-// solve is one kernel (x = A⁻¹ b in a fixed order), with no host round trip.
-// Everything is allocated once: the unknowns (the open points) do not change.
+// device (or where the coarse levels run fused, which apply it inside the
+// fused kernel) the dense inverse goes to the device once per operator and
+// each solve is one kernel (x = A⁻¹ b in a fixed order), with no host round
+// trip. Everything is allocated once: the unknowns (the open points) do not
+// change.
 class ViscousCoarseSolver {
  public:
-  explicit ViscousCoarseSolver(const ViscousLevel& L)
+  ViscousCoarseSolver(const ViscousLevel& L, bool dense)
       : r_(L.grid.range),
+        dense_(dense || !kHostKernels),
         su_(Kokkos::create_mirror_view(L.su)),
         sw_(Kokkos::create_mirror_view(L.sw)),
         sx_(Kokkos::create_mirror_view(L.sx)) {
@@ -391,7 +508,7 @@ class ViscousCoarseSolver {
         if (ow(j, i) > 0) id_w_(j, i) = n++;
     n_ = n;
     rhs_.resize(n);
-    if constexpr (kHostKernels) return;
+    if (!dense_) return;
     inverse_ = Kokkos::View<Real**, Layout, MemSpace>(
         Kokkos::view_alloc(Kokkos::WithoutInitializing, "vmg_coarse_inverse"), n, n);
     inverse_h_ = Kokkos::create_mirror_view(inverse_);
@@ -446,7 +563,7 @@ class ViscousCoarseSolver {
     ldlt_.factorize(A);                                         // reads the lower triangle
     if (ldlt_.info() != Eigen::Success)
       throw std::runtime_error("viscous multigrid: coarsest-level factorisation failed");
-    if constexpr (kHostKernels) return;
+    if (!dense_) return;
     auto h = inverse_h_;
     Eigen::VectorXd e = Eigen::VectorXd::Zero(n_);
     for (int c = 0; c < n_; ++c) {
@@ -464,42 +581,38 @@ class ViscousCoarseSolver {
   // (0 from the allocation), so the solve writes only the unknowns.
   void solve(const ViscousLevel& L) {
     if constexpr (kHostKernels) {  // the level's arrays are host memory
-      Kokkos::fence();             // (the restriction that wrote b has finished)
-      for (int j = r_.js; j <= r_.je; ++j)
-        for (int i = r_.is; i <= r_.ie + 1; ++i)
-          if (id_u_(j, i) >= 0) rhs_[id_u_(j, i)] = L.bu(j, i);
-      for (int j = r_.js; j <= r_.je + 1; ++j)
-        for (int i = r_.is; i <= r_.ie; ++i)
-          if (id_w_(j, i) >= 0) rhs_[id_w_(j, i)] = L.bw(j, i);
-      const Eigen::VectorXd x = ldlt_.solve(rhs_);
-      for (int j = r_.js; j <= r_.je; ++j)
-        for (int i = r_.is; i <= r_.ie + 1; ++i)
-          if (id_u_(j, i) >= 0) L.xu(j, i) = Real(x[id_u_(j, i)]);
-      for (int j = r_.js; j <= r_.je + 1; ++j)
-        for (int i = r_.is; i <= r_.ie; ++i)
-          if (id_w_(j, i) >= 0) L.xw(j, i) = Real(x[id_w_(j, i)]);
-      return;
+      if (!dense_) {
+        Kokkos::fence();  // (the restriction that wrote b has finished)
+        for (int j = r_.js; j <= r_.je; ++j)
+          for (int i = r_.is; i <= r_.ie + 1; ++i)
+            if (id_u_(j, i) >= 0) rhs_[id_u_(j, i)] = L.bu(j, i);
+        for (int j = r_.js; j <= r_.je + 1; ++j)
+          for (int i = r_.is; i <= r_.ie; ++i)
+            if (id_w_(j, i) >= 0) rhs_[id_w_(j, i)] = L.bw(j, i);
+        const Eigen::VectorXd x = ldlt_.solve(rhs_);
+        for (int j = r_.js; j <= r_.je; ++j)
+          for (int i = r_.is; i <= r_.ie + 1; ++i)
+            if (id_u_(j, i) >= 0) L.xu(j, i) = Real(x[id_u_(j, i)]);
+        for (int j = r_.js; j <= r_.je + 1; ++j)
+          for (int i = r_.is; i <= r_.ie; ++i)
+            if (id_w_(j, i) >= 0) L.xw(j, i) = Real(x[id_w_(j, i)]);
+        return;
+      }
     }
     const auto inv = inverse_;
     const auto wh = where_;
-    const auto bu = L.bu, bw = L.bw, xu = L.xu, xw = L.xw;
-    const int n = n_;
+    const vmg::CycleArrays C = vmg::cycle_arrays(L);
     par_for_1d(
-        "vmg_coarse_solve", 0, n - 1, KOKKOS_LAMBDA(const int q) {
-          Real s = 0;
-          // inv is exactly symmetric: inv(m, q) = inv(q, m), read so that
-          // neighbouring threads read neighbouring entries.
-          for (int m = 0; m < n; ++m)
-            s += inv(m, q) * (wh(m, 0) == 0 ? bu(wh(m, 1), wh(m, 2)) : bw(wh(m, 1), wh(m, 2)));
-          if (wh(q, 0) == 0)
-            xu(wh(q, 1), wh(q, 2)) = s;
-          else
-            xw(wh(q, 1), wh(q, 2)) = s;
-        });
+        "vmg_coarse_solve", 0, n_ - 1,
+        KOKKOS_LAMBDA(const int q) { vmg::dense_solve_at(inv, wh, C, q); });
   }
+
+  const Kokkos::View<Real**, Layout, MemSpace>& inverse() const { return inverse_; }
+  const Kokkos::View<int**, Layout, MemSpace>& where() const { return where_; }
 
  private:
   IndexRange r_;
+  bool dense_;
   int n_ = 0;
   RealArray3D::HostMirror su_, sw_, sx_;
   Kokkos::View<int**, HostSpace> id_u_, id_w_;
@@ -554,7 +667,7 @@ ViscousMultigrid::ViscousMultigrid(const Grid& fine, const DrumShape& drum,
                                    const RealArray2D& open_u, const RealArray2D& open_w,
                                    const RealArray3D& nxw, const RealArray3D& nzw,
                                    const RealArray3D& uzw, const RealArray3D& wxw, int smoothing,
-                                   int coarsest_cells)
+                                   const CoarseLevels& coarse)
     : smoothing_(smoothing > 0 ? smoothing : 1) {
   ViscousLevel f;
   f.grid = fine;
@@ -563,7 +676,7 @@ ViscousMultigrid::ViscousMultigrid(const Grid& fine, const DrumShape& drum,
   add_stencils(f);
   vmg::set_spans(f);
   levels_.push_back(f);
-  while (long(levels_.back().grid.range.nx) * levels_.back().grid.range.nz > coarsest_cells &&
+  while (long(levels_.back().grid.range.nx) * levels_.back().grid.range.nz > coarse.cells() &&
          levels_.back().grid.range.nx > 2 && levels_.back().grid.range.nz > 2) {
     const Grid& gf = levels_.back().grid;
     Grid gc;
@@ -577,7 +690,18 @@ ViscousMultigrid::ViscousMultigrid(const Grid& fine, const DrumShape& drum,
     vmg::set_spans(c);
     levels_.push_back(c);
   }
-  coarse_ = std::make_unique<ViscousCoarseSolver>(levels_.back());
+  // The fused coarse cycle takes the levels of at most kFusedLevelCells cells
+  // above the coarsest (at least one; never the fine level).
+  fused_from_ = levels();
+  if (coarse.fused()) {
+    int l = levels() - 1;
+    while (l > 1 && long(levels_[l - 1].grid.range.nx) * levels_[l - 1].grid.range.nz <=
+                        kFusedLevelCells)
+      --l;
+    if (l < levels() - 1) fused_from_ = std::max(l, levels() - kMaxFusedLevels);
+  }
+  coarse_ = std::make_unique<ViscousCoarseSolver>(levels_.back(),
+                                                  coarse.dense_coarsest || fused_from_ < levels());
   Kokkos::fence();
 }
 
@@ -607,6 +731,16 @@ void ViscousMultigrid::cycle(int l) {
       fill_2d(L.xw, 0);
     }
     coarse_->solve(L);
+    return;
+  }
+  if (l == fused_from_) {
+    vmg::FusedCycle f;
+    f.count = levels() - l;
+    for (int k = 0; k < f.count; ++k) f.lv[k] = vmg::cycle_arrays(levels_[l + k]);
+    f.sweeps = smoothing_;
+    f.inverse = coarse_->inverse();
+    f.where = coarse_->where();
+    par_team("vmg_fused_cycle", f);
     return;
   }
   vmg::first_sweep(L);  // = x = 0 and the first colour class of the first sweep

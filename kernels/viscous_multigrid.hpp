@@ -35,7 +35,9 @@
 // over the four colour classes u red, u black, w red, w black (each update
 // with the current other component), in reverse order after the coarse
 // correction. Coarsest level: sparse LDLᵀ (Eigen) on the host; on a device
-// its dense inverse, applied by one kernel.
+// its dense inverse, applied by one kernel. On a device the levels of at most
+// kFusedLevelCells cells and the coarsest run as one team kernel, the fused
+// coarse cycle (one launch per V-cycle for them instead of 19 per level).
 #pragma once
 
 #include <memory>
@@ -85,11 +87,12 @@ class ViscousMultigrid {
   // The fine level is the viscous solver's own grid and geometry (aliased,
   // not copied); coarse levels are built from the drum shape.
   // smoothing: Gauss–Seidel sweeps (of all four colour classes) before and
-  // after each coarse correction. coarsest_cells: solve directly at or below.
+  // after each coarse correction. coarse: the level solved directly and
+  // whether the small levels run fused (CoarseLevels).
   ViscousMultigrid(const Grid& fine, const DrumShape& drum, const RealArray2D& open_u,
                    const RealArray2D& open_w, const RealArray3D& nxw, const RealArray3D& nzw,
                    const RealArray3D& uzw, const RealArray3D& wxw, int smoothing,
-                   int coarsest_cells = kDefaultCoarsestCells);
+                   const CoarseLevels& coarse = {});
   ~ViscousMultigrid();
 
   // The fine operator's weights (2η per cell, η per corner, viscosity.cpp)
@@ -112,10 +115,13 @@ class ViscousMultigrid {
 
   int levels() const { return static_cast<int>(levels_.size()); }
   const ViscousLevel& level(int l) const { return levels_[l]; }
+  // The first level of the fused coarse cycle (levels() if none).
+  int fused_from() const { return fused_from_; }
 
  private:
   void cycle(int l);
   int smoothing_;
+  int fused_from_ = 0;
   std::vector<ViscousLevel> levels_;
   std::unique_ptr<ViscousCoarseSolver> coarse_;
 };

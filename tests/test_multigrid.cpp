@@ -9,6 +9,8 @@
 #include <type_traits>
 
 #include "config.hpp"
+#include "multigrid.hpp"
+#include "profiling.hpp"
 #include "parallel.hpp"
 #include "projection.hpp"
 #include "setup.hpp"
@@ -84,6 +86,106 @@ TEST(Multigrid, OneVCycleCutsTheResidualTenfoldOnAConstantCoefficientSquare) {
       EXPECT_NE(neumann_f, neumann) << n;  // the float cycle did run
     }
   }
+}
+
+namespace {
+
+// A variable-coefficient operator on a disk inside an n × n box: faces
+// between open cells with conductances from 0.5 to 1.5, 1 500 times larger
+// in the lower half (the density jump), closed elsewhere; D = 0 (pure
+// Neumann, a mean-free right-hand side). Returns b.
+RealArray2D disk_operator(Multigrid& mg) {
+  MGLevel& f = mg.fine();
+  const int nx = f.nx, nz = f.nz;
+  const auto d = f.diag, cx = f.cx, cz = f.cz;
+  auto open = [=] KOKKOS_FUNCTION(int j, int i) {
+    const double x = i - 0.5 - 0.5 * nx, z = j - 0.5 - 0.5 * nz;
+    return j >= 1 && j <= nz && i >= 1 && i <= nx && x * x + z * z < 0.2 * nx * nx;
+  };
+  par_for_2d(
+      "disk", 1, nz + 1, 1, nx + 1, KOKKOS_LAMBDA(int j, int i) {
+        const Real jump = 2 * j < nz ? 1500 : 1;
+        if (j <= nz) cx(j, i) = open(j, i) && open(j, i - 1) ? jump * (1 + hash_noise(j, i, 2)) : 0;
+        if (i <= nx) cz(j, i) = open(j, i) && open(j - 1, i) ? jump * (1 + hash_noise(j, i, 3)) : 0;
+        if (j <= nz && i <= nx) d(j, i) = 0;
+      });
+  mg.update_coarse_levels();
+  RealArray2D b = mg_array(f, "b");
+  par_for_2d(
+      "rhs", 1, nz, 1, nx, KOKKOS_LAMBDA(int j, int i) { b(j, i) = open(j, i) ? hash_noise(j, i, 1) : 0; });
+  double s = 0, n = 0;
+  par_sum_2d(
+      "sum", 1, nz, 1, nx, KOKKOS_LAMBDA(int j, int i, double& acc) { acc += b(j, i); }, s);
+  par_sum_2d(
+      "count", 1, nz, 1, nx, KOKKOS_LAMBDA(int j, int i, double& acc) { acc += open(j, i) ? 1 : 0; }, n);
+  const Real mean = s / n;
+  par_for_2d(
+      "zero_mean", 1, nz, 1, nx, KOKKOS_LAMBDA(int j, int i) {
+        if (open(j, i)) b(j, i) -= mean;
+      });
+  return b;
+}
+
+}  // namespace
+
+// The fused coarse cycle (numerics.coarse_cycle, a device's default): the
+// levels of ≤ 4 096 cells and the coarsest in one team kernel give bitwise
+// the V-cycle that runs them level by level with the same coarsest solve
+// (the dense inverse), in one loop instead of one per loop and level.
+TEST(Multigrid, FusedCoarseLevelsGiveTheSameVCycleInOneLaunch) {
+  auto run = [](bool fused, bool dense, long& loops) {
+    Multigrid::Options opt;
+    opt.coarsest_cells = 256;
+    opt.fuse_coarse_levels = fused;
+    opt.dense_coarsest = dense;
+    Multigrid mg(100, 100, opt);  // 100², 50², 25², 13² (the coarsest)
+    EXPECT_EQ(mg.levels(), 4);
+    EXPECT_EQ(mg.fused_from(), fused ? 1 : 4);
+    const RealArray2D b = disk_operator(mg);
+    RealArray2D x = mg_array(mg.fine(), "x");
+    Kokkos::fence();
+    const long before = profile().loops;
+    mg.vcycle(b, x);
+    mg.vcycle(b, x);  // a second time on the same arrays: the same x
+    Kokkos::fence();
+    loops = (profile().loops - before) / 2;
+    auto h = Kokkos::create_mirror_view_and_copy(HostSpace(), x);
+    return std::make_pair(h, b);
+  };
+  long per_level_loops = 0, fused_loops = 0, ldlt_loops = 0;
+  const auto [per_level, b] = run(false, true, per_level_loops);
+  const auto fused = run(true, true, fused_loops).first;
+  const auto ldlt = run(false, false, ldlt_loops).first;
+  // The pure-Neumann solutions are defined up to a constant: the LDLT solve
+  // leaves one in (the regularisation's), the dense pseudo-inverse none.
+  double worst = 0, scale = 0, ldlt_diff = 0, offset = 0, cells = 0;
+  for (int j = 1; j <= 100; ++j)
+    for (int i = 1; i <= 100; ++i)
+      if (per_level(j, i) != 0) offset += ldlt(j, i) - per_level(j, i), cells += 1;
+  offset /= cells;
+  for (int j = 0; j < 102; ++j)
+    for (int i = 0; i < 102; ++i) {
+      worst = std::max(worst, std::fabs(double(fused(j, i) - per_level(j, i))));
+      if (per_level(j, i) != 0)
+        ldlt_diff = std::max(ldlt_diff, std::fabs(double(ldlt(j, i) - per_level(j, i) - offset)));
+      scale = std::max(scale, std::fabs(double(per_level(j, i))));
+    }
+  std::printf("fused coarse cycle: %ld loops a V-cycle against %ld level by level (%ld with the "
+              "LDLT solve on the host); largest difference %.3g, against the LDLT solve %.3g of %.3g "
+              "(but for its constant, %.3g)\n",
+              fused_loops, per_level_loops, ldlt_loops, worst, ldlt_diff, scale, offset);
+  EXPECT_GT(scale, 0);
+  EXPECT_EQ(worst, 0);  // bitwise
+  // The dense inverse and the sparse LDLT solve agree to the inverse's
+  // rounding but for that constant: 4e-14 of the scale (2e-11 with the
+  // regularised matrix's inverse, whose constant mode spoils its rounding).
+  EXPECT_LT(ldlt_diff, 1e-12 * scale);
+  // Level by level: 11 loops on each of the three finer levels (the first
+  // sweep, three half-sweeps, residual, restriction, prolongation, four
+  // half-sweeps) and the coarsest solve; fused: the fine level's 11 and one.
+  EXPECT_EQ(per_level_loops, 3 * 11 + 1);
+  EXPECT_EQ(fused_loops, 11 + 1);
+  EXPECT_EQ(ldlt_loops, 3 * 11);  // the host's LDLT solve is not a loop
 }
 
 namespace {

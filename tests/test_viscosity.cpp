@@ -10,6 +10,7 @@
 #include "config.hpp"
 #include "materials.hpp"
 #include "parallel.hpp"
+#include "profiling.hpp"
 #include "setup.hpp"
 #include "synthetic_fields.hpp"
 #include "viscosity.hpp"
@@ -428,6 +429,68 @@ TEST(ViscousCoupledMultigrid, FewerCgIterationsThanTheBlockPreconditioners) {
     coupled[k] = its[0];
   }
   EXPECT_LE(coupled[1], 1.3 * coupled[0]);
+}
+
+// The fused coarse cycle (numerics.coarse_cycle, a device's default): the
+// levels of ≤ 4 096 cells and the coarsest in one team kernel give bitwise
+// the coupled V-cycle run level by level with the same coarsest solve (the
+// dense inverse), in one loop instead of 19 per level and the solve.
+TEST(ViscousCoupledMultigrid, FusedCoarseLevelsGiveTheSameVCycleInOneLaunch) {
+  const Problem p = problem({"numerics.cells_across=128", "drum.orientation_deg=17"});
+  RealArray2D eta, rho;
+  properties(p, 1e5, 1e-3, eta, rho);
+  Fields r = make_fields(p.grid, 2);
+  fill_random_velocity(r, p.cut, 1.0, 61);
+  auto run = [&](CoarseLevels coarse, long& loops, int& fused_from, int& levels) {
+    ViscousSolver vs(p.grid, p.cut, p.drum, 2, 0.5, Precision::Double, coarse);
+    vs.set_preconditioner(ViscousPreconditioner::CoupledMultigrid);
+    vs.set_coefficients(eta, rho, 1e-3);
+    ViscousMultigrid& mg = *vs.coupled_multigrid();
+    fused_from = mg.fused_from(), levels = mg.levels();
+    Fields x = make_fields(p.grid, 2);
+    Kokkos::fence();
+    const long before = profile().loops;
+    mg.vcycle(r.velocity_x, r.velocity_z, x.velocity_x, x.velocity_z);
+    Kokkos::fence();
+    loops = profile().loops - before;
+    return std::make_pair(Kokkos::create_mirror_view_and_copy(HostSpace(), x.velocity_x),
+                          Kokkos::create_mirror_view_and_copy(HostSpace(), x.velocity_z));
+  };
+  long per_level_loops = 0, fused_loops = 0, ldlt_loops = 0;
+  int from_p = 0, from_f = 0, from_l = 0, levels = 0;
+  const auto per_level = run({256, CoarseCycle::PerLevel, true}, per_level_loops, from_p, levels);
+  const auto fused = run({256, CoarseCycle::Fused, false}, fused_loops, from_f, levels);
+  const auto ldlt = run({256, CoarseCycle::PerLevel, false}, ldlt_loops, from_l, levels);
+  // Five levels; the second, of more than 4 096 cells, is the last that runs
+  // level by level.
+  EXPECT_EQ(levels, 5);
+  EXPECT_EQ(from_f, 2);
+  EXPECT_EQ(from_p, levels);
+  double worst = 0, ldlt_diff = 0, scale = 0;
+  for (int k = 0; k < 2; ++k) {
+    const auto& a = k ? per_level.second : per_level.first;
+    const auto& b = k ? fused.second : fused.first;
+    const auto& c = k ? ldlt.second : ldlt.first;
+    for (size_t j = 0; j < a.extent(0); ++j)
+      for (size_t i = 0; i < a.extent(1); ++i) {
+        worst = std::max(worst, double(std::fabs(a(j, i) - b(j, i))));
+        ldlt_diff = std::max(ldlt_diff, double(std::fabs(a(j, i) - c(j, i))));
+        scale = std::max(scale, double(std::fabs(a(j, i))));
+      }
+  }
+  std::printf("coupled fused coarse cycle: %ld loops a V-cycle against %ld level by level (%ld "
+              "with the LDLT solve on the host); largest difference %.3g, against the LDLT solve "
+              "%.3g of %.3g\n",
+              fused_loops, per_level_loops, ldlt_loops, worst, ldlt_diff, scale);
+  EXPECT_GT(scale, 0);
+  EXPECT_EQ(worst, 0);  // bitwise
+  EXPECT_LT(ldlt_diff, 1e-6 * scale);
+  // Level by level: 19 loops on each of the four finer levels (the first
+  // sweep, 7 colour classes, residual, restriction, prolongation, 8 colour
+  // classes) and the coarsest solve; fused: the two finest levels' 19 and one.
+  EXPECT_EQ(per_level_loops, 4 * 19 + 1);
+  EXPECT_EQ(fused_loops, 2 * 19 + 1);
+  EXPECT_EQ(ldlt_loops, 4 * 19);
 }
 
 // A grid small enough for one level: the V-cycle is the direct solve of the

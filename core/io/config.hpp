@@ -38,6 +38,9 @@ enum class ViscousGuess { Explicit, Previous };
 // auto = every iteration where the kernels run on the host, from one before
 // the previous solve's count on a device.
 enum class SolverChecks { Auto, EveryIteration, Predicted };
+// How the multigrids run their coarse levels: a kernel per loop and level, or
+// the small ones fused into one team kernel; auto: fused on devices.
+enum class CoarseCycle { Auto, Fused, PerLevel };
 
 struct DrumConfig {
   DrumKind shape = DrumKind::Triangle;
@@ -100,6 +103,7 @@ struct NumericsConfig {
   SolverChecks solver_checks = SolverChecks::Auto;
   int viscous_smoothing = 2;  // RB-GS sweeps before/after each coarse correction
   int coarsest_cells = 0;  // multigrids solve directly at or below this (0: the backend's size)
+  CoarseCycle coarse_cycle = CoarseCycle::Auto;
   int viscous_deflation = 0;  // recycled Ritz vectors deflated in the viscous CG (0: none)
   int viscous_deflation_harvest = 16;  // preconditioned residuals each harvest looks at
   double viscous_deflation_threshold = 0.05;  // keep Ritz vectors of M A below this

@@ -456,6 +456,12 @@ std::vector<KeySpec> build() {
       "the multigrids (pressure and viscous) coarsen down to a level of at most this many cells, "
       "solved directly (0: 1024 on host backends, a sparse LDLT; 256 on devices, a dense inverse "
       "rebuilt every step, 8 (2n)^2 bytes for the viscous one's n cells)"));
+  k.push_back(choice<CoarseCycle>(
+      "numerics.coarse_cycle", [](auto& c) -> auto& { return c.numerics.coarse_cycle; },
+      {{"auto", CoarseCycle::Auto}, {"fused", CoarseCycle::Fused}, {"per_level", CoarseCycle::PerLevel}},
+      "how the multigrids run the levels of at most 4096 cells and the coarsest: fused into one "
+      "team kernel (one launch per V-cycle; the coarsest level by its dense inverse), or a kernel "
+      "per loop and level; auto: fused on devices, per level on host backends"));
   k.push_back(integer(
       "numerics.viscous_deflation",
       [](auto& c) -> auto& { return c.numerics.viscous_deflation; }, 0, 16,
