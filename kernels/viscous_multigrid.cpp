@@ -347,9 +347,10 @@ void prolong(const ViscousLevel& coarse, const ViscousLevel& fine) {
       "vmg_prolong", F.span_uw, KOKKOS_LAMBDA(const int j, const int i) { prolong_at(C, F, j, i); });
 }
 
-// The smoothing of cycle(): before the coarse correction u (colours 0, 1),
-// then w, `sweeps` times, the first u class of the first sweep left out (the
-// first sweep wrote it); after it, the reverse order.
+// The smoothing of a level, by the level-by-level cycle and the fused one:
+// before the coarse correction u (colours 0, 1), then w, `sweeps` times, the
+// first u class of the first sweep left out (the first sweep wrote it);
+// after it, the reverse order.
 KOKKOS_INLINE_FUNCTION int smoothing_classes(int sweeps, bool before) {
   return before ? 4 * sweeps - 1 : 4 * sweeps;
 }
@@ -743,24 +744,23 @@ void ViscousMultigrid::cycle(int l) {
     par_team("vmg_fused_cycle", f);
     return;
   }
+  // The smoothing in the order of vmg::smoothing_class (the fused cycle's).
+  auto smoothing = [&](bool before) {
+    for (int k = 0; k < vmg::smoothing_classes(smoothing_, before); ++k) {
+      bool u;
+      int colour;
+      vmg::smoothing_class(k, before, u, colour);
+      vmg::smooth(L, u, colour);
+    }
+  };
   vmg::first_sweep(L);  // = x = 0 and the first colour class of the first sweep
-  for (int s = 0; s < smoothing_; ++s) {
-    if (s > 0) vmg::smooth(L, true, 0);
-    vmg::smooth(L, true, 1);
-    vmg::smooth(L, false, 0);
-    vmg::smooth(L, false, 1);
-  }
+  smoothing(true);
   vmg::residual(L);
   const ViscousLevel& C = levels_[l + 1];
   vmg::restrict_to(L, L.ru, L.rw, C, C.bu, C.bw);
   cycle(l + 1);
   vmg::prolong(C, L);
-  for (int s = 0; s < smoothing_; ++s) {
-    vmg::smooth(L, false, 1);
-    vmg::smooth(L, false, 0);
-    vmg::smooth(L, true, 1);
-    vmg::smooth(L, true, 0);
-  }
+  smoothing(false);
 }
 
 void ViscousMultigrid::vcycle(const RealArray2D& bu, const RealArray2D& bw, const RealArray2D& xu,
