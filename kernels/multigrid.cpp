@@ -64,12 +64,30 @@ KOKKOS_INLINE_FUNCTION Real resistance_fraction(Real c_inner, Real c_face, Real 
 
 }  // namespace
 
+// A level's arrays as the cycle's kernels read them: unmanaged views, so
+// that the copies into each kernel count no references (a LevelArrays has
+// ten managed views; their reference counting cost the host 2–5 % of a
+// solve).
+template <class T>
+using CycleView = Kokkos::View<T**, Layout, MemSpace, Kokkos::MemoryTraits<Kokkos::Unmanaged>>;
+template <class T>
+struct CycleLevel {
+  int nx = 0, nz = 0;
+  CycleView<T> diag, cx, cz, inv_total, x, b, r, w_x, w_z, w_xz;
+  RowSpans spans;
+};
+template <class T>
+CycleLevel<T> cycle_level(const LevelArrays<T>& lv) {
+  return {lv.nx, lv.nz, lv.diag, lv.cx, lv.cz, lv.inv_total, lv.x, lv.b, lv.r, lv.w_x, lv.w_z, lv.w_xz,
+          lv.spans};
+}
+
 // x = A⁻¹ b at coarsest-level cell (j, i) from the dense inverse (rows and
 // columns numbered (j − 1) nx + (i − 1)), in a fixed order: the coarsest
 // solve of a device, per level or in the fused coarse cycle.
 template <class T>
 KOKKOS_INLINE_FUNCTION void dense_solve_at(const Kokkos::View<Real**, Layout, MemSpace>& inv,
-                                           const LevelArrays<T>& lv, int j, int i) {
+                                           const CycleLevel<T>& lv, int j, int i) {
   const int nx = lv.nx, n = lv.nx * lv.nz, row = (j - 1) * nx + (i - 1);
   Real s = 0;
   for (int m = 0; m < n; ++m) s += inv(row, m) * lv.b(1 + m / nx, 1 + m % nx);
@@ -194,7 +212,7 @@ class CoarseSolver {
       }
     }
     const auto inv = inverse_;
-    const LevelArrays<T> L = lv;
+    const CycleLevel<T> L = cycle_level(lv);
     par_for_2d(
         "mg_coarse_solve", 1, nz_, 1, nx_,
         KOKKOS_LAMBDA(const int j, const int i) { dense_solve_at(inv, L, j, i); });
@@ -436,7 +454,7 @@ namespace mg_cycle {
 // (their neighbours are all black, still 0): written with the zeros of the
 // black cells and of the ghost layer, over (0 .. nz + 1) × (0 .. nx + 1).
 template <class T>
-KOKKOS_INLINE_FUNCTION void first_sweep_at(const LevelArrays<T>& lv, int j, int i) {
+KOKKOS_INLINE_FUNCTION void first_sweep_at(const CycleLevel<T>& lv, int j, int i) {
   // Red: i = 2k + 1 + ((j + 1) mod 2), i.e. (i + j) even (smooth()).
   const bool red = j >= 1 && j <= lv.nz && i >= 1 && i <= lv.nx && ((i + j) & 1) == 0;
   lv.x(j, i) = red ? lv.inv_total(j, i) * lv.b(j, i) : T(0);
@@ -444,7 +462,7 @@ KOKKOS_INLINE_FUNCTION void first_sweep_at(const LevelArrays<T>& lv, int j, int 
 
 // The Gauss–Seidel update of cell (j, i).
 template <class T>
-KOKKOS_INLINE_FUNCTION void smooth_at(const LevelArrays<T>& lv, int j, int i) {
+KOKKOS_INLINE_FUNCTION void smooth_at(const CycleLevel<T>& lv, int j, int i) {
   const auto &x = lv.x, &cx = lv.cx, &cz = lv.cz;
   x(j, i) = lv.inv_total(j, i) * (lv.b(j, i) + cx(j, i) * x(j, i - 1) + cx(j, i + 1) * x(j, i + 1) +
                                   cz(j, i) * x(j - 1, i) + cz(j + 1, i) * x(j + 1, i));
@@ -453,7 +471,7 @@ KOKKOS_INLINE_FUNCTION void smooth_at(const LevelArrays<T>& lv, int j, int i) {
 // Coarse b at (J, I) = the transpose of the prolongation applied to the
 // fine residual (a gather, deterministic).
 template <class T>
-KOKKOS_INLINE_FUNCTION void restrict_at(const LevelArrays<T>& f, const LevelArrays<T>& c, int J,
+KOKKOS_INLINE_FUNCTION void restrict_at(const CycleLevel<T>& f, const CycleLevel<T>& c, int J,
                                         int I) {
   const auto &r = f.r, &wx = f.w_x, &wz = f.w_z, &wxz = f.w_xz;
   const auto& cb = c.b;
@@ -504,7 +522,7 @@ KOKKOS_INLINE_FUNCTION void restrict_at(const LevelArrays<T>& f, const LevelArra
 
 // Fine x += P (coarse x) at (j, i).
 template <class T>
-KOKKOS_INLINE_FUNCTION void prolong_at(const LevelArrays<T>& f, const LevelArrays<T>& c, int j,
+KOKKOS_INLINE_FUNCTION void prolong_at(const CycleLevel<T>& f, const CycleLevel<T>& c, int j,
                                        int i) {
   const auto &wx = f.w_x, &wz = f.w_z, &wxz = f.w_xz;
   const auto& cxv = c.x;
@@ -527,7 +545,7 @@ KOKKOS_INLINE_FUNCTION int half_sweep_colour(int half, bool red_first) {
 
 template <class T>
 void first_sweep(const LevelArrays<T>& lv) {
-  const LevelArrays<T> L = lv;
+  const CycleLevel<T> L = cycle_level(lv);
   par_for_2d(
       "mg_first_sweep", 0, lv.nz + 1, 0, lv.nx + 1,
       KOKKOS_LAMBDA(const int j, const int i) { first_sweep_at(L, j, i); });
@@ -535,7 +553,7 @@ void first_sweep(const LevelArrays<T>& lv) {
 
 template <class T>
 void smooth(const LevelArrays<T>& lv, int sweeps, bool red_first, bool skip_first_half) {
-  const LevelArrays<T> L = lv;
+  const CycleLevel<T> L = cycle_level(lv);
   for (int s = 0; s < sweeps; ++s)
     for (int half = 0; half < 2; ++half) {
       if (s == 0 && half == 0 && skip_first_half) continue;
@@ -553,12 +571,12 @@ void smooth(const LevelArrays<T>& lv, int sweeps, bool red_first, bool skip_firs
 // coarsest level's dense inverse.
 template <class T>
 struct FusedCycle {
-  LevelArrays<T> lv[kMaxFusedLevels];
+  CycleLevel<T> lv[kMaxFusedLevels];
   int count = 0;
   int pre_smooth = 2, post_smooth = 2;
   Kokkos::View<Real**, Layout, MemSpace> inverse;  // of the coarsest level
 
-  KOKKOS_INLINE_FUNCTION void smooth(const TeamMember& t, const LevelArrays<T>& L, int sweeps,
+  KOKKOS_INLINE_FUNCTION void smooth(const TeamMember& t, const CycleLevel<T>& L, int sweeps,
                                      bool red_first, bool skip_first_half) const {
     for (int s = 0; s < sweeps; ++s)
       for (int half = 0; half < 2; ++half) {
@@ -571,7 +589,7 @@ struct FusedCycle {
 
   KOKKOS_INLINE_FUNCTION void operator()(const TeamMember& t) const {
     for (int l = 0; l + 1 < count; ++l) {
-      const LevelArrays<T>& L = lv[l];
+      const CycleLevel<T>& L = lv[l];
       if (pre_smooth > 0) {
         team_for_2d(t, 0, L.nz + 1, 0, L.nx + 1,
                     [&](const int j, const int i) { first_sweep_at(L, j, i); });
@@ -582,14 +600,14 @@ struct FusedCycle {
       team_for_spans(t, L.spans, [&](const int j, const int i) {
         L.r(j, i) = L.b(j, i) - apply_at(L.diag, L.cx, L.cz, L.x, j, i);
       });
-      const LevelArrays<T>& C = lv[l + 1];
+      const CycleLevel<T>& C = lv[l + 1];
       team_for_spans(t, C.spans, [&](const int J, const int I) { restrict_at(L, C, J, I); });
     }
-    const LevelArrays<T>& Z = lv[count - 1];
+    const CycleLevel<T>& Z = lv[count - 1];
     team_for_2d(t, 1, Z.nz, 1, Z.nx, [&](const int j, const int i) { dense_solve_at(inverse, Z, j, i); });
     for (int l = count - 2; l >= 0; --l) {
-      const LevelArrays<T>& L = lv[l];
-      const LevelArrays<T>& C = lv[l + 1];
+      const CycleLevel<T>& L = lv[l];
+      const CycleLevel<T>& C = lv[l + 1];
       team_for_spans(t, L.spans, [&](const int j, const int i) { prolong_at(L, C, j, i); });
       smooth(t, L, post_smooth, false, false);
     }
@@ -607,7 +625,7 @@ void cycle(std::vector<LevelArrays<T>>& levels, int l, const Multigrid::Options&
   if (l == fused_from) {
     FusedCycle<T> f;
     f.count = static_cast<int>(levels.size()) - l;
-    for (int k = 0; k < f.count; ++k) f.lv[k] = levels[l + k];
+    for (int k = 0; k < f.count; ++k) f.lv[k] = cycle_level(levels[l + k]);
     f.pre_smooth = opt.pre_smooth, f.post_smooth = opt.post_smooth;
     f.inverse = coarse.inverse();
     par_team("mg_fused_cycle", f);
@@ -622,14 +640,14 @@ void cycle(std::vector<LevelArrays<T>>& levels, int l, const Multigrid::Options&
   residual(lv, lv.b, lv.x, lv.r);
   LevelArrays<T>& c = levels[l + 1];
   {
-    const LevelArrays<T> F = lv, C = c;
+    const CycleLevel<T> F = cycle_level(lv), C = cycle_level(c);
     par_for_spans(
         "mg_restrict", c.spans,
         KOKKOS_LAMBDA(const int J, const int I) { restrict_at(F, C, J, I); });
   }
   cycle(levels, l + 1, opt, coarse, fused_from);
   {
-    const LevelArrays<T> F = lv, C = c;
+    const CycleLevel<T> F = cycle_level(lv), C = cycle_level(c);
     par_for_spans(
         "mg_prolong", lv.spans, KOKKOS_LAMBDA(const int j, const int i) { prolong_at(F, C, j, i); });
   }

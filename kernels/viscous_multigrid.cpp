@@ -176,11 +176,14 @@ KOKKOS_INLINE_FUNCTION Real apply_w(const S& sw, const S& sx, const O& ow, const
 }
 
 // What the V-cycle reads and writes on one level (a part of ViscousLevel,
-// small enough for the fused coarse cycle to carry several levels).
+// small enough for the fused coarse cycle to carry several levels), as
+// unmanaged views: the copies into each kernel count no references.
+using Unmanaged2D = Kokkos::View<Real**, Layout, MemSpace, Kokkos::MemoryTraits<Kokkos::Unmanaged>>;
+using Unmanaged3D = Kokkos::View<Real***, Layout, MemSpace, Kokkos::MemoryTraits<Kokkos::Unmanaged>>;
 struct CycleArrays {
   IndexRange r;
-  RealArray2D ou, ow, xu, xw, bu, bw, ru, rw;
-  RealArray3D su, sw, sx;
+  Unmanaged2D ou, ow, xu, xw, bu, bw, ru, rw;
+  Unmanaged3D su, sw, sx;
   RowSpans span_u, span_w, span_uw;
 };
 inline CycleArrays cycle_arrays(const ViscousLevel& L) {
@@ -232,11 +235,10 @@ KOKKOS_INLINE_FUNCTION int fine_of(int fine_start, int coarse_start, int c) {
 
 // Coarse (cu, cw) = Pᵀ (fu, fw) at coarse point (J, I), where it is open
 // (ou, ow of the coarse level; 0 elsewhere).
-KOKKOS_INLINE_FUNCTION void restrict_at(const IndexRange& rf, const IndexRange& rc,
-                                        const RealArray2D& ou, const RealArray2D& ow,
-                                        const RealArray2D& fu, const RealArray2D& fw,
-                                        const RealArray2D& cu, const RealArray2D& cw, int J,
-                                        int I) {
+template <class V>
+KOKKOS_INLINE_FUNCTION void restrict_at(const IndexRange& rf, const IndexRange& rc, const V& ou,
+                                        const V& ow, const V& fu, const V& fw, const V& cu,
+                                        const V& cw, int J, int I) {
   const int j0 = fine_of(rf.js, rc.js, J), i0 = fine_of(rf.is, rc.is, I);
   // Across a coarse face's rows: ¼ ¾ ¾ ¼; along from face to face: ½ 1 ½.
   const Real across[4] = {0.25, 0.75, 0.75, 0.25}, along[3] = {0.5, 1, 0.5};
@@ -333,10 +335,10 @@ void residual(const ViscousLevel& level) {
 void restrict_to(const ViscousLevel& F, const RealArray2D& fu, const RealArray2D& fw,
                  const ViscousLevel& C, const RealArray2D& cu, const RealArray2D& cw) {
   const IndexRange rf = F.grid.range, rc = C.grid.range;
-  const auto ou = C.open_u, ow = C.open_w;
+  const Unmanaged2D ou = C.open_u, ow = C.open_w, fu_ = fu, fw_ = fw, cu_ = cu, cw_ = cw;
   par_for_spans(
       "vmg_restrict", C.span_uw, KOKKOS_LAMBDA(const int J, const int I) {
-        restrict_at(rf, rc, ou, ow, fu, fw, cu, cw, J, I);
+        restrict_at(rf, rc, ou, ow, fu_, fw_, cu_, cw_, J, I);
       });
 }
 
