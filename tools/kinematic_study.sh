@@ -8,8 +8,8 @@
 #
 #   tools/kinematic_study.sh [OUT] [GRIDS] [SCHEMES]
 #     OUT      run folders (default runs/kinematic)
-#     GRIDS    cells across the 0.2 m drum (default "100 200 400": Δx = 2, 1, 0.5 mm; 800 = 0.25 mm)
-#     SCHEMES  default "second_order first_order"; also "superbee"
+#     GRIDS    cells across the 0.1 m drum (default "50 100 200 400": Δx = 2, 1, 0.5, 0.25 mm)
+#     SCHEMES  default "superbee second_order first_order"
 #
 # A finished grid is skipped, an interrupted one continued from its checkpoint.
 # Then docs/kinematic/S_kinematic.csv and docs/kinematic/S_kinematic.png are
@@ -18,8 +18,8 @@
 set -euo pipefail
 ROOT=$(cd "$(dirname "$0")/.." && pwd)
 OUT=${1:-runs/kinematic}
-GRIDS=${2:-"100 200 400"}
-SCHEMES=${3:-"second_order first_order"}
+GRIDS=${2:-"50 100 200 400"}
+SCHEMES=${3:-"superbee second_order first_order"}
 BIN=${DRUMSEG:-$ROOT/build/drumseg}
 for n in $GRIDS; do
   for s in $SCHEMES; do
