@@ -1,7 +1,6 @@
 #include "multigrid.hpp"
 
 #include <Eigen/SparseCholesky>
-#include <algorithm>
 #include <Eigen/SparseCore>
 #include <stdexcept>
 
@@ -102,11 +101,12 @@ KOKKOS_INLINE_FUNCTION void dense_solve_at(const Kokkos::View<Real**, Layout, Me
 // the fused kernel), the factorisation gives the dense inverse, which goes to
 // the device once per operator: each coarsest solve is then one kernel,
 // x = A⁻¹ b in a fixed order, with no host round trip (the device's coarsest
-// level is kept small for it, Multigrid::Options). The regularisation puts a
-// large constant mode into A⁻¹ (a pure-Neumann solve removes the mean
-// afterwards); its rounding in the product is ~1e-8 of the solution at these
-// sizes, a preconditioner's accuracy. Its arrays are allocated once, with the
-// hierarchy: a new operator is only factorised.
+// level is kept small for it, Multigrid::Options). For a pure-Neumann
+// operator the regularisation puts a large constant mode into A⁻¹: the LDLᵀ
+// solve leaves it as a constant offset (the pure-Neumann solve removes the
+// mean afterwards), and the dense inverse is the pseudo-inverse instead
+// (factorise()). Its arrays are allocated once, with the hierarchy: a new
+// operator is only factorised.
 class CoarseSolver {
  public:
   CoarseSolver(const MGLevel& lv, bool dense)
@@ -180,7 +180,7 @@ class CoarseSolver {
         for (int r = 0; r < n; ++r) e[r] = part_[r] == k ? -share : 0;
       e[c] += 1;
       Eigen::VectorXd col = ldlt_.solve(e);
-      for (int r = 0; r < n; ++r) e[r] = 0;
+      e.setZero();
       if (neumann) {
         double mean = 0;
         for (int r = 0; r < n; ++r)
@@ -277,16 +277,8 @@ Multigrid::Multigrid(int nx, int nz, Options opt) : opt_(opt) {
     levels_.push_back(make_level((f.nx + 1) / 2, (f.nz + 1) / 2));
   }
   make_float_levels();
-  // The fused coarse cycle takes the levels of at most kFusedLevelCells cells
-  // above the coarsest (at least one; never the fine level, which works on
-  // the caller's arrays).
-  fused_from_ = levels();
-  if (opt_.fuse_coarse_levels) {
-    int l = levels() - 1;
-    while (l > 1 && long(levels_[l - 1].nx) * levels_[l - 1].nz <= kFusedLevelCells) --l;
-    if (l < levels() - 1) fused_from_ = l;
-    fused_from_ = std::max(fused_from_, levels() - kMaxFusedLevels);
-  }
+  fused_from_ = first_fused_level(opt_.fuse_coarse_levels, levels(),
+                                  [&](int l) { return long(levels_[l].nx) * levels_[l].nz; });
   coarse_ = std::make_unique<CoarseSolver>(levels_.back(), opt_.dense_coarsest || fused_from_ < levels());
 }
 

@@ -24,6 +24,7 @@
 // coarse cycle (one launch per V-cycle for them instead of ≈ 11 per level).
 #pragma once
 
+#include <algorithm>
 #include <memory>
 #include <vector>
 
@@ -67,6 +68,19 @@ struct CoarseLevels {
   static CoarseLevels from(const NumericsConfig& n) { return {n.coarsest_cells, n.coarse_cycle, false}; }
 };
 
+// The first level of the fused coarse cycle in a hierarchy of `levels`
+// levels, level l of cells(l) cells: the levels of at most kFusedLevelCells
+// cells above the coarsest (at least one; never the fine level, which works
+// on the caller's arrays), at most kMaxFusedLevels with the coarsest;
+// `levels` where none is fused.
+template <class Cells>
+int first_fused_level(bool fused, int levels, const Cells& cells) {
+  if (!fused) return levels;
+  int l = levels - 1;
+  while (l > 1 && cells(l - 1) <= kFusedLevelCells) --l;
+  return l < levels - 1 ? std::max(l, levels - kMaxFusedLevels) : levels;
+}
+
 template <class T>
 struct LevelArrays {
   int nx = 0, nz = 0;
@@ -98,6 +112,12 @@ class Multigrid {
     // The coarsest level by its dense inverse also where the levels run one
     // by one on the host (as a device solves it; for tests).
     bool dense_coarsest = false;
+    // The three above as `coarse` sets them.
+    void set_coarse_levels(const CoarseLevels& coarse) {
+      coarsest_cells = coarse.cells();
+      fuse_coarse_levels = coarse.fused();
+      dense_coarsest = coarse.dense_coarsest;
+    }
     // Arithmetic of vcycle(): Real, or float under the Krylov method's Real
     // (half the memory traffic); apply() and residual() are always Real.
     Precision precision = Precision::Double;

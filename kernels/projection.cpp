@@ -9,9 +9,7 @@ namespace {
 Multigrid::Options pressure_multigrid(Precision precision, const CoarseLevels& coarse) {
   Multigrid::Options o;
   o.precision = precision;
-  o.coarsest_cells = coarse.cells();
-  o.fuse_coarse_levels = coarse.fused();
-  o.dense_coarsest = coarse.dense_coarsest;
+  o.set_coarse_levels(coarse);
   return o;
 }
 }  // namespace

@@ -34,9 +34,7 @@ Multigrid::Options block_multigrid(int smoothing, Precision precision, const Coa
   Multigrid::Options o;
   o.pre_smooth = o.post_smooth = smoothing;
   o.precision = precision;
-  o.coarsest_cells = coarse.cells();
-  o.fuse_coarse_levels = coarse.fused();
-  o.dense_coarsest = coarse.dense_coarsest;
+  o.set_coarse_levels(coarse);
   return o;
 }
 

@@ -1,7 +1,6 @@
 #include "viscous_multigrid.hpp"
 
 #include <Eigen/SparseCholesky>
-#include <algorithm>
 #include <Eigen/SparseCore>
 #include <cmath>
 #include <stdexcept>
@@ -693,16 +692,9 @@ ViscousMultigrid::ViscousMultigrid(const Grid& fine, const DrumShape& drum,
     vmg::set_spans(c);
     levels_.push_back(c);
   }
-  // The fused coarse cycle takes the levels of at most kFusedLevelCells cells
-  // above the coarsest (at least one; never the fine level).
-  fused_from_ = levels();
-  if (coarse.fused()) {
-    int l = levels() - 1;
-    while (l > 1 && long(levels_[l - 1].grid.range.nx) * levels_[l - 1].grid.range.nz <=
-                        kFusedLevelCells)
-      --l;
-    if (l < levels() - 1) fused_from_ = std::max(l, levels() - kMaxFusedLevels);
-  }
+  fused_from_ = first_fused_level(coarse.fused(), levels(), [&](int l) {
+    return long(levels_[l].grid.range.nx) * levels_[l].grid.range.nz;
+  });
   coarse_ = std::make_unique<ViscousCoarseSolver>(levels_.back(),
                                                   coarse.dense_coarsest || fused_from_ < levels());
   Kokkos::fence();
