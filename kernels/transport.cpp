@@ -272,17 +272,14 @@ KOKKOS_INLINE_FUNCTION void face_offsets(SlopeLimiter lim, Real a, Real b, Real&
   lo = hi = 0;
   if (!(a * b > 0)) return;
   const Real aa = std::fabs(a), bb = std::fabs(b), sg = a > 0 ? Real(1) : Real(-1);
-  auto min3 = [](Real x, Real y, Real z) {
-    const Real m = x < y ? x : y;
-    return m < z ? m : z;
-  };
+  auto min2 = [](Real x, Real y) { return x < y ? x : y; };
+  auto max2 = [](Real x, Real y) { return x > y ? x : y; };
+  auto min3 = [&](Real x, Real y, Real z) { return min2(min2(x, y), z); };
   if (lim == SlopeLimiter::Koren) {
     hi = sg * Real(0.5) * min3(2 * aa, (aa + 2 * bb) / 3, 2 * bb);
     lo = -sg * Real(0.5) * min3(2 * bb, (2 * aa + bb) / 3, 2 * aa);
     return;
   }
-  auto max2 = [](Real x, Real y) { return x > y ? x : y; };
-  auto min2 = [](Real x, Real y) { return x < y ? x : y; };
   const Real s = lim == SlopeLimiter::VanLeer    ? 2 * a * b / (a + b)
                  : lim == SlopeLimiter::Superbee ? sg * max2(min2(2 * aa, bb), min2(aa, 2 * bb))
                                                  : sg * min3(2 * aa, 2 * bb, Real(0.5) * (aa + bb));
