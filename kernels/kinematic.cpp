@@ -133,7 +133,7 @@ void KinematicFlow::set_flow(double t, PhaseTransport& transport) {
   const auto p = p_.fields.pressure;
   const Real rg = p_.config.mixture.packing_fraction * p_.config.mixture.intrinsic_density *
                   p_.config.drum.gravity;
-  const Real s = surface_;
+  const Real s = surface_, R2 = Real(radius_ * radius_);
   par_for_2d(
       "kinematic_strain_pressure", 0, r.cells_z() - 1, 0, r.cells_x() - 1,
       KOKKOS_LAMBDA(int j, int i) {
@@ -142,11 +142,38 @@ void KinematicFlow::set_flow(double t, PhaseTransport& transport) {
           p(j, i) = 0;
           return;
         }
-        Real X, Z, d;
-        lab(g.x_centre(i), g.z_centre(j), X, Z);
-        m.psi(X, Z, &d);
-        strain(j, i) = d;
-        p(j, i) = Z < s ? rg * (s - Z) : Real(0);
+        // ‖D‖ and p of the grains in the cell: their means over the points of
+        // a 4 × 4 sub-grid that lie in the grains (below the free surface,
+        // inside the drum), so that a cell across the surface or the layer's
+        // base gets the share of the layer it holds (sampling its centre
+        // alone gave the grains of a cell centred above the surface the air's
+        // ‖D‖ = 0, and a 2 mm grid S(8 s) 32 % lower). A cell with no such
+        // point takes the layer's ‖D‖ at the surface and p = 0.
+        constexpr int kSub = 4;
+        Real sum_d = 0, sum_p = 0;
+        int in = 0;
+        for (int b = 0; b < kSub; ++b)
+          for (int a = 0; a < kSub; ++a) {
+            const Real x = g.x_face(i) + (a + Real(0.5)) * h / kSub;
+            const Real z = g.z_face(j) + (b + Real(0.5)) * h / kSub;
+            Real X, Z, d;
+            lab(x, z, X, Z);
+            if (!(Z < s) || x * x + z * z >= R2) continue;
+            m.psi(X, Z, &d);
+            sum_d += d;
+            sum_p += rg * (s - Z);
+            ++in;
+          }
+        if (in > 0) {
+          strain(j, i) = sum_d / in;
+          p(j, i) = sum_p / in;
+        } else {
+          Real X, Z, d;
+          lab(g.x_centre(i), g.z_centre(j), X, Z);
+          m.psi(X, s - Real(1e-9) * m.R, &d);
+          strain(j, i) = d;
+          p(j, i) = 0;
+        }
       });
   max_speed_ = max_face_speed(r, u, w);
 }

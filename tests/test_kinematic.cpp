@@ -92,6 +92,57 @@ TEST(Kinematic, FlowIsDivergenceFreeAtRestInTheBulkAndTurnsTheAir) {
   EXPECT_LT(air, 1e-12);
 }
 
+// ‖D‖ and p of a cell are those of the grains in it: a cell whose centre lies
+// just above the free surface still holds the layer's top and gets its ‖D‖
+// (sampling the centre alone gave it the air's 0, and a 2 mm grid 32 % less
+// S at 8 s), and a small p between 0 and the hydrostatic p of its lowest
+// corner; a cell across the layer's base gets part of the layer's ‖D‖.
+TEST(Kinematic, CellsAcrossTheSurfaceAndTheBaseGetTheirGrainsShare) {
+  Problem p = kinematic_problem(100);  // Δx = 2 mm, the 5 mm layer 2.5 cells deep
+  PhaseTransport tr(p);
+  KinematicFlow flow(p);
+  const double t = 1.3, om = p.config.omega(), R = 0.1, s = p.surface_height, h0 = 5e-3;
+  flow.set_flow(t, tr);
+  const double zb0 = s - h0, us = -om * (R * R - zb0 * zb0) / h0 + om * zb0;
+  const double d0 = std::fabs(us + om * zb0) / (2 * h0);
+  const double rg = p.config.mixture.packing_fraction * p.config.mixture.intrinsic_density *
+                    p.config.drum.gravity;
+  const double L = std::sqrt(R * R - s * s), h = p.grid.dx;
+  const double ct = std::cos(om * t), st = std::sin(om * t);
+  auto d = Kokkos::create_mirror_view_and_copy(HostSpace(), flow.strain());
+  auto pr = Kokkos::create_mirror_view_and_copy(HostSpace(), p.fields.pressure);
+  auto kappa = Kokkos::create_mirror_view_and_copy(HostSpace(), p.cut.volume_fraction);
+  const auto& r = p.grid.range;
+  int above = 0, base = 0;
+  for (int j = r.js; j <= r.je; ++j)
+    for (int i = r.is; i <= r.ie; ++i) {
+      if (!(kappa(j, i) == 1)) continue;
+      const double x = p.grid.x_centre(i), z = p.grid.z_centre(j);
+      const double X = x * ct - z * st, Z = x * st + z * ct;  // laboratory frame
+      if (std::fabs(X) > 0.3 * L) continue;
+      const double reach = 0.5 * h * (std::fabs(ct) + std::fabs(st));  // centre to lowest corner
+      const double zb = s - h0 * (1 - X * X / (L * L));
+      // Centre above, the lowest of the 4 × 4 sample points (within 0.18 h of
+      // the lowest corner) below.
+      if (Z > s && Z - reach < s - 0.25 * h) {
+        ++above;
+        EXPECT_GT(d(j, i), 0.95 * d0) << "cell (" << j << ", " << i << ")";
+        EXPECT_GT(pr(j, i), 0);
+        EXPECT_LT(pr(j, i), rg * (s - (Z - reach)));
+      }
+      if (Z - reach > zb - h && Z + reach < zb + h && std::fabs(Z - zb) < 0.25 * h &&
+          Z + reach < s) {  // across the base, all below the surface
+        ++base;
+        EXPECT_GT(d(j, i), 0.1 * d0) << "cell (" << j << ", " << i << ")";
+        EXPECT_LT(d(j, i), 0.9 * d0) << "cell (" << j << ", " << i << ")";
+      }
+    }
+  std::printf("kinematic: %d cells centred above the surface, %d across the layer's base\n", above,
+              base);
+  EXPECT_GE(above, 3);
+  EXPECT_GE(base, 3);
+}
+
 TEST(Kinematic, TransportConservesStaysBoundedAndSegregates) {
   for (const char* scheme : {"second_order", "first_order"}) {
     Problem p = kinematic_problem(64, {std::string("numerics.transport_scheme=\"") + scheme + "\"",
