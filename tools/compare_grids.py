@@ -1,0 +1,187 @@
+#!/usr/bin/python3
+"""Where a coarse grid's S falls short: snapshots of one case on several grids
+at the same time, the finest averaged onto each coarser grid.
+
+    /usr/bin/python3 tools/compare_grids.py FINE.h5 COARSE.h5 [COARSE.h5 ...] \\
+        [-o OUT.png] [--at X1,X2,...]
+
+Prints, for each coarser grid: S on that grid, and S of the finest snapshot
+averaged onto it (each coarse cell gets the finest cells' small-grain and
+grain volume inside it, so the concentration is what a perfect solution
+projected onto that grid would hold). If the two S of the finest (its own
+and averaged) are close, the coarse grid could hold the fine answer and its
+shortfall is in how it gets there, not in the measure.
+
+The figure (default OUT: compare_grids.png beside FINE.h5): the small-grain
+concentration c against depth below the free surface at positions X along
+it (laboratory frame, metres from the drum's centre; default -0.02,0,0.02),
+for every grid; and a map, in the drum's frame, of the first COARSE grid's c
+minus the finest's averaged onto it. The depth needs the flat free surface
+of the prescribed-flow drum (`problem.kind = "kinematic"`, the snapshot's
+/drum attribute surface_height_t0); for other runs only the S are printed
+and the map drawn.
+
+The grids must share the drum and the cell edges of the coarser ones must
+lie on edges of the finest (cells_across a multiple, as tools/kinematic_study.sh
+runs them). Needs Debian's python3-h5py, -numpy and -matplotlib.
+"""
+import argparse
+import sys
+
+import h5py
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+
+def load(path):
+    with h5py.File(path, "r") as f:
+        a = f.attrs
+        fl = f["fields"]
+        small = [k for k in fl if k.startswith("phi_") and k not in ("phi_air", "phi_grains")]
+        if "phi_small" not in fl:
+            raise SystemExit(f"{path}: no phi_small field (species {small}); a bidisperse small/large run is needed")
+        d = {k: np.array(fl[k]) for k in ("kappa", "phi_small", "phi_grains")}
+        d.update(nx=int(a["nx"]), nz=int(a["nz"]), dx=float(a["dx"]), x0=float(a["x0"]),
+                 z0=float(a["z0"]), t=float(a["time"]), theta=float(a["drum_rotation_angle"]),
+                 path=path)
+        d["surface"] = f["drum"].attrs.get("surface_height_t0") if "drum" in f else None
+    return d
+
+
+def intensity(ps, pg, k):
+    """Danckwerts S over the grains, each cell weighted by φ^g κ (SPEC §5)."""
+    w = pg * k
+    m = w > 0
+    c = np.where(pg > 0, ps / np.where(pg > 0, pg, 1), 0)
+    cbar = (ps * k)[m].sum() / w[m].sum()
+    return float(np.sqrt(((c - cbar) ** 2 * w)[m].sum() / (cbar * (1 - cbar) * w[m].sum())))
+
+
+def average_onto(fine, coarse):
+    """The finest grid's volumes summed over each coarse cell: (φ^s, φ^g, κ) there."""
+    r = coarse["dx"] / fine["dx"]
+    ri = int(round(r))
+    ox = (coarse["x0"] - fine["x0"]) / fine["dx"]
+    oz = (coarse["z0"] - fine["z0"]) / fine["dx"]
+    if abs(r - ri) > 1e-6 or abs(ox - round(ox)) > 1e-6 or abs(oz - round(oz)) > 1e-6:
+        raise SystemExit(f"{coarse['path']}: its cells are not unions of {fine['path']}'s "
+                         f"(ratio {r:.4f}, offset {ox:.3f}, {oz:.3f} cells)")
+    ox, oz = int(round(ox)), int(round(oz))
+    nz, nx = coarse["nz"], coarse["nx"]
+
+    def blocks(a):
+        full = np.zeros((nz * ri, nx * ri))
+        # fine cell (J, I) lies in coarse cell ((J - oz) // ri, (I - ox) // ri)
+        js, is_ = max(0, oz), max(0, ox)
+        je, ie = min(a.shape[0], oz + nz * ri), min(a.shape[1], ox + nx * ri)
+        full[js - oz:je - oz, is_ - ox:ie - ox] = a[js:je, is_:ie]
+        return full.reshape(nz, ri, nx, ri).sum(axis=(1, 3))
+
+    k = fine["kappa"]
+    vk = blocks(k)
+    safe = np.where(vk > 0, vk, 1)
+    return blocks(fine["phi_small"] * k) / safe, blocks(fine["phi_grains"] * k) / safe, vk / ri**2
+
+
+def deficit_by_region(coarse, ps, pg, k):
+    """Split Σ w (c − c̄)² of the averaged finest minus that of the coarse grid
+    over three regions set by the averaged finest's c: large-rich (c < 0.2),
+    small-rich (c > 0.6) and between; each share of the total difference."""
+    def terms(phs, phg, kap):
+        w = phg * kap
+        c = np.where(phg > 0, phs / np.where(phg > 0, phg, 1), 0)
+        cbar = (phs * kap)[w > 0].sum() / w[w > 0].sum()
+        return w * (c - cbar) ** 2
+    tf = terms(ps, pg, k)
+    tc = terms(coarse["phi_small"], coarse["phi_grains"], coarse["kappa"])
+    cf = np.where(pg > 0, ps / np.where(pg > 0, pg, 1), 0.5)
+    total = tf.sum() - tc.sum()
+    out = []
+    for name, m in (("large-rich (c < 0.2)", cf < 0.2), ("between", (cf >= 0.2) & (cf <= 0.6)),
+                    ("small-rich (c > 0.6)", cf > 0.6)):
+        out.append((name, float((tf[m].sum() - tc[m].sum()) / total) if total != 0 else 0.0))
+    return out
+
+
+def profile(d, x_lab, half_width):
+    """c and φ^g of the cells whose centre is within half_width of x_lab
+    (laboratory frame), against depth below the free surface."""
+    xc = d["x0"] + (np.arange(d["nx"]) + 0.5) * d["dx"]
+    zc = d["z0"] + (np.arange(d["nz"]) + 0.5) * d["dx"]
+    xd, zd = np.meshgrid(xc, zc)
+    c, s = np.cos(d["theta"]), np.sin(d["theta"])
+    xl, zl = c * xd - s * zd, s * xd + c * zd
+    m = (np.abs(xl - x_lab) < half_width) & (d["phi_grains"] > 1e-3) & (d["kappa"] > 0)
+    depth = (d["surface"] - zl)[m]
+    conc = (d["phi_small"] / np.where(d["phi_grains"] > 0, d["phi_grains"], 1))[m]
+    o = np.argsort(depth)
+    return depth[o], conc[o]
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
+                                 formatter_class=argparse.RawDescriptionHelpFormatter, epilog=__doc__)
+    ap.add_argument("fine")
+    ap.add_argument("coarse", nargs="+")
+    ap.add_argument("-o", "--out")
+    ap.add_argument("--at", default="-0.02,0,0.02", help="positions along the surface, m (lab frame)")
+    args = ap.parse_args()
+    fine = load(args.fine)
+    coarse = [load(p) for p in args.coarse]
+    for c in coarse:
+        if abs(c["t"] - fine["t"]) > 1e-9:
+            raise SystemExit(f"{c['path']}: t = {c['t']} s, {fine['path']}: t = {fine['t']} s")
+    s_fine = intensity(fine["phi_small"], fine["phi_grains"], fine["kappa"])
+    print(f"t = {fine['t']:g} s; finest grid dx = {fine['dx'] * 1e3:g} mm: S = {s_fine:.4f}")
+    print("dx_mm,S_grid,S_finest_averaged_onto_it,S_finest,grid_vs_finest,averaged_vs_finest")
+    maps, shares = {}, []
+    for c in sorted(coarse, key=lambda d: -d["dx"]):
+        ps, pg, k = average_onto(fine, c)
+        s_avg = intensity(ps, pg, k)
+        s_c = intensity(c["phi_small"], c["phi_grains"], c["kappa"])
+        print(f"{c['dx'] * 1e3:g},{s_c:.4f},{s_avg:.4f},{s_fine:.4f},"
+              f"{s_c / s_fine - 1:+.3f},{s_avg / s_fine - 1:+.3f}")
+        maps[c["path"]] = (c, np.where(pg > 1e-9, ps / np.where(pg > 0, pg, 1), np.nan))
+        shares.append((c["dx"], deficit_by_region(c, ps, pg, k)))
+
+    print("where the coarse grid's S² falls short of the averaged finest's, by the averaged "
+          "finest's c (share of the deficit of Σ w (c − c̄)²):")
+    for dx, sh in shares:
+        print(f"  dx = {dx * 1e3:g} mm: " + ", ".join(f"{name} {v:+.2f}" for name, v in sh))
+    positions = [float(v) for v in args.at.split(",")] if fine["surface"] is not None else []
+    ncol = len(positions) + 1
+    fig, ax = plt.subplots(1, ncol, figsize=(4.2 * ncol, 4.2), squeeze=False)
+    ax = ax[0]
+    for a, x in zip(ax, positions):
+        for d in [fine] + sorted(coarse, key=lambda d: d["dx"]):
+            dep, cc = profile(d, x, 0.51 * d["dx"])
+            a.plot(dep * 1e3, cc, ".-", ms=3, lw=1, label=f"Δx = {d['dx'] * 1e3:g} mm")
+        a.set_xlim(-1.5, 10)
+        a.set_ylim(0, 1)
+        a.set_xlabel("depth below the free surface (mm)")
+        a.set_ylabel("concentration of small")
+        a.set_title(f"x = {x * 1e3:g} mm along the surface")
+        a.grid(alpha=0.3)
+        a.legend(fontsize=7)
+    c, cf = maps[coarse[0]["path"]]
+    cc = np.where(c["phi_grains"] > 1e-9, c["phi_small"] / np.where(c["phi_grains"] > 0, c["phi_grains"], 1), np.nan)
+    ext = [c["x0"], c["x0"] + c["nx"] * c["dx"], c["z0"], c["z0"] + c["nz"] * c["dx"]]
+    im = ax[-1].imshow((cc - cf)[:, :], origin="lower", cmap="bwr", vmin=-0.5, vmax=0.5,
+                       extent=[e * 1e3 for e in ext])
+    ax[-1].set_title(f"c at Δx = {c['dx'] * 1e3:g} mm minus\nΔx = {fine['dx'] * 1e3:g} mm averaged onto it (drum frame)",
+                     fontsize=9)
+    ax[-1].set_xlabel("x (mm)")
+    plt.colorbar(im, ax=ax[-1], fraction=0.046)
+    fig.suptitle(f"t = {fine['t']:g} s", fontsize=10)
+    fig.tight_layout()
+    out = args.out or args.fine.rsplit("/", 1)[0] + "/compare_grids.png" if "/" in args.fine else "compare_grids.png"
+    fig.savefig(out, dpi=90)
+    print(f"wrote {out}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
