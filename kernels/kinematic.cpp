@@ -147,7 +147,7 @@ void KinematicFlow::set_flow(double t, PhaseTransport& transport) {
         // inside the drum), so that a cell across the surface or the layer's
         // base gets the share of the layer it holds (sampling its centre
         // alone gave the grains of a cell centred above the surface the air's
-        // ‖D‖ = 0, and a 2 mm grid S(8 s) 32 % lower). A cell with no such
+        // ‖D‖ = 0, and a 2 mm grid S(8 s) 21 % lower). A cell with no such
         // point takes the layer's ‖D‖ at the surface and p = 0.
         constexpr int kSub = 4;
         Real sum_d = 0, sum_p = 0;

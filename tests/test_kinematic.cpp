@@ -94,7 +94,7 @@ TEST(Kinematic, FlowIsDivergenceFreeAtRestInTheBulkAndTurnsTheAir) {
 
 // ‖D‖ and p of a cell are those of the grains in it: a cell whose centre lies
 // just above the free surface still holds the layer's top and gets its ‖D‖
-// (sampling the centre alone gave it the air's 0, and a 2 mm grid 32 % less
+// (sampling the centre alone gave it the air's 0, and a 2 mm grid 21 % less
 // S at 8 s), and a small p between 0 and the hydrostatic p of its lowest
 // corner; a cell across the layer's base gets part of the layer's ‖D‖.
 TEST(Kinematic, CellsAcrossTheSurfaceAndTheBaseGetTheirGrainsShare) {
