@@ -133,7 +133,7 @@ void KinematicFlow::set_flow(double t, PhaseTransport& transport) {
   const auto p = p_.fields.pressure;
   const Real rg = p_.config.mixture.packing_fraction * p_.config.mixture.intrinsic_density *
                   p_.config.drum.gravity;
-  const Real s = surface_, R2 = Real(radius_ * radius_);
+  const Real s = surface_;
   par_for_2d(
       "kinematic_strain_pressure", 0, r.cells_z() - 1, 0, r.cells_x() - 1,
       KOKKOS_LAMBDA(int j, int i) {
@@ -158,7 +158,7 @@ void KinematicFlow::set_flow(double t, PhaseTransport& transport) {
             const Real z = g.z_face(j) + (b + Real(0.5)) * h / kSub;
             Real X, Z, d;
             lab(x, z, X, Z);
-            if (!(Z < s) || x * x + z * z >= R2) continue;
+            if (!(Z < s) || x * x + z * z >= m.R * m.R) continue;
             m.psi(X, Z, &d);
             sum_d += d;
             sum_p += rg * (s - Z);

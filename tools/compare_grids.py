@@ -51,13 +51,23 @@ def load(path):
     return d
 
 
+def concentration(ps, pg, empty):
+    """c = φ^s/φ^g, `empty` where a cell holds no grains."""
+    return np.where(pg > 0, ps / np.where(pg > 0, pg, 1), empty)
+
+
+def variance_terms(ps, pg, k):
+    """Per cell w (c − c̄)², w = φ^g κ, and c̄ (SPEC §5's weights)."""
+    w = pg * k
+    cbar = (ps * k)[w > 0].sum() / w[w > 0].sum()
+    return w * (concentration(ps, pg, 0) - cbar) ** 2, cbar
+
+
 def intensity(ps, pg, k):
     """Danckwerts S over the grains, each cell weighted by φ^g κ (SPEC §5)."""
+    terms, cbar = variance_terms(ps, pg, k)
     w = pg * k
-    m = w > 0
-    c = np.where(pg > 0, ps / np.where(pg > 0, pg, 1), 0)
-    cbar = (ps * k)[m].sum() / w[m].sum()
-    return float(np.sqrt(((c - cbar) ** 2 * w)[m].sum() / (cbar * (1 - cbar) * w[m].sum())))
+    return float(np.sqrt(terms[w > 0].sum() / (cbar * (1 - cbar) * w[w > 0].sum())))
 
 
 def average_onto(fine, coarse):
@@ -90,14 +100,9 @@ def deficit_by_region(coarse, ps, pg, k):
     """Split Σ w (c − c̄)² of the averaged finest minus that of the coarse grid
     over three regions set by the averaged finest's c: large-rich (c < 0.2),
     small-rich (c > 0.6) and between; each share of the total difference."""
-    def terms(phs, phg, kap):
-        w = phg * kap
-        c = np.where(phg > 0, phs / np.where(phg > 0, phg, 1), 0)
-        cbar = (phs * kap)[w > 0].sum() / w[w > 0].sum()
-        return w * (c - cbar) ** 2
-    tf = terms(ps, pg, k)
-    tc = terms(coarse["phi_small"], coarse["phi_grains"], coarse["kappa"])
-    cf = np.where(pg > 0, ps / np.where(pg > 0, pg, 1), 0.5)
+    tf = variance_terms(ps, pg, k)[0]
+    tc = variance_terms(coarse["phi_small"], coarse["phi_grains"], coarse["kappa"])[0]
+    cf = concentration(ps, pg, 0.5)
     total = tf.sum() - tc.sum()
     out = []
     for name, m in (("large-rich (c < 0.2)", cf < 0.2), ("between", (cf >= 0.2) & (cf <= 0.6)),
@@ -107,8 +112,8 @@ def deficit_by_region(coarse, ps, pg, k):
 
 
 def profile(d, x_lab, half_width):
-    """c and φ^g of the cells whose centre is within half_width of x_lab
-    (laboratory frame), against depth below the free surface."""
+    """Depth below the free surface and c of the cells with grains whose centre
+    is within half_width of x_lab (laboratory frame), sorted by depth."""
     xc = d["x0"] + (np.arange(d["nx"]) + 0.5) * d["dx"]
     zc = d["z0"] + (np.arange(d["nz"]) + 0.5) * d["dx"]
     xd, zd = np.meshgrid(xc, zc)
@@ -116,7 +121,7 @@ def profile(d, x_lab, half_width):
     xl, zl = c * xd - s * zd, s * xd + c * zd
     m = (np.abs(xl - x_lab) < half_width) & (d["phi_grains"] > 1e-3) & (d["kappa"] > 0)
     depth = (d["surface"] - zl)[m]
-    conc = (d["phi_small"] / np.where(d["phi_grains"] > 0, d["phi_grains"], 1))[m]
+    conc = concentration(d["phi_small"], d["phi_grains"], 0)[m]
     o = np.argsort(depth)
     return depth[o], conc[o]
 
@@ -144,7 +149,7 @@ def main():
         s_c = intensity(c["phi_small"], c["phi_grains"], c["kappa"])
         print(f"{c['dx'] * 1e3:g},{s_c:.4f},{s_avg:.4f},{s_fine:.4f},"
               f"{s_c / s_fine - 1:+.3f},{s_avg / s_fine - 1:+.3f}")
-        maps[c["path"]] = (c, np.where(pg > 1e-9, ps / np.where(pg > 0, pg, 1), np.nan))
+        maps[c["path"]] = (c, np.where(pg > 1e-9, concentration(ps, pg, 0), np.nan))
         shares.append((c["dx"], deficit_by_region(c, ps, pg, k)))
 
     print("where the coarse grid's S² falls short of the averaged finest's, by the averaged "
@@ -167,9 +172,9 @@ def main():
         a.grid(alpha=0.3)
         a.legend(fontsize=7)
     c, cf = maps[coarse[0]["path"]]
-    cc = np.where(c["phi_grains"] > 1e-9, c["phi_small"] / np.where(c["phi_grains"] > 0, c["phi_grains"], 1), np.nan)
+    cc = np.where(c["phi_grains"] > 1e-9, concentration(c["phi_small"], c["phi_grains"], 0), np.nan)
     ext = [c["x0"], c["x0"] + c["nx"] * c["dx"], c["z0"], c["z0"] + c["nz"] * c["dx"]]
-    im = ax[-1].imshow((cc - cf)[:, :], origin="lower", cmap="bwr", vmin=-0.5, vmax=0.5,
+    im = ax[-1].imshow(cc - cf, origin="lower", cmap="bwr", vmin=-0.5, vmax=0.5,
                        extent=[e * 1e3 for e in ext])
     ax[-1].set_title(f"c at Δx = {c['dx'] * 1e3:g} mm minus\nΔx = {fine['dx'] * 1e3:g} mm averaged onto it (drum frame)",
                      fontsize=9)
@@ -177,7 +182,8 @@ def main():
     plt.colorbar(im, ax=ax[-1], fraction=0.046)
     fig.suptitle(f"t = {fine['t']:g} s", fontsize=10)
     fig.tight_layout()
-    out = args.out or args.fine.rsplit("/", 1)[0] + "/compare_grids.png" if "/" in args.fine else "compare_grids.png"
+    out = args.out or (args.fine.rsplit("/", 1)[0] + "/compare_grids.png" if "/" in args.fine
+                       else "compare_grids.png")
     fig.savefig(out, dpi=90)
     print(f"wrote {out}")
     return 0
