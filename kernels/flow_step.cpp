@@ -35,6 +35,12 @@ FlowSolver::FlowSolver(Problem& problem)
   saved_w_ = RealArray2D("velocity_z_saved", r.cells_z() + 1, r.cells_x());
   saved_wv_ = RealArray2D("w_viscous_saved", r.cells_z() + 1, r.cells_x());
   saved_p_ = RealArray2D("pressure_saved", r.cells_z(), r.cells_x());
+  if (problem.config.numerics.viscous_initial_guess == ViscousGuess::Extrapolated) {
+    u_prev_ = RealArray2D("u_viscous_previous", r.cells_z(), r.cells_x() + 1);
+    w_prev_ = RealArray2D("w_viscous_previous", r.cells_z() + 1, r.cells_x());
+    saved_up_ = RealArray2D("u_viscous_previous_saved", r.cells_z(), r.cells_x() + 1);
+    saved_wp_ = RealArray2D("w_viscous_previous_saved", r.cells_z() + 1, r.cells_x());
+  }
   viscous_.set_preconditioner(problem.config.numerics.viscous_preconditioner);
   if (const NumericsConfig& n = problem.config.numerics; n.viscous_deflation > 0)
     viscous_.set_deflation(n.viscous_deflation, n.viscous_deflation_harvest,
@@ -69,6 +75,11 @@ void FlowSolver::save_state() {
   Kokkos::deep_copy(saved_p_, p_.fields.pressure);
   Kokkos::deep_copy(saved_uv_, u_visc_);
   Kokkos::deep_copy(saved_wv_, w_visc_);
+  saved_dt_prev_ = dt_prev_;
+  if (u_prev_.data() && dt_prev_ > 0) {
+    Kokkos::deep_copy(saved_up_, u_prev_);
+    Kokkos::deep_copy(saved_wp_, w_prev_);
+  }
 }
 
 void FlowSolver::restore_state() {
@@ -77,6 +88,21 @@ void FlowSolver::restore_state() {
   Kokkos::deep_copy(p_.fields.pressure, saved_p_);
   Kokkos::deep_copy(u_visc_, saved_uv_);
   Kokkos::deep_copy(w_visc_, saved_wv_);
+  dt_prev_ = saved_dt_prev_;
+  if (u_prev_.data() && dt_prev_ > 0) {
+    Kokkos::deep_copy(u_prev_, saved_up_);
+    Kokkos::deep_copy(w_prev_, saved_wp_);
+  }
+}
+
+void FlowSolver::set_previous_viscous(const RealArray2D& u, const RealArray2D& w, double dt) {
+  if (!u_prev_.data() || !u.data() || !(dt > 0)) {
+    dt_prev_ = 0;
+    return;
+  }
+  Kokkos::deep_copy(u_prev_, u);
+  Kokkos::deep_copy(w_prev_, w);
+  dt_prev_ = dt;
 }
 
 double max_face_speed(const IndexRange& r, const RealArray2D& u, const RealArray2D& w) {
@@ -177,9 +203,18 @@ StepReport FlowSolver::step(double t, double dt) {
   {  // 3. implicit viscosity
     StageTimer timer(Stage::Viscous);
     viscous_.set_coefficients(eta_, rho_, dt);
-    const bool previous = c.numerics.viscous_initial_guess == ViscousGuess::Previous;
+    const ViscousGuess g = c.numerics.viscous_initial_guess;
+    const bool previous = g != ViscousGuess::Explicit;
+    const bool extrapolate = g == ViscousGuess::Extrapolated && dt_prev_ > 0;
     rep.viscous = viscous_.solve(f.velocity_x, f.velocity_z, c.numerics.viscous_tolerance, 500,
-                                 previous ? &u_visc_ : nullptr, previous ? &w_visc_ : nullptr);
+                                 previous ? &u_visc_ : nullptr, previous ? &w_visc_ : nullptr,
+                                 extrapolate ? &u_prev_ : nullptr,
+                                 extrapolate ? &w_prev_ : nullptr, extrapolate ? dt / dt_prev_ : 0);
+    if (g == ViscousGuess::Extrapolated) {
+      Kokkos::deep_copy(u_prev_, u_visc_);
+      Kokkos::deep_copy(w_prev_, w_visc_);
+      dt_prev_ = dt;
+    }
     Kokkos::deep_copy(u_visc_, f.velocity_x);
     Kokkos::deep_copy(w_visc_, f.velocity_z);
   }

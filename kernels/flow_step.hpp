@@ -66,6 +66,15 @@ class FlowSolver {
   // (views: deep_copy into them to restore it).
   const RealArray2D& viscous_velocity_x() const { return u_visc_; }
   const RealArray2D& viscous_velocity_z() const { return w_visc_; }
+  // The viscous solution of the step before and that step's Δt, which the
+  // extrapolated guess (numerics.viscous_initial_guess = "extrapolated")
+  // reads; Δt = 0 when there is none (the first step, or a state without it):
+  // that step starts from the previous solution. Part of a checkpoint's
+  // solver memory.
+  const RealArray2D& previous_viscous_x() const { return u_prev_; }
+  const RealArray2D& previous_viscous_z() const { return w_prev_; }
+  double previous_viscous_dt() const { return dt_prev_; }
+  void set_previous_viscous(const RealArray2D& u, const RealArray2D& w, double dt);
 
   // The two solvers (for benchmarks).
   ViscousSolver& viscous() { return viscous_; }
@@ -86,7 +95,9 @@ class FlowSolver {
   RealArray2D rho_, eta_, strain_;
   RealArray2D u0_, w0_;
   RealArray2D u_visc_, w_visc_;  // velocity after the viscous step, before friction
-  RealArray2D saved_u_, saved_w_, saved_p_, saved_uv_, saved_wv_;
+  RealArray2D u_prev_, w_prev_;  // the viscous solution of the step before
+  double dt_prev_ = 0, saved_dt_prev_ = 0;
+  RealArray2D saved_u_, saved_w_, saved_p_, saved_uv_, saved_wv_, saved_up_, saved_wp_;
   Kokkos::View<GaugeSums*, MemSpace> gauge_sums_;
 };
 

@@ -132,6 +132,11 @@ void check_step(const PhaseCheck& c, double drift, double tol, long step, double
 SolverMemory Simulation::solver_memory() const {
   SolverMemory m;
   if (!flow_) return m;
+  if (flow_->previous_viscous_dt() > 0) {
+    m.previous_viscous_u = flow_->previous_viscous_x();
+    m.previous_viscous_w = flow_->previous_viscous_z();
+    m.previous_viscous_dt = flow_->previous_viscous_dt();
+  }
   const Pcg& k = flow_->viscous().krylov();
   if (k.deflation_vectors() == 0) return m;
   m.deflation_u = k.deflation_space(0);
@@ -143,6 +148,7 @@ SolverMemory Simulation::solver_memory() const {
 void Simulation::set_solver_memory(const SolverMemory& m) {
   if (!flow_) return;
   flow_->viscous().krylov().set_deflation_space(m.deflation_u, m.deflation_w, m.ritz);
+  flow_->set_previous_viscous(m.previous_viscous_u, m.previous_viscous_w, m.previous_viscous_dt);
 }
 
 }  // namespace drumseg

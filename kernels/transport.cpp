@@ -56,8 +56,10 @@ PhaseTransport::PhaseTransport(const Problem& p)
       law_(SegregationLaw::from(p.config)),
       scheme_(p.config.numerics.transport_scheme),
       limiter_(p.config.numerics.transport_limiter),
+      integrator_(p.config.numerics.transport_integrator),
       split_air_(p.config.numerics.air_expulsion == AirExpulsion::Split) {
   phases_ = law_.species + 1;
+  skip_grain_free_ = p.config.numerics.transport_skip_grain_free;
   omega_ = p.config.omega();
   core_threshold_ = p.config.output.core_inertial_number;
   const IndexRange r = grid_.range;
@@ -69,7 +71,9 @@ PhaseTransport::PhaseTransport(const Problem& p)
   diff_ = RealArray2D("diffusion_rate", cz, cx);
   inertial_ = RealArray2D("inertial_number", cz, cx);
   face_ = CellMajorArray("face_states", 4 * (phases_ + 1), cz, cx);
-  const int stages = scheme_ == TransportScheme::SecondOrder ? 2 : 1;
+  const int stages = scheme_ != TransportScheme::SecondOrder           ? 1
+                     : integrator_ == TransportIntegrator::SspRk32 ? 3
+                                                                   : 2;
   for (int s = 0; s < stages; ++s) {
     FaceFluxes& F = stage_[s];
     F.fwd_x = CellMajorArray("phase_flux_fwd_x", phases_, cz, cx + 1);
@@ -79,11 +83,14 @@ PhaseTransport::PhaseTransport(const Problem& p)
     F.marker_x = RealArray2D("marker_flux_x", cz, cx + 1);
     F.marker_z = RealArray2D("marker_flux_z", cz + 1, cx);
   }
-  if (stages == 2) {
+  if (stages >= 2) {
     phi0_ = RealArray3D("phase_fraction_stage0", phases_, cz, cx);
     marker0_ = RealArray2D("core_marker_stage0", cz, cx);
   }
   content_ = RealArray3D("phase_content", phases_ + 2, cz, cx);
+  live_ = DevArray2D<int>("transport_live", cz, cx);
+  grain_here_ = DevArray2D<int>("transport_grain_here", cz, cx);
+  if (!skip_grain_free_) Kokkos::deep_copy(live_, 0xF);
   loss_ = CellMajorArray("phase_loss", phases_, cz, cx);
   line_face_ = Kokkos::View<int*, MemSpace>("line_face", cz + 1);
 
@@ -233,8 +240,11 @@ void PhaseTransport::compute_rates_n(const Fields& f, const RealArray2D& strain)
   const Real inv_h = 1 / grid_.dx;
   const bool fixed = constant_;
   const Real cf = constant_f_, cd = constant_D_;
-  par_for_spans(
-      "transport_rates", cells_, KOKKOS_LAMBDA(int j, int i) {
+  const auto live = live_;
+  const int bit = live_bits_;
+  par_for_spans_where(
+      "transport_rates", cells_, KOKKOS_LAMBDA(int j, int i) { return (live(j, i) & bit) != 0; },
+      KOKKOS_LAMBDA(int j, int i) {
         const int nphase = NP > 0 ? NP : nphase_all;
         const SegregationLaw s = fixed_species<NP>(s_all);
         const int npair = s.pairs();
@@ -304,8 +314,12 @@ void PhaseTransport::reconstruct_n(const Fields& f) {
   const auto face = face_;
   const int nphase_all = phases_;
   const SlopeLimiter lim = limiter_;
-  par_for_spans(
-      "transport_reconstruct", cells_, KOKKOS_LAMBDA(int j, int i) {
+  const auto live = live_;
+  const int bit = live_bits_;
+  par_for_spans_where(
+      "transport_reconstruct", cells_,
+      KOKKOS_LAMBDA(int j, int i) { return (live(j, i) & bit) != 0; },
+      KOKKOS_LAMBDA(int j, int i) {
         const int nphase = NP > 0 ? NP : nphase_all, n = nphase - 1, air = n;
         if (!(kappa(j, i) > 0)) return;
         // Neighbours across open faces: W, E, S, N.
@@ -407,8 +421,11 @@ void PhaseTransport::reconstruct_first_order(const Fields& f) {
   const auto ax = cut_.flow_aperture_x, az = cut_.flow_aperture_z;
   const auto face = face_;
   const int nphase = phases_;
-  par_for_spans(
-      "transport_slopes", cells_, KOKKOS_LAMBDA(int j, int i) {
+  const auto live = live_;
+  const int bit = live_bits_;
+  par_for_spans_where(
+      "transport_slopes", cells_, KOKKOS_LAMBDA(int j, int i) { return (live(j, i) & bit) != 0; },
+      KOKKOS_LAMBDA(int j, int i) {
         if (!(kappa(j, i) > 0)) return;
         const bool w_open = ax(j, i) > 0, e_open = ax(j, i + 1) > 0;
         const bool s_open = az(j, i) > 0, n_open = az(j + 1, i) > 0;
@@ -490,6 +507,7 @@ void PhaseTransport::face_fluxes_n(const Fields& f, double gx, double gz, const 
   const bool states = scheme_ == TransportScheme::SecondOrder;
   const bool with_air = !split_air_;
   const Real h = grid_.dx, ggx = gx, ggz = gz;
+  const auto live = live_;
   par_for_spans(
       "transport_face_fluxes", faces_, KOKKOS_LAMBDA(int j, int i) {
         const int nphase = NP > 0 ? NP : nphase_all;
@@ -501,6 +519,13 @@ void PhaseTransport::face_fluxes_n(const Fields& f, double gx, double gz, const 
                        int jo, int io) {
           if (!(a > 0)) {
             for (int k = 0; k < nphase; ++k) fwd(k, jo, io) = 0, bwd(k, jo, io) = 0;
+            mk(jo, io) = 0;
+            return;
+          }
+          if (!((live(ja, ia) | live(jb, ib)) & 1)) {  // no grains within reach: air alone
+            for (int k = 0; k < nphase - 1; ++k) fwd(k, jo, io) = 0, bwd(k, jo, io) = 0;
+            fwd(nphase - 1, jo, io) = U > 0 ? U : Real(0);
+            bwd(nphase - 1, jo, io) = U > 0 ? Real(0) : -U;
             mk(jo, io) = 0;
             return;
           }
@@ -537,14 +562,17 @@ void PhaseTransport::face_fluxes(const Fields& f, double gx, double gz, const Fa
 // φ the content (φ + φ¹ for the second RK stage; ε = 1e-14 lets traces of
 // 1e-20 not set the step: they may dip to −ε).
 double PhaseTransport::max_substep(const RealArray3D& phi, const RealArray3D* phi1,
-                                   const FaceFluxes& fl) {
+                                   const FaceFluxes& fl, double w1) {
   const IndexRange r = grid_.range;
   const auto kappa = cut_.volume_fraction;
   const auto fx = fl.fwd_x, bx = fl.bwd_x, fz = fl.fwd_z, bz = fl.bwd_z;
   const auto loss = loss_;
   const int nphase = phases_;
-  par_for_spans(
-      "transport_losses", cells_, KOKKOS_LAMBDA(int j, int i) {
+  const auto live = live_;
+  const int bit = stage_bit(&fl);
+  par_for_spans_where(
+      "transport_losses", cells_, KOKKOS_LAMBDA(int j, int i) { return (live(j, i) & bit) != 0; },
+      KOKKOS_LAMBDA(int j, int i) {
         const bool in = kappa(j, i) > 0;
         for (int k = 0; k < nphase; ++k)
           loss(k, j, i) = in ? fx(k, j, i + 1) + bx(k, j, i) + fz(k, j + 1, i) + bz(k, j, i) : Real(0);
@@ -563,17 +591,17 @@ double PhaseTransport::max_substep(const RealArray3D& phi, const RealArray3D* ph
   const auto keff = kappa_eff_;
   const auto p1 = phi1 ? *phi1 : phi;
   const bool two = phi1 != nullptr;
-  const Real area = grid_.dx * grid_.dx;
+  const Real area = grid_.dx * grid_.dx, w = w1;
   double m = 1e300;
   par_min_2d(
       "transport_max_substep", r.js, r.je, r.is, r.ie,
       KOKKOS_LAMBDA(int j, int i, double& acc) {
-        if (!(kappa(j, i) > 0)) return;
+        if (!(kappa(j, i) > 0) || !(live(j, i) & bit)) return;
         for (int k = 0; k < nphase; ++k) {
           const Real l = loss(k, j, i);
           if (!(l > 0)) continue;
           Real c = phi(k, j, i) > 0 ? phi(k, j, i) : Real(0);
-          if (two) c += p1(k, j, i) > 0 ? p1(k, j, i) : Real(0);
+          if (two) c += w * (p1(k, j, i) > 0 ? p1(k, j, i) : Real(0));
           const double v = (c + kTrace) * keff(j, i) * area / l;
           acc = v < acc ? v : acc;
         }
@@ -595,21 +623,25 @@ double PhaseTransport::max_substep(const RealArray3D& phi, const RealArray3D* ph
 // cells. Grouped cells keep their contents for share_group_content.
 template <int NP>
 void PhaseTransport::update_n(const RealArray3D& phi0, const RealArray2D& marker0, Fields& f,
-                            double dt, const FaceFluxes& a, const FaceFluxes* b) {
+                            double dt, const FaceFluxes& a, const FaceFluxes* b,
+                            const FaceFluxes* cf) {
   const auto phi = f.phase_fraction;
   const auto marker = f.core_marker;
   const auto kappa = cut_.volume_fraction;
   const auto content = content_;
   const auto grouped = grouped_;
-  const FaceFluxes A = a, B = b ? *b : a;
-  const Real wa = b ? Real(0.5) : Real(1), wb = b ? Real(0.5) : Real(0);
+  const FaceFluxes A = a, B = b ? *b : a, C = cf ? *cf : a;
+  const Real wa = cf ? Real(1) / 3 : b ? Real(0.5) : Real(1), wb = b ? wa : Real(0),
+             wc = cf ? wa : Real(0);
   const Real c = dt / (grid_.dx * grid_.dx);
   const int nphase_all = phases_;
+  const auto live = live_;
+  const int bits = stage_bit(&a) | (b ? stage_bit(b) : 0) | (cf ? stage_bit(cf) : 0);
   par_for_spans(
       "transport_update", cells_, KOKKOS_LAMBDA(int j, int i) {
         const int nphase = NP > 0 ? NP : nphase_all, air = nphase - 1, gsum = nphase + 1;
         const Real k = kappa(j, i);
-        if (!(k > 0)) return;
+        if (!(k > 0) || !(live(j, i) & bits)) return;
         auto side = [&](const FaceFluxes& F, int q) {
           if (q == nphase)
             return F.marker_x(j, i + 1) - F.marker_x(j, i) + F.marker_z(j + 1, i) - F.marker_z(j, i);
@@ -620,6 +652,7 @@ void PhaseTransport::update_n(const RealArray3D& phi0, const RealArray2D& marker
         for (int q = 0; q <= nphase; ++q) {
           nets[q] = wa * side(A, q);
           if (wb != 0) nets[q] += wb * side(B, q);
+          if (wc != 0) nets[q] += wc * side(C, q);
           nets[q] *= c;
         }
         nets[gsum] = 0;
@@ -646,8 +679,9 @@ void PhaseTransport::update_n(const RealArray3D& phi0, const RealArray2D& marker
 }
 
 void PhaseTransport::update(const RealArray3D& phi0, const RealArray2D& marker0, Fields& f,
-                            double dt, const FaceFluxes& a, const FaceFluxes* b) {
-  with_phases([&](auto np) { update_n<decltype(np)::value>(phi0, marker0, f, dt, a, b); });
+                            double dt, const FaceFluxes& a, const FaceFluxes* b,
+                            const FaceFluxes* c) {
+  with_phases([&](auto np) { update_n<decltype(np)::value>(phi0, marker0, f, dt, a, b, c); });
 }
 
 // One stage of an air-expulsion substep (split transport), Shu–Osher form:
@@ -916,8 +950,42 @@ void PhaseTransport::clear_marker(Fields& f) {
       });
 }
 
+// Cells that hold grains (or core marker) above kTrace; live_ (transport.hpp)
+// from them, with every neighbour counted open (a superset of what the
+// stencils reach). Elsewhere an evaluation would move nothing but air (and
+// traces): the faces there carry the air's volume flux alone, and those
+// cells' fractions are left as they are (grains exactly, air = 1 − grains).
+void PhaseTransport::mark_live(const RealArray3D& phi, const RealArray2D& marker, int stage) {
+  live_bits_ = 2 << stage;
+  if (!skip_grain_free_) return;
+  const auto kappa = cut_.volume_fraction;
+  const auto here = grain_here_, live = live_, grouped = grouped_;
+  const int air = phases_ - 1, bit = live_bits_;
+  par_for_spans(
+      "transport_grain_here", cells_, KOKKOS_LAMBDA(int j, int i) {
+        bool g = kappa(j, i) > 0 && marker(j, i) > kTrace;
+        for (int q = 0; q < air; ++q) g = g || phi(q, j, i) > kTrace;
+        here(j, i) = g ? 1 : 0;
+      });
+  const int cz = grid_.range.cells_z(), cx = grid_.range.cells_x();
+  par_for_spans(
+      "transport_live", cells_, KOKKOS_LAMBDA(int j, int i) {
+        // Two rows or columns away may lie beyond the ghost layer: clamped
+        // into it, the index reads a ghost cell, which holds no grains either.
+        const int jm = j - 2 > 0 ? j - 2 : 0, jp = j + 2 < cz ? j + 2 : cz - 1;
+        const int im = i - 2 > 0 ? i - 2 : 0, ip = i + 2 < cx ? i + 2 : cx - 1;
+        const int near1 = here(j, i) | here(j, i - 1) | here(j, i + 1) | here(j - 1, i) |
+                          here(j + 1, i);
+        const int near2 = near1 | here(j, im) | here(j, ip) | here(jm, i) | here(jp, i) |
+                          here(j - 1, i - 1) | here(j - 1, i + 1) | here(j + 1, i - 1) |
+                          here(j + 1, i + 1) | grouped(j, i);
+        live(j, i) = (live(j, i) & ~(1 | bit)) | near1 | (near2 ? bit : 0);
+      });
+}
+
 void PhaseTransport::evaluate(Fields& f, const RealArray2D& strain, double gx, double gz,
-                              const FaceFluxes& out) {
+                              const FaceFluxes& out, int stage) {
+  mark_live(f.phase_fraction, f.core_marker, stage);
   compute_rates(f, strain);
   if (scheme_ == TransportScheme::SecondOrder)
     reconstruct(f);
@@ -944,6 +1012,10 @@ void PhaseTransport::advance_coupled(Fields& f, const RealArray2D& strain, doubl
                                      TransportReport& rep) {
   double done = 0;
   const bool rk2 = scheme_ == TransportScheme::SecondOrder;
+  if (rk2 && integrator_ == TransportIntegrator::SspRk32) {
+    advance_rk32(f, strain, t, dt, rep);
+    return;
+  }
   while (dt - done > 1e-12 * dt) {
     Real gx, gz;
     drum_gravity(1, omega_, t + done, gx, gz);
@@ -953,7 +1025,7 @@ void PhaseTransport::advance_coupled(Fields& f, const RealArray2D& strain, doubl
       return remaining / n;
     };
     if (!rk2) {
-      evaluate(f, strain, gx, gz, stage_[0]);
+      evaluate(f, strain, gx, gz, stage_[0], 0);
       const double hs = equal_steps(kTransportCfl * max_substep(f.phase_fraction, nullptr, stage_[0]));
       update(f.phase_fraction, f.core_marker, f, hs, stage_[0], nullptr);
       done += hs;
@@ -962,19 +1034,58 @@ void PhaseTransport::advance_coupled(Fields& f, const RealArray2D& strain, doubl
     }
     Kokkos::deep_copy(phi0_, f.phase_fraction);
     Kokkos::deep_copy(marker0_, f.core_marker);
-    evaluate(f, strain, gx, gz, stage_[0]);
+    evaluate(f, strain, gx, gz, stage_[0], 0);
     double hs = equal_steps(kTransportCfl * max_substep(phi0_, nullptr, stage_[0]));
     for (;;) {
       update(phi0_, marker0_, f, hs, stage_[0], nullptr);  // φ¹
       Real gx1, gz1;
       drum_gravity(1, omega_, t + done + hs, gx1, gz1);
-      evaluate(f, strain, gx1, gz1, stage_[1]);
+      evaluate(f, strain, gx1, gz1, stage_[1], 1);
       const double bound = max_substep(phi0_, &f.phase_fraction, stage_[1]);
       if (hs <= bound) break;
       ++rep.rejected;
       hs = std::min(0.5 * hs, kTransportCfl * bound);
     }
     update(phi0_, marker0_, f, hs, stage_[0], &stage_[1]);
+    done += hs;
+    ++rep.substeps;
+  }
+}
+
+// SSP-RK(3,2) (Spiteri & Ruuth 2002), three forward-Euler stages of h/2:
+// u¹ = u⁰ + h/2 L⁰, u² = u¹ + h/2 L¹, u = u⁰/3 + 2/3 (u² + h/2 L²), in flux
+// form u² = u⁰ + h/2 (L⁰ + L¹) and u = u⁰ + h/3 (L⁰ + L¹ + L²), so each phase
+// stays conservative to round-off. Each stage keeps the bounds if h/2 is
+// within the forward-Euler bound of its state (the last with the content
+// u⁰ + 2u², as u is a convex combination): substeps up to twice the bound.
+void PhaseTransport::advance_rk32(Fields& f, const RealArray2D& strain, double t, double dt,
+                                  TransportReport& rep) {
+  double done = 0;
+  while (dt - done > 1e-12 * dt) {
+    const double remaining = dt - done;
+    Real gx, gz;
+    drum_gravity(1, omega_, t + done, gx, gz);
+    Kokkos::deep_copy(phi0_, f.phase_fraction);
+    Kokkos::deep_copy(marker0_, f.core_marker);
+    evaluate(f, strain, gx, gz, stage_[0], 0);
+    const double limit = 2 * kTransportCfl * max_substep(phi0_, nullptr, stage_[0]);
+    double hs = remaining / std::max(1.0, std::ceil(remaining / limit));
+    for (;;) {
+      update(phi0_, marker0_, f, 0.5 * hs, stage_[0], nullptr);  // u¹
+      drum_gravity(1, omega_, t + done + 0.5 * hs, gx, gz);
+      evaluate(f, strain, gx, gz, stage_[1], 1);
+      double bound = 2 * max_substep(f.phase_fraction, nullptr, stage_[1]);
+      if (hs <= bound) {
+        update(phi0_, marker0_, f, hs, stage_[0], &stage_[1]);  // u²
+        drum_gravity(1, omega_, t + done + hs, gx, gz);
+        evaluate(f, strain, gx, gz, stage_[2], 2);
+        bound = max_substep(phi0_, &f.phase_fraction, stage_[2], 2);
+        if (hs <= bound) break;
+      }
+      ++rep.rejected;
+      hs = std::min(0.5 * hs, kTransportCfl * bound);
+    }
+    update(phi0_, marker0_, f, hs, stage_[0], &stage_[1], &stage_[2]);
     done += hs;
     ++rep.substeps;
   }

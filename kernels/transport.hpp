@@ -120,9 +120,12 @@ class PhaseTransport {
   void reconstruct(const Fields& f);
   void reconstruct_first_order(const Fields& f);
   void face_fluxes(const Fields& f, double gx, double gz, const FaceFluxes& out);
-  double max_substep(const RealArray3D& phi, const RealArray3D* phi1, const FaceFluxes& fl);
+  // w1: the weight of phi1 in the content (phi + w1 phi1).
+  double max_substep(const RealArray3D& phi, const RealArray3D* phi1, const FaceFluxes& fl,
+                     double w1 = 1);
+  // The net flux of a, the mean of a and b, or the mean of a, b and c.
   void update(const RealArray3D& phi0, const RealArray2D& marker0, Fields& f, double dt,
-              const FaceFluxes& a, const FaceFluxes* b);
+              const FaceFluxes& a, const FaceFluxes* b, const FaceFluxes* c = nullptr);
   // Average the content_ of every group (or of those flagged in *only) over
   // its cells into phi and marker.
   // presence: also set it for the group's cells (air_presence_, split air).
@@ -138,6 +141,8 @@ class PhaseTransport {
                  const RealArray3D& out, const RealArray2D& marker, double dt, double gx,
                  double gz, bool presence);
   void clear_marker(Fields& f);
+  // live_ for an evaluation of `stage` from phi and marker (see live_).
+  void mark_live(const RealArray3D& phi, const RealArray2D& marker, int stage);
 
   // The kernels above for NP phases known when compiled (NP = 3: two grain
   // species and air, the common mixture: the phase loops unroll), or NP = 0
@@ -150,7 +155,7 @@ class PhaseTransport {
   void face_fluxes_n(const Fields& f, double gx, double gz, const FaceFluxes& out);
   template <int NP>
   void update_n(const RealArray3D& phi0, const RealArray2D& marker0, Fields& f, double dt,
-                const FaceFluxes& a, const FaceFluxes* b);
+                const FaceFluxes& a, const FaceFluxes* b, const FaceFluxes* c);
   template <int NP>
   void air_stage_n(const RealArray3D& src, const RealArray3D& base, double w_base,
                    const RealArray3D& out, const RealArray2D& marker, double dt, double gx,
@@ -166,7 +171,9 @@ class PhaseTransport {
   }
 
  private:
-  void evaluate(Fields& f, const RealArray2D& strain, double gx, double gz, const FaceFluxes& out);
+  // stage: which RK stage's fluxes `out` holds (the bit of its cells in live_).
+  void evaluate(Fields& f, const RealArray2D& strain, double gx, double gz, const FaceFluxes& out,
+                int stage);
   // Air expulsion alone over [t, t + dt] (split transport); returns its substeps.
   int advance_air(Fields& f, double t, double dt);
   // The a-priori forward-Euler bound of the air expulsion for ĝ = (gx, gz).
@@ -174,12 +181,15 @@ class PhaseTransport {
   // The transport without the split air expulsion, or all of it (coupled).
   void advance_coupled(Fields& f, const RealArray2D& strain, double t, double dt,
                        TransportReport& rep);
+  void advance_rk32(Fields& f, const RealArray2D& strain, double t, double dt,
+                    TransportReport& rep);
 
   Grid grid_;
   CutCells cut_;
   SegregationLaw law_;
   TransportScheme scheme_ = TransportScheme::SecondOrder;
   SlopeLimiter limiter_ = SlopeLimiter::Koren;
+  TransportIntegrator integrator_ = TransportIntegrator::SspRk22;
   bool split_air_ = false;
   int phases_ = 0;  // n + 1
   double omega_ = 0;           // rad/s, turns ĝ in the drum frame
@@ -194,7 +204,16 @@ class PhaseTransport {
   RealArray2D diff_;                // 𝒟/Δx per cell, m/s
   RealArray2D inertial_;            // I per cell
   CellMajorArray face_;             // face states: 4 (q) + side (W, E, S, N); q = phases, marker
-  FaceFluxes stage_[2];             // the two RK stages' face fluxes
+  FaceFluxes stage_[3];             // the RK stages' face fluxes
+  // Where an evaluation works (numerics.transport_skip_grain_free): bit 0 a
+  // cell within one cell of grains above kTrace (its faces carry grains),
+  // bit 1 + s a cell within two cells of them in the evaluation of stage s
+  // (rates, face states, losses and updates), or grouped; grain_here_ the
+  // cells that hold such grains. Every bit set when the skip is off.
+  DevArray2D<int> live_, grain_here_;
+  bool skip_grain_free_ = true;
+  int live_bits_ = 2;               // the bit of the stage being evaluated
+  int stage_bit(const FaceFluxes* F) const { return 2 << int(F - stage_); }
   RealArray3D phi0_;                // φ at the start of a substep
   RealArray3D phi1_;                // first stage of an air-expulsion substep (split)
   DevArray2D<int> air_contact_, air_active_;  // cells the air substep can change (split)

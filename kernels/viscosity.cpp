@@ -322,7 +322,8 @@ void ViscousSolver::set_deflation(int vectors, int harvest, double threshold) {
 
 PcgResult ViscousSolver::solve(const RealArray2D& u, const RealArray2D& w, double rel_tol,
                                int max_iterations, const RealArray2D* guess_u,
-                               const RealArray2D* guess_w) {
+                               const RealArray2D* guess_w, const RealArray2D* prev_u,
+                               const RealArray2D* prev_w, double ratio) {
   const IndexRange r = grid_.range;
   const auto du = du_, dw = dw_, bu = bu_, bw = bw_;
   par_for_2d(
@@ -330,7 +331,17 @@ PcgResult ViscousSolver::solve(const RealArray2D& u, const RealArray2D& w, doubl
         if (j <= r.je) bu(j, i) = du(j, i) * u(j, i);
         if (i <= r.ie) bw(j, i) = dw(j, i) * w(j, i);
       });
-  if (guess_u && guess_w) {
+  if (guess_u && guess_w && prev_u && prev_w) {
+    // x⁰ = g + ratio (g − g_prev) at the open points, 0 elsewhere (as g).
+    const auto gu = *guess_u, gw = *guess_w, pu = *prev_u, pw = *prev_w;
+    const Real a = ratio;
+    par_for_2d(
+        "viscous_guess", 0, int(w.extent(0)) - 1, 0, int(u.extent(1)) - 1,
+        KOKKOS_LAMBDA(const int j, const int i) {
+          if (j < int(u.extent(0))) u(j, i) = gu(j, i) + a * (gu(j, i) - pu(j, i));
+          if (i < int(w.extent(1))) w(j, i) = gw(j, i) + a * (gw(j, i) - pw(j, i));
+        });
+  } else if (guess_u && guess_w) {
     Kokkos::deep_copy(u, *guess_u);
     Kokkos::deep_copy(w, *guess_w);
   }

@@ -63,10 +63,12 @@ class ViscousSolver {
   // Solve (D + ∂²E)(u, w) = D (u*, w*), D = ρ_f h²/Δt: u, w hold u* on
   // entry and the result on exit (field layout); velocity points outside the
   // drum are set to 0.
-  // guess_u, guess_w (optional): the initial guess instead of u*.
+  // guess_u, guess_w (optional): the initial guess instead of u*; with
+  // prev_u, prev_w as well, guess + ratio (guess − prev) (an extrapolation).
   PcgResult solve(const RealArray2D& u, const RealArray2D& w, double rel_tol = 1e-10,
                   int max_iterations = 200, const RealArray2D* guess_u = nullptr,
-                  const RealArray2D* guess_w = nullptr);
+                  const RealArray2D* guess_w = nullptr, const RealArray2D* prev_u = nullptr,
+                  const RealArray2D* prev_w = nullptr, double ratio = 0);
   // The same with a given area-integrated right-hand side (bu, bw); u, w are
   // the initial guess.
   PcgResult solve_with_rhs(const RealArray2D& bu, const RealArray2D& bw, const RealArray2D& u,

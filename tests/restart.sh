@@ -239,4 +239,17 @@ for d in phase_fraction velocity_x velocity_z pressure viscous_velocity_x viscou
     || { echo "deflation: /$d differs from the run in one go"; exit 1; }
 done
 cmp "$work/defl_once/steps.csv" "$work/defl_split/steps.csv"
-echo "restart: OK (T = $T s + restart to $T2 s, SIGKILL and SIGTERM restarts, the deflated CG's too: identical to one run; reused folders)"
+# So is, with the extrapolated viscous guess, the viscous solution of the
+# step before the checkpoint's and that step's dt.
+extr=(--set numerics.viscous_initial_guess='"extrapolated"')
+"$drumseg" run "$cfg" --out "$work/extr_once" "${common[@]}" "${extr[@]}" --set run.end_time=$T2 > "$work/extr_once.log"
+"$drumseg" run "$cfg" --out "$work/extr_split" "${common[@]}" "${extr[@]}" --set run.end_time=$T > "$work/extr1.log"
+h5ls "$work/extr_split/checkpoint.h5" | grep -q "^previous_viscous_velocity_x " ||
+  { echo "no previous viscous velocity in the checkpoint"; exit 1; }
+"$drumseg" run --restart "$work/extr_split" --set run.end_time=$T2 > "$work/extr2.log"
+for d in phase_fraction velocity_x velocity_z pressure viscous_velocity_x viscous_velocity_z; do
+  h5diff "$work/extr_once/checkpoint.h5" "$work/extr_split/checkpoint.h5" "/$d" "/$d" \
+    || { echo "extrapolated guess: /$d differs from the run in one go"; exit 1; }
+done
+cmp "$work/extr_once/steps.csv" "$work/extr_split/steps.csv"
+echo "restart: OK (T = $T s + restart to $T2 s, SIGKILL and SIGTERM restarts, the deflated CG's and the extrapolated guess's too: identical to one run; reused folders)"

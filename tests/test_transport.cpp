@@ -67,9 +67,12 @@ void uniform_channel_flux(const Problem& p, PhaseTransport& tr, double U) {
 // The default 70 % drum at 64 cells across with a divergence-free random
 // velocity (0.3 m/s noise, projected; `salt` picks the noise) and p = 100 Pa
 // everywhere (a p₊ for the segregation velocity).
-Problem stirred_drum(const char* name, int salt, const std::string& air_expulsion = "coupled") {
-  Problem p = make_problem(parse_config_string(
-      "", name, {"numerics.cells_across=64", "numerics.air_expulsion=\"" + air_expulsion + "\""}));
+Problem stirred_drum(const char* name, int salt, const std::string& air_expulsion = "coupled",
+                     const std::string& extra = "") {
+  std::vector<std::string> o{"numerics.cells_across=64",
+                             "numerics.air_expulsion=\"" + air_expulsion + "\""};
+  if (!extra.empty()) o.push_back(extra);
+  Problem p = make_problem(parse_config_string("", name, o));
   const auto& r = p.grid.range;
   fill_random_velocity(p.fields, p.cut, 0.3, salt);
   Projection proj(p.grid, p.cut);
@@ -198,7 +201,8 @@ struct Column {
 // The steady closed column of docs/physics.md §6.4 at `cells` cells over height H:
 // constant f and 𝒟, small grains sink; returns max |c − c_exact| over full cells.
 double column_error(int cells, double H, double f, double D, double T, const char* scheme,
-                    const char* limiter = "koren") {
+                    const char* limiter = "koren", const char* integrator = "ssprk22",
+                    int* substeps_out = nullptr) {
   const double w = 8 * H / cells;  // eight cells wide
   char verts[256];
   std::snprintf(verts, sizeof verts, "drum.vertices=[[%.17g,%.17g],[%.17g,%.17g],[%.17g,%.17g],[%.17g,%.17g]]",
@@ -208,7 +212,8 @@ double column_error(int cells, double H, double f, double D, double T, const cha
       {"drum.shape=\"vertices\"", verts, "drum.rotation_rpm=0", "numerics.cells_across=8",
        "segregation.air_velocity=0", "drum.fill=0.5",
        std::string("numerics.transport_scheme=\"") + scheme + "\"",
-       std::string("numerics.transport_limiter=\"") + limiter + "\""}));
+       std::string("numerics.transport_limiter=\"") + limiter + "\"",
+       std::string("numerics.transport_integrator=\"") + integrator + "\""}));
   // All grains, 50:50.
   auto phi = Kokkos::create_mirror_view_and_copy(HostSpace(), p.fields.phase_fraction);
   auto kappa = Kokkos::create_mirror_view_and_copy(HostSpace(), p.cut.volume_fraction);
@@ -239,8 +244,9 @@ double column_error(int cells, double H, double f, double D, double T, const cha
     const double exact = 1 / (1 + std::exp(z / ell));  // small-rich at the bottom, z0 = 0
     err = std::max(err, std::fabs(phi(0, j, i) / (phi(0, j, i) + phi(1, j, i)) - exact));
   }
-  std::printf("column %s (%s), %d cells (dz/l = %.3f): %d substeps, max |c - c_exact| = %.4g\n",
-              scheme, limiter, cells, H / cells / ell, substeps, err);
+  std::printf("column %s (%s, %s), %d cells (dz/l = %.3f): %d substeps, max |c - c_exact| = %.4g\n",
+              scheme, limiter, integrator, cells, H / cells / ell, substeps, err);
+  if (substeps_out) *substeps_out = substeps;
   return err;
 }
 
@@ -255,6 +261,21 @@ TEST(Transport, ClosedColumnConvergesAtSecondOrderToTheLogisticProfile) {
   EXPECT_LT(e3, 2e-4);
   EXPECT_GT(e1 / e2, 3.5);
   EXPECT_GT(e2 / e3, 3.5);
+}
+
+// SSP-RK(3,2) (numerics.transport_integrator = "ssprk32"): second order as
+// well, in substeps up to twice as long under the same positivity bound.
+TEST(Transport, ClosedColumnConvergesAtSecondOrderWithSspRk32) {
+  const double H = 0.02, f = 5e-3, D = 2e-5, T = 15;
+  int n22 = 0, n32 = 0;
+  const double e2 = column_error(50, H, f, D, T, "second_order", "koren", "ssprk32");
+  const double e3 = column_error(100, H, f, D, T, "second_order", "koren", "ssprk32", &n32);
+  const double e3_22 = column_error(100, H, f, D, T, "second_order", "koren", "ssprk22", &n22);
+  std::printf("column ssprk32: error ratio %.2f; 100 cells: %d substeps (ssprk22: %d), error "
+              "%.4g (ssprk22: %.4g)\n", e2 / e3, n32, n22, e3, e3_22);
+  EXPECT_GT(e2 / e3, 3.5);
+  EXPECT_LT(e3, 2e-4);
+  EXPECT_LT(n32, 0.6 * n22);
 }
 
 TEST(Transport, ClosedColumnConvergesAtFirstOrderWithTheFirstOrderScheme) {
@@ -395,9 +416,11 @@ TEST(Transport, SmoothProfileKeepsItsShapeAtSecondOrder) {
 }
 
 TEST(Transport, DrumConservesEveryPhaseAndStaysBounded) {
-  for (const char* air : {"coupled", "split"}) {
+  for (const char* air : {"coupled", "split", "split, ssprk32"}) {
   SCOPED_TRACE(air);
-  Problem p = stirred_drum("drum", 7, air);
+  const bool rk32 = std::string(air) == "split, ssprk32";
+  Problem p = stirred_drum("drum", 7, rk32 ? "split" : air,
+                           rk32 ? "numerics.transport_integrator=\"ssprk32\"" : "");
   const auto& r = p.grid.range;
   PhaseTransport tr(p);
   tr.set_fluxes(p.fields.velocity_x, p.fields.velocity_z);
@@ -447,7 +470,7 @@ TEST(Transport, DrumConservesEveryPhaseAndStaysBounded) {
   EXPECT_LE(worst_hi, 1 + 1e-13);
   EXPECT_LT(worst_dev, 1e-13);
   EXPECT_LT(drift, 1e-13);
-  if (std::string(air) == "split") {
+  if (std::string(air) != "coupled") {
     EXPECT_GT(air_substeps, 0);
   }
   }
@@ -480,6 +503,69 @@ TEST(Transport, ThreePhaseKernelsAreBitwiseTheRunTimeOnes) {
                 air, moved, pa.size(), differ);
     EXPECT_GT(moved, 1000);  // the transport did act
     EXPECT_EQ(differ, 0);
+  }
+}
+
+// numerics.transport_skip_grain_free: cells more than two cells from any
+// grains above 1e-14 are left as they are. Against the transport that works
+// everywhere, only grain traces differ (≤ 1e-14 of a cell); a trace of 1e-16
+// put into the clear air stays exactly as it was, where the full transport
+// carries it off.
+TEST(Transport, GrainFreeSkipLeavesTheClearAirAndChangesOnlyTraces) {
+  for (const char* air : {"coupled", "split"}) {
+    SCOPED_TRACE(air);
+    Problem a = stirred_drum("drum_skip", 3, air),
+            b = stirred_drum("drum_noskip", 3, air, "numerics.transport_skip_grain_free=false");
+    const auto& r = a.grid.range;
+    // The full cell of the clear air, among full cells (no small-cell group),
+    // farthest (in cells, |dj| + |di|) from any grains. (A copy: on the host
+    // a mirror view would be the field itself.)
+    auto phi = Kokkos::create_mirror(HostSpace(), a.fields.phase_fraction);
+    Kokkos::deep_copy(phi, a.fields.phase_fraction);
+    auto kappa = Kokkos::create_mirror_view_and_copy(HostSpace(), a.cut.volume_fraction);
+    auto full = [&](int j, int i) {
+      for (int dj = -1; dj <= 1; ++dj)
+        for (int di = -1; di <= 1; ++di)
+          if (kappa(j + dj, i + di) != 1) return false;
+      return true;
+    };
+    int tj = -1, ti = -1, best = 0;
+    for (int j = r.js; j <= r.je; ++j)
+      for (int i = r.is; i <= r.ie; ++i) {
+        if (!full(j, i) || phi(2, j, i) != 1) continue;
+        int d = 1 << 20;
+        for (int jj = r.js; jj <= r.je; ++jj)
+          for (int ii = r.is; ii <= r.ie; ++ii)
+            if (kappa(jj, ii) > 0 && phi(2, jj, ii) < 1)
+              d = std::min(d, std::abs(jj - j) + std::abs(ii - i));
+        if (d > best) best = d, tj = j, ti = i;
+      }
+    ASSERT_GE(best, 8);  // 10 steps move grains ≤ 2 cells (0.3 m/s, 2 ms, 4.7 mm cells)
+    phi(0, tj, ti) = 1e-16;
+    phi(2, tj, ti) = 1 - 1e-16;
+    Kokkos::deep_copy(a.fields.phase_fraction, phi);
+    Kokkos::deep_copy(b.fields.phase_fraction, phi);
+    PhaseTransport ta(a), tb(b);
+    for (int step = 0; step < 10; ++step) {
+      ta.advance(a.fields, step * 2e-3, 2e-3);
+      tb.advance(b.fields, step * 2e-3, 2e-3);
+    }
+    auto pa = Kokkos::create_mirror_view_and_copy(HostSpace(), a.fields.phase_fraction);
+    auto pb = Kokkos::create_mirror_view_and_copy(HostSpace(), b.fields.phase_fraction);
+    double worst = 0;
+    long moved = 0;
+    for (size_t k = 0; k < pa.size(); ++k) {
+      worst = std::max(worst, std::fabs(double(pa.data()[k]) - pb.data()[k]));
+      moved += pa.data()[k] != phi.data()[k];
+    }
+    std::printf("%s air: %ld values moved; skip against none: max |dphi| %.3g; the trace at "
+                "%d cells from grains: %.17g with the skip, %.17g without\n",
+                air, moved, worst, best, pa(0, tj, ti), pb(0, tj, ti));
+    EXPECT_GT(moved, 1000);
+    EXPECT_LE(worst, 1e-14);
+    EXPECT_EQ(pa(0, tj, ti), 1e-16);
+    EXPECT_EQ(pa(2, tj, ti), phi(2, tj, ti));
+    EXPECT_NE(pb(0, tj, ti), 1e-16);
   }
 }
 

@@ -151,6 +151,11 @@ void write_checkpoint(const std::string& path, const Problem& p, const RunCounte
       put(file, "deflation_w", memory.deflation_w);
       dataset(file, "deflation_ritz", {hsize_t(n)}, memory.ritz);
     }
+    if (memory.previous_viscous_dt > 0 && memory.previous_viscous_u.data()) {
+      attr_scalar(file, "previous_viscous_dt", memory.previous_viscous_dt);
+      put(file, "previous_viscous_velocity_x", memory.previous_viscous_u);
+      put(file, "previous_viscous_velocity_z", memory.previous_viscous_w);
+    }
     check(H5Fflush(file, H5F_SCOPE_GLOBAL), "flush " + tmp);
   }
   commit_file(tmp, path);
@@ -203,6 +208,15 @@ RunCounters read_checkpoint(const std::string& path, Problem& p, const RealArray
       get(file, "deflation_u", memory->deflation_u);
       get(file, "deflation_w", memory->deflation_w);
       memory->ritz = read_dataset(file, "deflation_ritz", {hsize_t(n)});
+    }
+    if (H5Aexists(file, "previous_viscous_dt") > 0) {
+      memory->previous_viscous_dt = read_attr_double(file, "previous_viscous_dt");
+      memory->previous_viscous_u =
+          RealArray2D("previous_viscous_u", viscous_u.extent(0), viscous_u.extent(1));
+      memory->previous_viscous_w =
+          RealArray2D("previous_viscous_w", viscous_w.extent(0), viscous_w.extent(1));
+      get(file, "previous_viscous_velocity_x", memory->previous_viscous_u);
+      get(file, "previous_viscous_velocity_z", memory->previous_viscous_w);
     }
   }
   return c;

@@ -47,11 +47,15 @@ struct RunCounters {
 
 // What a solver carries from step to step besides the fields, so that a
 // continued run stays bitwise: the viscous CG's deflation space (Pcg), its
-// vectors as (n, rows, columns) per velocity component and their Ritz values.
+// vectors as (n, rows, columns) per velocity component and their Ritz values;
+// the viscous solution of the step before the last and that step's Δt (the
+// extrapolated initial guess; Δt = 0: none).
 struct SolverMemory {
   RealArray3D deflation_u, deflation_w;  // empty: none
   std::vector<double> ritz;
   int vectors() const { return deflation_u.data() ? int(deflation_u.extent(0)) : 0; }
+  RealArray2D previous_viscous_u, previous_viscous_w;
+  double previous_viscous_dt = 0;
 };
 
 void write_checkpoint(const std::string& path, const Problem& p, const RunCounters& c,

@@ -20,6 +20,9 @@ enum class ProblemKind { Drum, ShearCell, Kinematic };
 // scheme of drumseg <= 0.9 (cell-centre swaps, one limiter for all phases, Euler).
 enum class TransportScheme { SecondOrder, FirstOrder };
 enum class SlopeLimiter { Koren, MonotonizedCentral, VanLeer, Superbee };
+// Substeps of the second-order transport: SSP-RK(2,2) (Heun) or SSP-RK(3,2)
+// (three Euler stages of half the step, SSP coefficient 2).
+enum class TransportIntegrator { SspRk22, SspRk32 };
 // A run-time choice of arithmetic for work that only has to be close
 // (numerics.preconditioner_precision: the multigrid V-cycles under the
 // double conjugate gradients).
@@ -33,7 +36,7 @@ enum class RheologyLaw { PartiallyRegularised, Jop };
 enum class ViscousPreconditioner { BlockJacobi, BlockGaussSeidel, CoupledMultigrid };
 // Initial guess of the viscous CG: u* (the explicit velocity) or the previous
 // step's viscous solution.
-enum class ViscousGuess { Explicit, Previous };
+enum class ViscousGuess { Explicit, Previous, Extrapolated };
 // When the CG solves read their residual back to the host (kernels/pcg.hpp):
 // auto = every iteration where the kernels run on the host, from one before
 // the previous solve's count on a device.
@@ -110,6 +113,8 @@ struct NumericsConfig {
   double viscous_link_fraction = 0.5;  // smaller cut cells take the fullest neighbour's η
   TransportScheme transport_scheme = TransportScheme::SecondOrder;
   SlopeLimiter transport_limiter = SlopeLimiter::Superbee;
+  TransportIntegrator transport_integrator = TransportIntegrator::SspRk22;
+  bool transport_skip_grain_free = true;  // no transport work two cells from any grains
   AirExpulsion air_expulsion = AirExpulsion::Split;
   Precision preconditioner_precision = Precision::Double;  // of the multigrid V-cycles
 };

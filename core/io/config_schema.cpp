@@ -434,9 +434,11 @@ std::vector<KeySpec> build() {
   k.push_back(choice<ViscousGuess>(
       "numerics.viscous_initial_guess",
       [](auto& c) -> auto& { return c.numerics.viscous_initial_guess; },
-      {{"explicit", ViscousGuess::Explicit}, {"previous", ViscousGuess::Previous}},
-      "initial guess of the viscous CG: the explicit velocity u*, or the previous step's "
-      "viscous solution"));
+      {{"explicit", ViscousGuess::Explicit},
+       {"previous", ViscousGuess::Previous},
+       {"extrapolated", ViscousGuess::Extrapolated}},
+      "initial guess of the viscous CG: the explicit velocity u*, the previous step's "
+      "viscous solution, or the linear extrapolation in time of the last two"));
   k.push_back(choice<SolverChecks>(
       "numerics.solver_checks", [](auto& c) -> auto& { return c.numerics.solver_checks; },
       {{"auto", SolverChecks::Auto},
@@ -499,6 +501,18 @@ std::vector<KeySpec> build() {
       "(sharpest fronts), Koren's limited third-order upwind-biased reconstruction (more "
       "accurate on smooth profiles), or linear with monotonized central or van Leer "
       "slopes"));
+  k.push_back(choice<TransportIntegrator>(
+      "numerics.transport_integrator",
+      [](auto& c) -> auto& { return c.numerics.transport_integrator; },
+      {{"ssprk22", TransportIntegrator::SspRk22}, {"ssprk32", TransportIntegrator::SspRk32}},
+      "substeps of the second-order transport: SSP-RK(2,2) (two Euler stages of the substep) "
+      "or SSP-RK(3,2) (three Euler stages of half the substep: substeps up to twice as long "
+      "under the same positivity bound, 1.5 evaluations per bound-length instead of 2)"));
+  k.push_back(boolean(
+      "numerics.transport_skip_grain_free",
+      [](auto& c) -> auto& { return c.numerics.transport_skip_grain_free; },
+      "leave the transport's work undone in cells more than two cells from any grains (above "
+      "1e-14), where it changes nothing but grain traces: their fractions stay as they are"));
   k.push_back(choice<Precision>(
       "numerics.preconditioner_precision",
       [](auto& c) -> auto& { return c.numerics.preconditioner_precision; },
