@@ -226,30 +226,25 @@ wait $live && st=0 || st=$?
 "$drumseg" run --restart "$work/live" --set run.end_time=0 > "$work/live4.log" 2>&1 && st=0 || st=$?
 [ $st -eq 2 ] && grep -q "before the checkpoint" "$work/live4.log" ||
   { echo "restart after the live run ended: status $st"; cat "$work/live4.log"; exit 1; }
-# With the deflated viscous CG its space W is part of the checkpoint: a run
-# restarted at T gives the fields of the run in one go, bit for bit (without
-# W restored they differ).
-defl=(--set numerics.viscous_deflation=16)
-"$drumseg" run "$cfg" --out "$work/defl_once" "${common[@]}" "${defl[@]}" --set run.end_time=$T2 > "$work/defl_once.log"
-"$drumseg" run "$cfg" --out "$work/defl_split" "${common[@]}" "${defl[@]}" --set run.end_time=$T > "$work/defl1.log"
-h5ls "$work/defl_split/checkpoint.h5" | grep -q "^deflation_u " || { echo "no deflation space in the checkpoint"; exit 1; }
-"$drumseg" run --restart "$work/defl_split" --set run.end_time=$T2 > "$work/defl2.log"
-for d in phase_fraction velocity_x velocity_z pressure viscous_velocity_x viscous_velocity_z; do
-  h5diff "$work/defl_once/checkpoint.h5" "$work/defl_split/checkpoint.h5" "/$d" "/$d" \
-    || { echo "deflation: /$d differs from the run in one go"; exit 1; }
-done
-cmp "$work/defl_once/steps.csv" "$work/defl_split/steps.csv"
-# So is, with the extrapolated viscous guess, the viscous solution of the
-# step before the checkpoint's and that step's dt.
-extr=(--set numerics.viscous_initial_guess='"extrapolated"')
-"$drumseg" run "$cfg" --out "$work/extr_once" "${common[@]}" "${extr[@]}" --set run.end_time=$T2 > "$work/extr_once.log"
-"$drumseg" run "$cfg" --out "$work/extr_split" "${common[@]}" "${extr[@]}" --set run.end_time=$T > "$work/extr1.log"
-h5ls "$work/extr_split/checkpoint.h5" | grep -q "^previous_viscous_velocity_x " ||
-  { echo "no previous viscous velocity in the checkpoint"; exit 1; }
-"$drumseg" run --restart "$work/extr_split" --set run.end_time=$T2 > "$work/extr2.log"
-for d in phase_fraction velocity_x velocity_z pressure viscous_velocity_x viscous_velocity_z; do
-  h5diff "$work/extr_once/checkpoint.h5" "$work/extr_split/checkpoint.h5" "/$d" "/$d" \
-    || { echo "extrapolated guess: /$d differs from the run in one go"; exit 1; }
-done
-cmp "$work/extr_once/steps.csv" "$work/extr_split/steps.csv"
+# What a solver carries from step to step is part of the checkpoint: with it
+# a run restarted at T gives the fields of the run in one go, bit for bit
+# (without it restored they differ). memory_restart NAME DATASET SETTINGS…:
+# the checkpoint at T holds DATASET.
+memory_restart() {
+  local name=$1 dataset=$2; shift 2
+  "$drumseg" run "$cfg" --out "$work/${name}_once" "${common[@]}" "$@" --set run.end_time=$T2 > "$work/${name}_once.log"
+  "$drumseg" run "$cfg" --out "$work/${name}_split" "${common[@]}" "$@" --set run.end_time=$T > "$work/${name}1.log"
+  h5ls "$work/${name}_split/checkpoint.h5" | grep -q "^$dataset " ||
+    { echo "$name: no $dataset in the checkpoint"; exit 1; }
+  "$drumseg" run --restart "$work/${name}_split" --set run.end_time=$T2 > "$work/${name}2.log"
+  for d in phase_fraction velocity_x velocity_z pressure viscous_velocity_x viscous_velocity_z; do
+    h5diff "$work/${name}_once/checkpoint.h5" "$work/${name}_split/checkpoint.h5" "/$d" "/$d" \
+      || { echo "$name: /$d differs from the run in one go"; exit 1; }
+  done
+  cmp "$work/${name}_once/steps.csv" "$work/${name}_split/steps.csv"
+}
+# The deflated viscous CG's space W; the extrapolated viscous guess's
+# solution of the step before the checkpoint's, and that step's dt.
+memory_restart defl deflation_u --set numerics.viscous_deflation=16
+memory_restart extr previous_viscous_velocity_x --set numerics.viscous_initial_guess='"extrapolated"'
 echo "restart: OK (T = $T s + restart to $T2 s, SIGKILL and SIGTERM restarts, the deflated CG's and the extrapolated guess's too: identical to one run; reused folders)"
