@@ -23,6 +23,11 @@ KOKKOS_INLINE_FUNCTION int presence_bits(const Real* v, int air) {
   return (v[air] > kTrace ? 1 : 0) | (grains ? 2 : 0);
 }
 
+// Equal substeps for what remains of a step, each within limit.
+double equal_substep(double remaining, double limit) {
+  return remaining / std::max(1.0, std::ceil(remaining / limit));
+}
+
 KOKKOS_INLINE_FUNCTION Real van_leer(Real a, Real b) {
   return a * b > 0 ? 2 * a * b / (a + b) : Real(0);
 }
@@ -963,9 +968,10 @@ void PhaseTransport::mark_live(const RealArray3D& phi, const RealArray2D& marker
   const int air = phases_ - 1, bit = live_bits_;
   par_for_spans(
       "transport_grain_here", cells_, KOKKOS_LAMBDA(int j, int i) {
-        bool g = kappa(j, i) > 0 && marker(j, i) > kTrace;
-        for (int q = 0; q < air; ++q) g = g || phi(q, j, i) > kTrace;
-        here(j, i) = g ? 1 : 0;
+        Real v[kMaxPhases];
+        for (int q = 0; q <= air; ++q) v[q] = phi(q, j, i);
+        const bool g = (presence_bits(v, air) & 2) != 0 || marker(j, i) > kTrace;
+        here(j, i) = kappa(j, i) > 0 && g ? 1 : 0;
       });
   const int cz = grid_.range.cells_z(), cx = grid_.range.cells_x();
   par_for_spans(
@@ -1020,10 +1026,7 @@ void PhaseTransport::advance_coupled(Fields& f, const RealArray2D& strain, doubl
     Real gx, gz;
     drum_gravity(1, omega_, t + done, gx, gz);
     const double remaining = dt - done;
-    auto equal_steps = [&](double limit) {  // equal substeps for what remains, each within limit
-      const double n = std::max(1.0, std::ceil(remaining / limit));
-      return remaining / n;
-    };
+    auto equal_steps = [&](double limit) { return equal_substep(remaining, limit); };
     if (!rk2) {
       evaluate(f, strain, gx, gz, stage_[0], 0);
       const double hs = equal_steps(kTransportCfl * max_substep(f.phase_fraction, nullptr, stage_[0]));
@@ -1068,8 +1071,7 @@ void PhaseTransport::advance_rk32(Fields& f, const RealArray2D& strain, double t
     Kokkos::deep_copy(phi0_, f.phase_fraction);
     Kokkos::deep_copy(marker0_, f.core_marker);
     evaluate(f, strain, gx, gz, stage_[0], 0);
-    const double limit = 2 * kTransportCfl * max_substep(phi0_, nullptr, stage_[0]);
-    double hs = remaining / std::max(1.0, std::ceil(remaining / limit));
+    double hs = equal_substep(remaining, 2 * kTransportCfl * max_substep(phi0_, nullptr, stage_[0]));
     for (;;) {
       update(phi0_, marker0_, f, 0.5 * hs, stage_[0], nullptr);  // u¹
       drum_gravity(1, omega_, t + done + 0.5 * hs, gx, gz);
