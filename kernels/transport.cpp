@@ -693,15 +693,21 @@ void PhaseTransport::update(const RealArray3D& phi0, const RealArray2D& marker0,
 // out = w_base base + (1 − w_base) (src − Δt/(κh²) Σ_faces net swaps of src),
 // with the closures of update(). Each cell computes the swaps of its four
 // faces from the two cells' values; out must not be src (base may be out).
+// The first stage of a substep (mark) also makes the cells active that the
+// substep can change: a contact cell (mark_air_contacts) or its open
+// neighbour. A face that swaps in either stage then has both its cells
+// active, so each side counts it. Where a cell stops being active, out = src:
+// the second stage reads φ¹ = φ there.
 template <int NP>
 void PhaseTransport::air_stage_n(const RealArray3D& src, const RealArray3D& base, double w_base,
                                const RealArray3D& out, const RealArray2D& marker, double dt,
-                               double gx, double gz, bool presence) {
+                               double gx, double gz, bool presence, bool mark) {
   const auto kappa = cut_.volume_fraction;
   const auto ax = cut_.flow_aperture_x, az = cut_.flow_aperture_z;
   const auto content = content_;
   const auto grouped = grouped_;
-  const auto active = air_active_;
+  const auto active = air_active_, contact = air_contact_;
+  const auto open = open_faces_;
   const auto has = air_presence_;
   const SegregationLaw s_all = law_;
   const Real wb = w_base, ws = 1 - w_base, c = dt / (grid_.dx * grid_.dx), h = grid_.dx;
@@ -709,7 +715,18 @@ void PhaseTransport::air_stage_n(const RealArray3D& src, const RealArray3D& base
   const int nphase_all = phases_;
   par_for_spans_where(
       "transport_air_stage", cells_,
-      KOKKOS_LAMBDA(int j, int i) { return kappa(j, i) > 0 && active(j, i); },
+      KOKKOS_LAMBDA(int j, int i) {
+        if (!(kappa(j, i) > 0)) return false;
+        if (!mark) return active(j, i) != 0;
+        const int o = open(j, i);
+        const bool a = contact(j, i) || ((o & 1) && contact(j, i - 1)) ||
+                       ((o & 2) && contact(j, i + 1)) || ((o & 4) && contact(j - 1, i)) ||
+                       ((o & 8) && contact(j + 1, i));
+        if (active(j, i) && !a)
+          for (int q = 0; q < nphase_all; ++q) out(q, j, i) = src(q, j, i);
+        active(j, i) = a ? 1 : 0;
+        return a;
+      },
       KOKKOS_LAMBDA(int j, int i) {
         const int nphase = NP > 0 ? NP : nphase_all, air = nphase - 1, gsum = nphase + 1;
         const SegregationLaw s = fixed_species<NP>(s_all);
@@ -756,31 +773,28 @@ void PhaseTransport::air_stage_n(const RealArray3D& src, const RealArray3D& base
 
 void PhaseTransport::air_stage(const RealArray3D& src, const RealArray3D& base, double w_base,
                                const RealArray3D& out, const RealArray2D& marker, double dt,
-                               double gx, double gz, bool presence) {
+                               double gx, double gz, bool presence, bool mark) {
   with_phases([&](auto np) {
-    air_stage_n<decltype(np)::value>(src, base, w_base, out, marker, dt, gx, gz, presence);
+    air_stage_n<decltype(np)::value>(src, base, w_base, out, marker, dt, gx, gz, presence, mark);
   });
 }
 
-// The cells an air-expulsion substep from φ can change: a face swaps only
-// where one side holds air and the other grains, each counted above the trace
-// level kTrace = 1e-14 (the exponentially decaying traces that advection
-// leaves, ~1e-32 and below in a quarter of the drum's cells, would otherwise
-// make the whole bed and air active; the split operator leaves such traces in
-// place, the coupled one expels them at their own tiny rate), so the
-// first stage changes the cells that touch such a face ("contact" cells),
-// the second at most one cell further. The cells of small-cell groups count
-// as contact cells (sharing spreads any change over the group). Active: a
-// contact cell or its open neighbour. A face that swaps in either stage then
-// has both its cells active, so each side counts it. In the packed bed
-// (no air) and the air above it (no grains) nothing is active. phi1_ holds
-// φ wherever a substep is not active (it is set so here where the previous
-// substep was active), so that the second stage reads φ¹ = φ there.
-void PhaseTransport::mark_air_contacts(const RealArray3D& phi) {
+// The cells an air-expulsion substep can change: a face swaps only where one
+// side holds air and the other grains, each counted above the trace level
+// kTrace = 1e-14 (the exponentially decaying traces that advection leaves,
+// ~1e-32 and below in a quarter of the drum's cells, would otherwise make the
+// whole bed and air active; the split operator leaves such traces in place,
+// the coupled one expels them at their own tiny rate), so the first stage
+// changes the cells that touch such a face ("contact" cells, marked here from
+// air_presence_), the second at most one cell further (the first stage marks
+// those active). The cells of small-cell groups count as contact cells
+// (sharing spreads any change over the group). In the packed bed (no air)
+// and the air above it (no grains) nothing is active. phi1_ holds φ wherever
+// a substep is not active, so that the second stage reads φ¹ = φ there.
+void PhaseTransport::mark_air_contacts() {
   const auto kappa = cut_.volume_fraction;
   const auto open = open_faces_, has = air_presence_;
-  const auto contact = air_contact_, active = air_active_, grouped = grouped_;
-  const auto phi1 = phi1_;
+  const auto contact = air_contact_, grouped = grouped_;
   par_for_spans(
       "transport_air_contacts", cells_, KOKKOS_LAMBDA(int j, int i) {
         if (!(kappa(j, i) > 0)) return;
@@ -795,18 +809,6 @@ void PhaseTransport::mark_air_contacts(const RealArray3D& phi) {
         // when one does: they count as contact cells, and their open
         // neighbours become active too.
         contact(j, i) = (c || grouped(j, i)) ? 1 : 0;
-      });
-  const int nphase = phases_;
-  par_for_spans(
-      "transport_air_active", cells_, KOKKOS_LAMBDA(int j, int i) {
-        if (!(kappa(j, i) > 0)) return;
-        const int o = open(j, i);
-        const bool a = contact(j, i) || ((o & 1) && contact(j, i - 1)) ||
-                       ((o & 2) && contact(j, i + 1)) || ((o & 4) && contact(j - 1, i)) ||
-                       ((o & 8) && contact(j + 1, i));
-        if (active(j, i) && !a)
-          for (int q = 0; q < nphase; ++q) phi1(q, j, i) = phi(q, j, i);
-        active(j, i) = a ? 1 : 0;
       });
 }
 
@@ -855,9 +857,11 @@ int PhaseTransport::advance_air(Fields& f, double t, double dt) {
   set_air_presence(f.phase_fraction);
   for (int k = 0; k < n; ++k) {
     drum_gravity(1, omega_, t + (k + 0.5) * hs, gx, gz);  // one ĝ per substep
-    mark_air_contacts(f.phase_fraction);
-    air_stage(f.phase_fraction, f.phase_fraction, 0, phi1_, f.core_marker, hs, gx, gz, false);
-    air_stage(phi1_, f.phase_fraction, 0.5, f.phase_fraction, f.core_marker, hs, gx, gz, true);
+    mark_air_contacts();
+    air_stage(f.phase_fraction, f.phase_fraction, 0, phi1_, f.core_marker, hs, gx, gz, false,
+              true);
+    air_stage(phi1_, f.phase_fraction, 0.5, f.phase_fraction, f.core_marker, hs, gx, gz, true,
+              false);
   }
   return n;
 }

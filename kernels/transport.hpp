@@ -135,11 +135,13 @@ class PhaseTransport {
   void equalise_groups(Fields& f);  // groups whose cells differ take their mean
   void set_open_faces();                    // open_faces_ from the apertures
   void set_air_presence(const RealArray3D& phi);
-  void mark_air_contacts(const RealArray3D& phi);
+  void mark_air_contacts();
   // presence: also set air_presence_ where out is written (the last stage).
+  // mark (the first stage): set air_active_ from air_contact_ as it goes,
+  // and out = src in the cells that stop being active.
   void air_stage(const RealArray3D& src, const RealArray3D& base, double w_base,
                  const RealArray3D& out, const RealArray2D& marker, double dt, double gx,
-                 double gz, bool presence);
+                 double gz, bool presence, bool mark);
   void clear_marker(Fields& f);
   // live_ for an evaluation of `stage` from phi and marker (see live_).
   void mark_live(const RealArray3D& phi, const RealArray2D& marker, int stage);
@@ -159,7 +161,7 @@ class PhaseTransport {
   template <int NP>
   void air_stage_n(const RealArray3D& src, const RealArray3D& base, double w_base,
                    const RealArray3D& out, const RealArray2D& marker, double dt, double gx,
-                   double gz, bool presence);
+                   double gz, bool presence, bool mark);
   // Use the run-time kernels (NP = 0) for every mixture (tests compare them).
   void set_generic_kernels(bool on) { generic_kernels_ = on; }
   template <class F>
