@@ -4,6 +4,9 @@
 #pragma once
 
 #include <algorithm>
+#include <atomic>
+#include <cstdint>
+#include <memory>
 #include <string>
 #include <type_traits>
 
@@ -30,6 +33,59 @@ inline constexpr bool kHostKernels = std::is_same_v<ExecSpace, Kokkos::DefaultHo
 inline bool runs_serially(int jb, int je, int ib, int ie) {
   return kHostKernels && long(je - jb + 1) * long(ie - ib + 1) <= kSerialLoopPoints;
 }
+
+namespace detail {
+// Host threads' loops over rows (or lines, or groups): each thread starts on
+// its own contiguous share of the rows, takes them in chunks from the front,
+// and then takes what is left of the other threads' shares from their back,
+// a row at a time. The rows of a drum's cells hold very different amounts of
+// work (see policy_2d), and one of the VM's two cores may come late to a
+// loop: the taking evens that out, as Kokkos' dynamic schedule does, at two
+// to three microseconds less a loop (its schedule meets the threads at a
+// barrier before the first row; 1 200 loops a step). Each row runs exactly
+// once, on one thread; which thread does not change a result (every row's
+// work is independent of the others', and the sums below keep their order).
+struct alignas(64) RowShare {
+  std::atomic<uint64_t> range{0};  // (front << 32) | back: rows [front, back) left
+};
+inline uint64_t pack_rows(uint32_t front, uint32_t back) { return (uint64_t(front) << 32) | back; }
+// Up to c rows off the front or the back of the share: [lo, hi); false if none.
+// A part of what is left: 1/div of it, rounded up.
+inline bool take_rows(RowShare& s, bool front, uint32_t div, int& lo, int& hi) {
+  uint64_t r = s.range.load(std::memory_order_relaxed);
+  for (;;) {
+    const uint32_t f = uint32_t(r >> 32), b = uint32_t(r);
+    if (f >= b) return false;
+    const uint32_t k = (b - f + div - 1) / div;
+    if (s.range.compare_exchange_weak(r, front ? pack_rows(f + k, b) : pack_rows(f, b - k),
+                                      std::memory_order_relaxed)) {
+      lo = int(front ? f : b - k), hi = int(front ? f + k : b);
+      return true;
+    }
+  }
+}
+// row(k) for k in [kb, ke] on the host's threads.
+template <class F>
+void host_rows(const std::string& name, int kb, int ke, const F& row) {
+  const int threads = std::max(1, int(ExecSpace().concurrency()));
+  thread_local std::unique_ptr<RowShare[]> shares;
+  thread_local int capacity = 0;
+  if (capacity < threads) shares.reset(new RowShare[threads]), capacity = threads;
+  const long n = long(ke) - kb + 1;
+  for (int t = 0; t < threads; ++t)
+    shares[t].range.store(pack_rows(uint32_t(n * t / threads), uint32_t(n * (t + 1) / threads)),
+                          std::memory_order_relaxed);
+  RowShare* const sh = shares.get();
+  Kokkos::parallel_for(
+      name, Kokkos::RangePolicy<ExecSpace, Kokkos::Schedule<Kokkos::Static>>(0, threads),
+      [=](const int t) {
+        int lo, hi;
+        for (int d = 0; d < threads; ++d)  // own share (d = 0), then the others'
+          while (take_rows(sh[(t + d) % threads], d == 0, d == 0 ? 4 : 2, lo, hi))
+            for (int k = lo; k < hi; ++k) row(kb + k);
+      });
+}
+}  // namespace detail
 
 // The 2-D policy over j in [jb, je], i in [ib, ie] (inclusive) for kernels
 // and reductions on a device: Iterate::Right over (j, i) for the LayoutRight
@@ -61,11 +117,9 @@ void par_for_2d(const std::string& name, int jb, int je, int ib, int ie, const F
   if constexpr (kHostKernels && !kFlatLoops) {
     // Host threads: whole rows, each walked in memory order by one thread
     // (vectorisable; an MDRange tile costs more to set up than a short row).
-    Kokkos::parallel_for(
-        name, Kokkos::RangePolicy<ExecSpace, Kokkos::Schedule<Kokkos::Dynamic>>(jb, je + 1),
-        [=](const int j) {
-          for (int i = ib; i <= ie; ++i) f(j, i);
-        });
+    detail::host_rows(name, jb, je, [=](const int j) {
+      for (int i = ib; i <= ie; ++i) f(j, i);
+    });
   } else if constexpr (kFlatLoops) {
     const int ni = ie - ib + 1;
     const int n = ni * (je - jb + 1);
@@ -88,6 +142,8 @@ void par_for_1d(const std::string& name, int kb, int ke, const F& f) {
       for (int k = kb; k <= ke; ++k) f(k);
       return;
     }
+    detail::host_rows(name, kb, ke, f);
+    return;
   }
   Kokkos::parallel_for(
       name, Kokkos::RangePolicy<ExecSpace, Kokkos::Schedule<Kokkos::Dynamic>>(kb, ke + 1), f);
@@ -152,13 +208,16 @@ T serial_sum(int jb, int je, const Columns& cols, const F& f) {
 template <class F, class T>
 void row_sums(const std::string& name, int jb, int je, int ib, int ie, const F& f,
               const Kokkos::View<T*, MemSpace>& rows) {
-  Kokkos::parallel_for(
-      name, Kokkos::RangePolicy<ExecSpace, Kokkos::Schedule<Kokkos::Dynamic>>(0, je - jb + 1),
-      KOKKOS_LAMBDA(const int k) {
-        T acc = T(0);
-        for (int i = ib; i <= ie; ++i) f(jb + k, i, acc);
-        rows(k) = acc;
-      });
+  const auto row = KOKKOS_LAMBDA(const int k) {
+    T acc = T(0);
+    for (int i = ib; i <= ie; ++i) f(jb + k, i, acc);
+    rows(k) = acc;
+  };
+  if constexpr (kHostKernels)
+    host_rows(name, 0, je - jb, row);
+  else
+    Kokkos::parallel_for(
+        name, Kokkos::RangePolicy<ExecSpace, Kokkos::Schedule<Kokkos::Dynamic>>(0, je - jb + 1), row);
 }
 // The row sums of f (one thread per row, i in order over the row's
 // columns), and in the same kernel their total in row order into out(slot):
@@ -174,6 +233,21 @@ void row_sums_total(const std::string& name, int jb, int je, const Columns& cols
                     const Kokkos::View<T*, MemSpace>& rows, const Kokkos::View<int*, MemSpace>& done,
                     const Kokkos::View<T*, MemSpace>& out, int slot) {
   const int n = je - jb + 1;
+  if constexpr (kHostKernels) {
+    // The row sums on the threads, their total on the calling thread, in
+    // the same order, once the loop has returned (a host backend's loop
+    // returns when its work is done).
+    host_rows(name, 0, n - 1, [=](const int k) {
+      T acc = T(0);
+      const int last = cols.last(k);
+      for (int i = cols.first(k); i <= last; ++i) f(jb + k, i, acc);
+      rows(k) = acc;
+    });
+    T total = T(0);
+    for (int m = 0; m < n; ++m) total += rows(m);
+    out(slot) = total;
+    return;
+  }
   Kokkos::parallel_for(
       name, Kokkos::RangePolicy<ExecSpace, Kokkos::Schedule<Kokkos::Dynamic>>(0, n),
       KOKKOS_LAMBDA(const int k) {
@@ -186,7 +260,7 @@ void row_sums_total(const std::string& name, int jb, int je, const Columns& cols
         Kokkos::memory_fence();
         T total = T(0);
         for (int m = 0; m < n; ++m) {
-          if constexpr (kHostKernels || !std::is_arithmetic_v<T>)
+          if constexpr (!std::is_arithmetic_v<T>)
             total += rows(m);
           else
             total += Kokkos::atomic_fetch_add(&rows(m), T(0));
@@ -420,8 +494,7 @@ void par_for_spans(const std::string& name, const RowSpans& s, const F& f, int c
       for (int j = s.jb; j <= s.je; ++j) row(j);
       return;
     }
-    Kokkos::parallel_for(
-        name, Kokkos::RangePolicy<ExecSpace, Kokkos::Schedule<Kokkos::Dynamic>>(s.jb, s.je + 1), row);
+    detail::host_rows(name, s.jb, s.je, row);
   } else if (colour < 0) {
     Kokkos::parallel_for(
         name, policy_2d(s.jb, s.je, s.ib, s.ie), KOKKOS_LAMBDA(const int j, const int i) {
