@@ -572,71 +572,12 @@ struct CellMajorArray {
 // fill a device). f(team) calls the team_for_* loops below.
 using TeamMember = Kokkos::TeamPolicy<ExecSpace>::member_type;
 
-namespace detail {
-// The row shares of a team of host threads (team_rows): one team kernel runs
-// at a time, and par_team sizes them before it starts.
-inline RowShare*& team_shares() {
-  static RowShare* shares = nullptr;
-  return shares;
-}
-inline void reserve_team_shares(int threads) {
-  static std::unique_ptr<RowShare[]> storage;
-  static int capacity = 0;
-  if (capacity < threads) storage.reset(new RowShare[threads]), capacity = threads;
-  team_shares() = storage.get();
-}
-}  // namespace detail
-
 template <class F>
 void par_team(const std::string& name, const F& f) {
   count_loop();
   using Policy = Kokkos::TeamPolicy<ExecSpace>;
   const int size = Policy(1, 1).team_size_max(f, Kokkos::ParallelForTag());
-  if constexpr (kHostKernels) detail::reserve_team_shares(size);
   Kokkos::parallel_for(name, Policy(1, size), f);
-}
-
-namespace detail {
-// row(k) for k in [kb, ke] by a team of host threads, as host_rows shares
-// rows among a launch's threads: each thread publishes its own share, works
-// through it and then takes from the others'. A thread that looks at a share
-// its owner has not published yet finds it empty (every share is used up
-// before the barrier that ends a loop), so each row still runs once. Loops
-// of at most kSerialLoopPoints points run on the first thread alone, as
-// par_for_* runs them on the calling thread.
-template <class F>
-void team_rows(const TeamMember& t, int kb, int ke, long points, const F& row) {
-  if (ke < kb) return;
-  const int threads = t.team_size(), me = t.team_rank();
-  if (threads == 1 || points <= kSerialLoopPoints) {
-    if (me == 0)
-      for (int k = kb; k <= ke; ++k) row(k);
-    return;
-  }
-  RowShare* const sh = team_shares();
-  const long n = long(ke) - kb + 1;
-  sh[me].range.store(pack_rows(uint32_t(n * me / threads), uint32_t(n * (me + 1) / threads)),
-                     std::memory_order_relaxed);
-  int lo, hi;
-  for (int d = 0; d < threads; ++d)
-    while (take_rows(sh[(me + d) % threads], d == 0, d == 0 ? 4 : 2, lo, hi))
-      for (int k = lo; k < hi; ++k) row(kb + k);
-}
-}  // namespace detail
-
-// Host threads: solver->solve_on_host(*level) on the team's first thread,
-// the others waiting at a barrier; false (and nothing run) where solver is
-// null or the team is a device's.
-template <class S, class L>
-KOKKOS_INLINE_FUNCTION bool team_host_solve(const TeamMember& t, S* solver, const L* level) {
-  if constexpr (kHostKernels) {
-    if (solver == nullptr) return false;
-    if (t.team_rank() == 0) solver->solve_on_host(*level);
-    t.team_barrier();
-    return true;
-  } else {
-    return false;
-  }
 }
 
 // f(j, i) over j in [jb, je], i in [ib, ie] by the team's threads, then a
@@ -645,25 +586,16 @@ template <class F>
 KOKKOS_INLINE_FUNCTION void team_for_2d(const TeamMember& t, int jb, int je, int ib, int ie,
                                         const F& f) {
   const int ni = ie - ib + 1, nj = je - jb + 1;
-  if constexpr (kHostKernels) {
-    if (ni > 0 && nj > 0)
-      detail::team_rows(t, jb, je, long(ni) * nj, [&](const int j) {
-        for (int i = ib; i <= ie; ++i) f(j, i);
-      });
-  } else if (ni > 0 && nj > 0) {
+  if (ni > 0 && nj > 0)
     Kokkos::parallel_for(Kokkos::TeamThreadRange(t, ni * nj),
                          [&](const int k) { f(jb + k / ni, ib + k % ni); });
-  }
   t.team_barrier();
 }
 
 // f(k) over k in [kb, ke], then a barrier.
 template <class F>
 KOKKOS_INLINE_FUNCTION void team_for_1d(const TeamMember& t, int kb, int ke, const F& f) {
-  if constexpr (kHostKernels)
-    detail::team_rows(t, kb, ke, long(ke) - kb + 1, f);
-  else if (ke >= kb)
-    Kokkos::parallel_for(Kokkos::TeamThreadRange(t, kb, ke + 1), f);
+  if (ke >= kb) Kokkos::parallel_for(Kokkos::TeamThreadRange(t, kb, ke + 1), f);
   t.team_barrier();
 }
 
@@ -674,18 +606,7 @@ template <class F>
 KOKKOS_INLINE_FUNCTION void team_for_spans(const TeamMember& t, const RowSpans& s, const F& f,
                                            int colour = -1) {
   const int jb = s.jb, ib = s.ib;
-  if constexpr (kHostKernels) {  // rows of the spans, as par_for_spans walks them
-    if (s.je >= s.jb && s.ie >= s.ib)
-      detail::team_rows(t, s.jb, s.je, long(s.je - s.jb + 1) * (s.ie - s.ib + 1), [&](const int j) {
-        const int lo = s.first(j - jb), hi = s.last(j - jb);
-        if (colour < 0) {
-          for (int i = lo; i <= hi; ++i) f(j, i);
-        } else {
-          for (int i = lo + ((lo + j + colour) & 1); i <= hi; i += 2) f(j, i);
-        }
-      });
-    t.team_barrier();
-  } else if (colour < 0) {
+  if (colour < 0) {
     team_for_2d(t, s.jb, s.je, s.ib, s.ie, [&](const int j, const int i) {
       if (i >= s.first(j - jb) && i <= s.last(j - jb)) f(j, i);
     });

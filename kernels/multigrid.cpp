@@ -202,7 +202,12 @@ class CoarseSolver {
   void solve(const LevelArrays<T>& lv) {
     if constexpr (kHostKernels) {  // b, x are host memory
       if (!dense_) {
-        solve_on_host(lv);
+        const auto b = lv.b, x = lv.x;
+        for (int j = 1; j <= nz_; ++j)
+          for (int i = 1; i <= nx_; ++i) rhs_[(j - 1) * nx_ + (i - 1)] = b(j, i);
+        const Eigen::VectorXd sol = ldlt_.solve(rhs_);
+        for (int j = 1; j <= nz_; ++j)
+          for (int i = 1; i <= nx_; ++i) x(j, i) = T(sol[(j - 1) * nx_ + (i - 1)]);
         return;
       }
     }
@@ -212,18 +217,6 @@ class CoarseSolver {
         "mg_coarse_solve", 1, nz_, 1, nx_,
         KOKKOS_LAMBDA(const int j, const int i) { dense_solve_at(inv, L, j, i); });
   }
-
-  // x = A⁻¹ b by the LDLᵀ, on the calling host thread (host backends).
-  template <class T>
-  void solve_on_host(const LevelArrays<T>& lv) {
-    const auto b = lv.b, x = lv.x;
-    for (int j = 1; j <= nz_; ++j)
-      for (int i = 1; i <= nx_; ++i) rhs_[(j - 1) * nx_ + (i - 1)] = b(j, i);
-    const Eigen::VectorXd sol = ldlt_.solve(rhs_);
-    for (int j = 1; j <= nz_; ++j)
-      for (int i = 1; i <= nx_; ++i) x(j, i) = T(sol[(j - 1) * nx_ + (i - 1)]);
-  }
-  bool dense() const { return dense_; }
 
   const Kokkos::View<Real**, Layout, MemSpace>& inverse() const { return inverse_; }
 
@@ -287,8 +280,6 @@ Multigrid::Multigrid(int nx, int nz, Options opt) : opt_(opt) {
   fused_from_ = first_fused_level(opt_.fuse_coarse_levels, levels(),
                                   [&](int l) { return long(levels_[l].nx) * levels_[l].nz; });
   coarse_ = std::make_unique<CoarseSolver>(levels_.back(), opt_.dense_coarsest || fused_from_ < levels());
-  team_from_ = first_team_level(opt_.team_cycle && !opt_.fuse_coarse_levels && !opt_.dense_coarsest,
-                                levels());
 }
 
 Multigrid::~Multigrid() = default;
@@ -566,19 +557,16 @@ void smooth(const LevelArrays<T>& lv, int sweeps, bool red_first, bool skip_firs
 
 // The V-cycle from level lv[0] down to the coarsest, lv[count − 1], in one
 // team kernel (par_team): on a device one launch instead of ≈ 11 per level,
-// for the levels too small to fill it (Options::fuse_coarse_levels); on host
-// threads the whole cycle (first_team_level). Each loop is the one a level's
-// kernel runs, over the same points, ended by a barrier, so the values are
-// those of the cycle run level by level with the coarsest level's dense
-// inverse, or with its LDLᵀ where host_coarse is set.
+// for the levels too small to fill it (Options::fuse_coarse_levels). Each
+// loop is the one a level's kernel runs, over the same points, ended by a
+// barrier, so the values are those of the cycle run level by level with the
+// coarsest level's dense inverse.
 template <class T>
 struct FusedCycle {
   CycleLevel<T> lv[kMaxFusedLevels];
   int count = 0;
   int pre_smooth = 2, post_smooth = 2;
   Kokkos::View<Real**, Layout, MemSpace> inverse;  // of the coarsest level
-  CoarseSolver* host_coarse = nullptr;              // host threads: its LDLᵀ instead
-  const LevelArrays<T>* host_coarsest = nullptr;
 
   KOKKOS_INLINE_FUNCTION void smooth(const TeamMember& t, const CycleLevel<T>& L, int sweeps,
                                      bool red_first, bool skip_first_half) const {
@@ -608,8 +596,7 @@ struct FusedCycle {
       team_for_spans(t, C.spans, [&](const int J, const int I) { restrict_at(L, C, J, I); });
     }
     const CycleLevel<T>& Z = lv[count - 1];
-    if (!team_host_solve(t, host_coarse, host_coarsest))
-      team_for_2d(t, 1, Z.nz, 1, Z.nx, [&](const int j, const int i) { dense_solve_at(inverse, Z, j, i); });
+    team_for_2d(t, 1, Z.nz, 1, Z.nx, [&](const int j, const int i) { dense_solve_at(inverse, Z, j, i); });
     for (int l = count - 2; l >= 0; --l) {
       const CycleLevel<T>& L = lv[l];
       const CycleLevel<T>& C = lv[l + 1];
@@ -619,11 +606,9 @@ struct FusedCycle {
   }
 };
 
-// The cycle from level l; from level `fused_from` in one team kernel, with
-// the coarsest level's LDLᵀ there if host_coarse (first_team_level).
 template <class T>
 void cycle(std::vector<LevelArrays<T>>& levels, int l, const Multigrid::Options& opt,
-           CoarseSolver& coarse, int fused_from, bool host_coarse) {
+           CoarseSolver& coarse, int fused_from) {
   LevelArrays<T>& lv = levels[l];
   if (l + 1 == static_cast<int>(levels.size())) {
     coarse.solve(lv);
@@ -635,8 +620,7 @@ void cycle(std::vector<LevelArrays<T>>& levels, int l, const Multigrid::Options&
     for (int k = 0; k < f.count; ++k) f.lv[k] = cycle_level(levels[l + k]);
     f.pre_smooth = opt.pre_smooth, f.post_smooth = opt.post_smooth;
     f.inverse = coarse.inverse();
-    if (host_coarse) f.host_coarse = &coarse, f.host_coarsest = &levels.back();
-    par_team(host_coarse ? "mg_cycle" : "mg_fused_cycle", f);
+    par_team("mg_fused_cycle", f);
     return;
   }
   if (opt.pre_smooth > 0) {
@@ -653,7 +637,7 @@ void cycle(std::vector<LevelArrays<T>>& levels, int l, const Multigrid::Options&
         "mg_restrict", c.spans,
         KOKKOS_LAMBDA(const int J, const int I) { restrict_at(F, C, J, I); });
   }
-  cycle(levels, l + 1, opt, coarse, fused_from, host_coarse);
+  cycle(levels, l + 1, opt, coarse, fused_from);
   {
     const CycleLevel<T> F = cycle_level(lv), C = cycle_level(c);
     par_for_spans(
@@ -706,8 +690,7 @@ void Multigrid::vcycle(const RealArray2D& b, const RealArray2D& x) {
     // b in, the cycle in float, x out (x's ghost layer comes back 0).
     LevelArrays<float>& f = float_levels_[0];
     mg_cycle::convert(b, f.b);
-    mg_cycle::cycle(float_levels_, 0, opt_, *coarse_, std::min(team_from_, fused_from_),
-                    team_from_ < levels());
+    mg_cycle::cycle(float_levels_, 0, opt_, *coarse_, fused_from_);
     mg_cycle::convert(f.x, x);
     return;
   }
@@ -717,8 +700,7 @@ void Multigrid::vcycle(const RealArray2D& b, const RealArray2D& x) {
   MGLevel& f = levels_[0];
   const RealArray2D own_b = f.b, own_x = f.x;
   f.b = b, f.x = x;
-  mg_cycle::cycle(levels_, 0, opt_, *coarse_, std::min(team_from_, fused_from_),
-                  team_from_ < levels());
+  mg_cycle::cycle(levels_, 0, opt_, *coarse_, fused_from_);
   f.b = own_b, f.x = own_x;
 }
 

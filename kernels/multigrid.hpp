@@ -53,18 +53,6 @@ inline constexpr long kFusedLevelCells = 4096;
 inline constexpr int kMaxFusedLevels = 8;
 inline constexpr bool kDefaultFusedCoarseLevels = !kHostKernels;
 
-// Host backends run the whole V-cycle, from the finest level down, as one
-// team kernel (par_team) where the levels would otherwise run one by one: a
-// team barrier between two of its loops costs ≈ 0.15 µs on the project's
-// 2-core VM, a launch 3–7 µs, and a cycle has 30–40 loops. The coarsest
-// level keeps the host's LDLᵀ (on the team's first thread), so the values are
-// those of the level-by-level cycle. The first level of that cycle where it
-// is on (numerics.coarse_cycle "auto", the levels not fused, the coarsest
-// solved by its LDLᵀ), or `levels` (also on a device).
-inline int first_team_level(bool on, int levels) {
-  return kHostKernels && on ? std::max(0, levels - kMaxFusedLevels) : levels;
-}
-
 // The multigrids' coarse levels as numerics.coarsest_cells and
 // numerics.coarse_cycle set them (for both the pressure and the viscous one).
 struct CoarseLevels {
@@ -77,8 +65,6 @@ struct CoarseLevels {
   bool fused() const {
     return cycle == CoarseCycle::Auto ? kDefaultFusedCoarseLevels : cycle == CoarseCycle::Fused;
   }
-  // The host's whole cycle in one team kernel (first_team_level).
-  bool team() const { return cycle == CoarseCycle::Auto && !fused() && !dense_coarsest; }
   static CoarseLevels from(const NumericsConfig& n) { return {n.coarsest_cells, n.coarse_cycle, false}; }
 };
 
@@ -126,15 +112,11 @@ class Multigrid {
     // The coarsest level by its dense inverse also where the levels run one
     // by one on the host (as a device solves it; for tests).
     bool dense_coarsest = false;
-    // Host threads: the whole cycle as one team kernel, where the levels
-    // would run one by one with the LDLᵀ (first_team_level).
-    bool team_cycle = true;
-    // The four above as `coarse` sets them.
+    // The three above as `coarse` sets them.
     void set_coarse_levels(const CoarseLevels& coarse) {
       coarsest_cells = coarse.cells();
       fuse_coarse_levels = coarse.fused();
       dense_coarsest = coarse.dense_coarsest;
-      team_cycle = coarse.team();
     }
     // Arithmetic of vcycle(): Real, or float under the Krylov method's Real
     // (half the memory traffic); apply() and residual() are always Real.
@@ -177,7 +159,6 @@ class Multigrid {
   std::vector<LevelArrays<float>> float_levels_;  // only for Precision::Float
   std::unique_ptr<CoarseSolver> coarse_;
   int fused_from_ = 0;
-  int team_from_ = 0;  // first_team_level()
 };
 
 // Array with the level layout, zero-initialised.

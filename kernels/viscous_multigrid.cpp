@@ -368,18 +368,14 @@ KOKKOS_INLINE_FUNCTION void smoothing_class(int k, bool before, bool& u, int& co
 
 // The V-cycle from level lv[0] down to the coarsest, lv[count − 1], in one
 // team kernel (par_team): on a device one launch instead of ≈ 19 per level,
-// for the levels too small to fill it; on host threads the whole cycle
-// (first_team_level). Each loop is the one a level's kernel runs, over the
-// same points, ended by a barrier, so the values are those of the cycle run
-// level by level with the coarsest level's dense inverse, or with its LDLᵀ
-// where host_coarse is set.
+// for the levels too small to fill it. Each loop is the one a level's kernel
+// runs, over the same points, ended by a barrier, so the values are those of
+// the cycle run level by level with the coarsest level's dense inverse.
 struct FusedCycle {
   CycleArrays lv[kMaxFusedLevels];
   int count = 0, sweeps = 2;
   Kokkos::View<Real**, Layout, MemSpace> inverse;
   Kokkos::View<int**, Layout, MemSpace> where;
-  ViscousCoarseSolver* host_coarse = nullptr;  // host threads: its LDLᵀ instead
-  const ViscousLevel* host_coarsest = nullptr;
 
   KOKKOS_INLINE_FUNCTION void smooth(const TeamMember& t, const CycleArrays& L, bool before) const {
     const int n = smoothing_classes(sweeps, before);
@@ -409,9 +405,8 @@ struct FusedCycle {
       });
     }
     const CycleArrays& Z = lv[count - 1];
-    if (!team_host_solve(t, host_coarse, host_coarsest))
-      team_for_1d(t, 0, int(inverse.extent(0)) - 1,
-                  [&](const int q) { dense_solve_at(inverse, where, Z, q); });
+    team_for_1d(t, 0, int(inverse.extent(0)) - 1,
+                [&](const int q) { dense_solve_at(inverse, where, Z, q); });
     for (int l = count - 2; l >= 0; --l) {
       const CycleArrays &L = lv[l], &C = lv[l + 1];
       team_for_spans(t, L.span_uw, [&](const int j, const int i) { prolong_at(C, L, j, i); });
@@ -590,7 +585,19 @@ class ViscousCoarseSolver {
     if constexpr (kHostKernels) {  // the level's arrays are host memory
       if (!dense_) {
         Kokkos::fence();  // (the restriction that wrote b has finished)
-        solve_on_host(L);
+        for (int j = r_.js; j <= r_.je; ++j)
+          for (int i = r_.is; i <= r_.ie + 1; ++i)
+            if (id_u_(j, i) >= 0) rhs_[id_u_(j, i)] = L.bu(j, i);
+        for (int j = r_.js; j <= r_.je + 1; ++j)
+          for (int i = r_.is; i <= r_.ie; ++i)
+            if (id_w_(j, i) >= 0) rhs_[id_w_(j, i)] = L.bw(j, i);
+        const Eigen::VectorXd x = ldlt_.solve(rhs_);
+        for (int j = r_.js; j <= r_.je; ++j)
+          for (int i = r_.is; i <= r_.ie + 1; ++i)
+            if (id_u_(j, i) >= 0) L.xu(j, i) = Real(x[id_u_(j, i)]);
+        for (int j = r_.js; j <= r_.je + 1; ++j)
+          for (int i = r_.is; i <= r_.ie; ++i)
+            if (id_w_(j, i) >= 0) L.xw(j, i) = Real(x[id_w_(j, i)]);
         return;
       }
     }
@@ -600,23 +607,6 @@ class ViscousCoarseSolver {
     par_for_1d(
         "vmg_coarse_solve", 0, n_ - 1,
         KOKKOS_LAMBDA(const int q) { vmg::dense_solve_at(inv, wh, C, q); });
-  }
-
-  // x = A⁻¹ b by the LDLᵀ, on the calling host thread (host backends).
-  void solve_on_host(const ViscousLevel& L) {
-    for (int j = r_.js; j <= r_.je; ++j)
-      for (int i = r_.is; i <= r_.ie + 1; ++i)
-        if (id_u_(j, i) >= 0) rhs_[id_u_(j, i)] = L.bu(j, i);
-    for (int j = r_.js; j <= r_.je + 1; ++j)
-      for (int i = r_.is; i <= r_.ie; ++i)
-        if (id_w_(j, i) >= 0) rhs_[id_w_(j, i)] = L.bw(j, i);
-    const Eigen::VectorXd x = ldlt_.solve(rhs_);
-    for (int j = r_.js; j <= r_.je; ++j)
-      for (int i = r_.is; i <= r_.ie + 1; ++i)
-        if (id_u_(j, i) >= 0) L.xu(j, i) = Real(x[id_u_(j, i)]);
-    for (int j = r_.js; j <= r_.je + 1; ++j)
-      for (int i = r_.is; i <= r_.ie; ++i)
-        if (id_w_(j, i) >= 0) L.xw(j, i) = Real(x[id_w_(j, i)]);
   }
 
   const Kokkos::View<Real**, Layout, MemSpace>& inverse() const { return inverse_; }
@@ -707,7 +697,6 @@ ViscousMultigrid::ViscousMultigrid(const Grid& fine, const DrumShape& drum,
   });
   coarse_ = std::make_unique<ViscousCoarseSolver>(levels_.back(),
                                                   coarse.dense_coarsest || fused_from_ < levels());
-  team_from_ = first_team_level(coarse.team(), levels());
   Kokkos::fence();
 }
 
@@ -739,16 +728,14 @@ void ViscousMultigrid::cycle(int l) {
     coarse_->solve(L);
     return;
   }
-  const bool team = l == team_from_;  // the host's whole cycle (first_team_level)
-  if (team || l == fused_from_) {
+  if (l == fused_from_) {
     vmg::FusedCycle f;
     f.count = levels() - l;
     for (int k = 0; k < f.count; ++k) f.lv[k] = vmg::cycle_arrays(levels_[l + k]);
     f.sweeps = smoothing_;
     f.inverse = coarse_->inverse();
     f.where = coarse_->where();
-    if (team) f.host_coarse = coarse_.get(), f.host_coarsest = &levels_.back();
-    par_team(team ? "vmg_cycle" : "vmg_fused_cycle", f);
+    par_team("vmg_fused_cycle", f);
     return;
   }
   // The smoothing in the order of vmg::smoothing_class (the fused cycle's).

@@ -122,7 +122,6 @@ class ViscousMultigrid {
   void cycle(int l);
   int smoothing_;
   int fused_from_ = 0;
-  int team_from_ = 0;  // first_team_level() (multigrid.hpp)
   std::vector<ViscousLevel> levels_;
   std::unique_ptr<ViscousCoarseSolver> coarse_;
 };

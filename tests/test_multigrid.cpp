@@ -133,12 +133,11 @@ RealArray2D disk_operator(Multigrid& mg) {
 // the V-cycle that runs them level by level with the same coarsest solve
 // (the dense inverse), in one loop instead of one per loop and level.
 TEST(Multigrid, FusedCoarseLevelsGiveTheSameVCycleInOneLaunch) {
-  auto run = [](bool fused, bool dense, long& loops, bool team = false) {
+  auto run = [](bool fused, bool dense, long& loops) {
     Multigrid::Options opt;
     opt.coarsest_cells = 256;
     opt.fuse_coarse_levels = fused;
     opt.dense_coarsest = dense;
-    opt.team_cycle = team;
     Multigrid mg(100, 100, opt);  // 100², 50², 25², 13² (the coarsest)
     EXPECT_EQ(mg.levels(), 4);
     EXPECT_EQ(mg.fused_from(), fused ? 1 : 4);
@@ -153,15 +152,13 @@ TEST(Multigrid, FusedCoarseLevelsGiveTheSameVCycleInOneLaunch) {
     auto h = Kokkos::create_mirror_view_and_copy(HostSpace(), x);
     return std::make_pair(h, b);
   };
-  long per_level_loops = 0, fused_loops = 0, ldlt_loops = 0, team_loops = 0;
+  long per_level_loops = 0, fused_loops = 0, ldlt_loops = 0;
   const auto [per_level, b] = run(false, true, per_level_loops);
   const auto fused = run(true, true, fused_loops).first;
   const auto ldlt = run(false, false, ldlt_loops).first;
-  // The host's default: the whole cycle as one team kernel, with the LDLT.
-  const auto team = run(false, false, team_loops, true).first;
   // The pure-Neumann solutions are defined up to a constant: the LDLT solve
   // leaves one in (the regularisation's), the dense pseudo-inverse none.
-  double worst = 0, scale = 0, ldlt_diff = 0, offset = 0, cells = 0, team_diff = 0;
+  double worst = 0, scale = 0, ldlt_diff = 0, offset = 0, cells = 0;
   for (int j = 1; j <= 100; ++j)
     for (int i = 1; i <= 100; ++i)
       if (per_level(j, i) != 0) offset += ldlt(j, i) - per_level(j, i), cells += 1;
@@ -169,20 +166,16 @@ TEST(Multigrid, FusedCoarseLevelsGiveTheSameVCycleInOneLaunch) {
   for (int j = 0; j < 102; ++j)
     for (int i = 0; i < 102; ++i) {
       worst = std::max(worst, std::fabs(double(fused(j, i) - per_level(j, i))));
-      team_diff = std::max(team_diff, std::fabs(double(team(j, i) - ldlt(j, i))));
       if (per_level(j, i) != 0)
         ldlt_diff = std::max(ldlt_diff, std::fabs(double(ldlt(j, i) - per_level(j, i) - offset)));
       scale = std::max(scale, std::fabs(double(per_level(j, i))));
     }
   std::printf("fused coarse cycle: %ld loops a V-cycle against %ld level by level (%ld with the "
-              "LDLT solve on the host, %ld as one team kernel); largest difference %.3g, against "
-              "the LDLT solve %.3g of %.3g (but for its constant, %.3g); team against level by "
-              "level with the LDLT %.3g\n",
-              fused_loops, per_level_loops, ldlt_loops, team_loops, worst, ldlt_diff, scale, offset,
-              team_diff);
+              "LDLT solve on the host); largest difference %.3g, against the LDLT solve %.3g of %.3g "
+              "(but for its constant, %.3g)\n",
+              fused_loops, per_level_loops, ldlt_loops, worst, ldlt_diff, scale, offset);
   EXPECT_GT(scale, 0);
   EXPECT_EQ(worst, 0);  // bitwise
-  EXPECT_EQ(team_diff, 0);  // bitwise
   // The dense inverse and the sparse LDLT solve agree to the inverse's
   // rounding but for that constant: 4e-14 of the scale (2e-11 with the
   // regularised matrix's inverse, whose constant mode spoils its rounding).
@@ -193,7 +186,6 @@ TEST(Multigrid, FusedCoarseLevelsGiveTheSameVCycleInOneLaunch) {
   EXPECT_EQ(per_level_loops, 3 * 11 + 1);
   EXPECT_EQ(fused_loops, 11 + 1);
   EXPECT_EQ(ldlt_loops, 3 * 11);  // the host's LDLT solve is not a loop
-  EXPECT_EQ(team_loops, kHostKernels ? 1 : 3 * 11);  // a device runs the levels one by one
 }
 
 namespace {

@@ -456,41 +456,34 @@ TEST(ViscousCoupledMultigrid, FusedCoarseLevelsGiveTheSameVCycleInOneLaunch) {
     return std::make_pair(Kokkos::create_mirror_view_and_copy(HostSpace(), x.velocity_x),
                           Kokkos::create_mirror_view_and_copy(HostSpace(), x.velocity_z));
   };
-  long per_level_loops = 0, fused_loops = 0, ldlt_loops = 0, team_loops = 0;
-  int from_p = 0, from_f = 0, from_l = 0, from_t = 0, levels = 0;
+  long per_level_loops = 0, fused_loops = 0, ldlt_loops = 0;
+  int from_p = 0, from_f = 0, from_l = 0, levels = 0;
   const auto per_level = run({256, CoarseCycle::PerLevel, true}, per_level_loops, from_p, levels);
   const auto fused = run({256, CoarseCycle::Fused, false}, fused_loops, from_f, levels);
   const auto ldlt = run({256, CoarseCycle::PerLevel, false}, ldlt_loops, from_l, levels);
-  // The host's default ("auto"): the whole cycle as one team kernel, with the LDLT.
-  const auto team = run({256, CoarseCycle::Auto, false}, team_loops, from_t, levels);
   // Five levels; the second, of more than 4 096 cells, is the last that runs
   // level by level.
   EXPECT_EQ(levels, 5);
   EXPECT_EQ(from_f, 2);
   EXPECT_EQ(from_p, levels);
-  double worst = 0, ldlt_diff = 0, scale = 0, team_diff = 0;
+  double worst = 0, ldlt_diff = 0, scale = 0;
   for (int k = 0; k < 2; ++k) {
     const auto& a = k ? per_level.second : per_level.first;
     const auto& b = k ? fused.second : fused.first;
     const auto& c = k ? ldlt.second : ldlt.first;
-    const auto& d = k ? team.second : team.first;
     for (size_t j = 0; j < a.extent(0); ++j)
       for (size_t i = 0; i < a.extent(1); ++i) {
         worst = std::max(worst, double(std::fabs(a(j, i) - b(j, i))));
         ldlt_diff = std::max(ldlt_diff, double(std::fabs(a(j, i) - c(j, i))));
-        team_diff = std::max(team_diff, double(std::fabs(d(j, i) - c(j, i))));
         scale = std::max(scale, double(std::fabs(a(j, i))));
       }
   }
   std::printf("coupled fused coarse cycle: %ld loops a V-cycle against %ld level by level (%ld "
-              "with the LDLT solve on the host, %ld as one team kernel); largest difference %.3g, "
-              "against the LDLT solve %.3g of %.3g; team against level by level with the LDLT "
-              "%.3g\n",
-              fused_loops, per_level_loops, ldlt_loops, team_loops, worst, ldlt_diff, scale,
-              team_diff);
+              "with the LDLT solve on the host); largest difference %.3g, against the LDLT solve "
+              "%.3g of %.3g\n",
+              fused_loops, per_level_loops, ldlt_loops, worst, ldlt_diff, scale);
   EXPECT_GT(scale, 0);
-  EXPECT_EQ(worst, 0);      // bitwise
-  EXPECT_EQ(team_diff, 0);  // bitwise
+  EXPECT_EQ(worst, 0);  // bitwise
   EXPECT_LT(ldlt_diff, 1e-6 * scale);
   // Level by level: 19 loops on each of the four finer levels (the first
   // sweep, 7 colour classes, residual, restriction, prolongation, 8 colour
@@ -498,7 +491,6 @@ TEST(ViscousCoupledMultigrid, FusedCoarseLevelsGiveTheSameVCycleInOneLaunch) {
   EXPECT_EQ(per_level_loops, 4 * 19 + 1);
   EXPECT_EQ(fused_loops, 2 * 19 + 1);
   EXPECT_EQ(ldlt_loops, 4 * 19);
-  EXPECT_EQ(team_loops, kHostKernels ? 1 : 4 * 19);  // a device runs the levels one by one
 }
 
 // A grid small enough for one level: the V-cycle is the direct solve of the
