@@ -969,7 +969,7 @@ void PhaseTransport::mark_live(const RealArray3D& phi, const RealArray2D& marker
   if (!skip_grain_free_) return;
   const auto kappa = cut_.volume_fraction;
   const auto here = grain_here_, live = live_, grouped = grouped_;
-  const int air = phases_ - 1, bit = live_bits_;
+  const int air = std::max(1, phases_ - 1), bit = live_bits_;  // (phases_ ≥ 2)
   par_for_spans(
       "transport_grain_here", cells_, KOKKOS_LAMBDA(int j, int i) {
         Real v[kMaxPhases];
