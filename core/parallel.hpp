@@ -90,8 +90,8 @@ void host_rows(const std::string& name, int kb, int ke, const F& row) {
 // The 2-D policy over j in [jb, je], i in [ib, ie] (inclusive) for kernels
 // and reductions on a device: Iterate::Right over (j, i) for the LayoutRight
 // views, so consecutive threads take consecutive i (coalesced). Host backends
-// do not use it: there a 2-D loop is a range over the rows, taken
-// dynamically by the threads, each row walked in memory order by one thread
+// do not use it: there a 2-D loop is a range over the rows, shared out
+// among the threads (host_rows), each row walked in memory order by one thread
 // (an MDRange tile costs more to set up than a row; the rows hold very
 // different numbers of cells inside the drum, and kernels skip the others: a
 // triangle standing on a side has 3/4 of its cells in the lower half of the
