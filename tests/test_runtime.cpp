@@ -5,6 +5,7 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <vector>
 #include <unistd.h>
 
 #include <Kokkos_Core.hpp>
@@ -264,6 +265,42 @@ TEST(Parallel, MinMaxAndOneDimensionalLoopsCoverTheRangeAndAreCounted) {
     auto hh = Kokkos::create_mirror_view_and_copy(HostSpace(), hits);
     for (int k = 0; k < 5 * n; ++k) EXPECT_EQ(hh(k), (k >= 3 && k <= 5 * n - 2) ? 1 : 0) << k;
     EXPECT_EQ(profile().loops - loops0, 3);
+  }
+}
+
+// The host threads' row shares (core/parallel.hpp, detail::host_rows): taking
+// parts from the front (the owner, a quarter of what is left) and the back
+// (another thread, half of it) hands out every row of a share exactly once.
+// Then a loop whose first rows are slow, so that the other threads take
+// from the first thread's share: every row still runs once.
+TEST(Parallel, RowSharesHandOutEveryRowOnceAlsoWhenThreadsTakeFromEachOther) {
+  using namespace drumseg;
+  for (const int n : {1, 2, 7, 64, 225, 1000}) {
+    detail::RowShare share;
+    share.range.store(detail::pack_rows(5, uint32_t(5 + n)));
+    std::vector<int> taken(size_t(n) + 10, 0);
+    int lo = 0, hi = 0, parts = 0;
+    for (bool front = true; detail::take_rows(share, front, front ? 4 : 2, lo, hi);
+         front = !front, ++parts) {
+      ASSERT_LT(lo, hi);
+      for (int k = lo; k < hi; ++k) taken[size_t(k)] += 1;
+    }
+    for (int k = 0; k < n + 10; ++k) EXPECT_EQ(taken[size_t(k)], (k >= 5 && k < 5 + n) ? 1 : 0) << n;
+    EXPECT_LE(parts, n);
+  }
+  if constexpr (kHostKernels) {
+    const int n = 400;
+    Kokkos::View<int*, MemSpace> hits("hits", n);
+    Kokkos::View<double*, MemSpace> sink("sink", n);
+    for (int round = 0; round < 20; ++round) {
+      par_for_1d("uneven", 0, n - 1, KOKKOS_LAMBDA(int k) {
+        double x = k;
+        for (int m = 0; m < (k < n / 4 ? 20000 : 10); ++m) x = std::sqrt(x + m);
+        sink(k) = x;
+        Kokkos::atomic_add(&hits(k), 1);
+      });
+    }
+    for (int k = 0; k < n; ++k) EXPECT_EQ(hits(k), 20) << k;
   }
 }
 
