@@ -268,6 +268,15 @@ TEST(Parallel, MinMaxAndOneDimensionalLoopsCoverTheRangeAndAreCounted) {
   }
 }
 
+// hits(k) += 1 for k in [0, n), the first quarter of the rows slow.
+void count_uneven_hits(const Kokkos::View<int*, drumseg::MemSpace>& hits, int n) {
+  drumseg::par_for_1d("uneven", 0, n - 1, KOKKOS_LAMBDA(int k) {
+    double x = k;
+    for (int m = 0; m < (k < n / 4 ? 20000 : 10); ++m) x = std::sqrt(x + m);
+    if (x > 0) Kokkos::atomic_add(&hits(k), 1);
+  });
+}
+
 // The host threads' row shares (core/parallel.hpp, detail::host_rows): taking
 // parts from the front (the owner, a quarter of what is left) and the back
 // (another thread, half of it) hands out every row of a share exactly once.
@@ -288,20 +297,11 @@ TEST(Parallel, RowSharesHandOutEveryRowOnceAlsoWhenThreadsTakeFromEachOther) {
     for (int k = 0; k < n + 10; ++k) EXPECT_EQ(taken[size_t(k)], (k >= 5 && k < 5 + n) ? 1 : 0) << n;
     EXPECT_LE(parts, n);
   }
-  if constexpr (kHostKernels) {
-    const int n = 400;
-    Kokkos::View<int*, MemSpace> hits("hits", n);
-    Kokkos::View<double*, MemSpace> sink("sink", n);
-    for (int round = 0; round < 20; ++round) {
-      par_for_1d("uneven", 0, n - 1, KOKKOS_LAMBDA(int k) {
-        double x = k;
-        for (int m = 0; m < (k < n / 4 ? 20000 : 10); ++m) x = std::sqrt(x + m);
-        sink(k) = x;
-        Kokkos::atomic_add(&hits(k), 1);
-      });
-    }
-    for (int k = 0; k < n; ++k) EXPECT_EQ(hits(k), 20) << k;
-  }
+  const int n = 400;
+  Kokkos::View<int*, MemSpace> hits("hits", n);
+  for (int round = 0; round < 20; ++round) count_uneven_hits(hits, n);
+  auto hh = Kokkos::create_mirror_view_and_copy(HostSpace(), hits);
+  for (int k = 0; k < n; ++k) EXPECT_EQ(hh(k), 20) << k;
 }
 
 // commit_file (core/io/files.cpp): the temporary file replaces the real one whole
