@@ -36,9 +36,9 @@ inline bool runs_serially(int jb, int je, int ib, int ie) {
 
 namespace detail {
 // Host threads' loops over rows (or lines, or groups): each thread starts on
-// its own contiguous share of the rows, takes them in chunks from the front,
-// and then takes what is left of the other threads' shares from their back,
-// a row at a time. The rows of a drum's cells hold very different amounts of
+// its own contiguous share of the rows and takes it from the front in
+// chunks of a quarter of what is left; then it takes halves of what is left
+// of the other threads' shares, from their back. The rows of a drum's cells hold very different amounts of
 // work (see policy_2d), and one of the VM's two cores may come late to a
 // loop: the taking evens that out, as Kokkos' dynamic schedule does, at two
 // to three microseconds less a loop (its schedule meets the threads at a
@@ -49,8 +49,8 @@ struct alignas(64) RowShare {
   std::atomic<uint64_t> range{0};  // (front << 32) | back: rows [front, back) left
 };
 inline uint64_t pack_rows(uint32_t front, uint32_t back) { return (uint64_t(front) << 32) | back; }
-// Up to c rows off the front or the back of the share: [lo, hi); false if none.
-// A part of what is left: 1/div of it, rounded up.
+// 1/div of the rows left in the share (rounded up), off its front or its
+// back: [lo, hi); false if none are left.
 inline bool take_rows(RowShare& s, bool front, uint32_t div, int& lo, int& hi) {
   uint64_t r = s.range.load(std::memory_order_relaxed);
   for (;;) {
