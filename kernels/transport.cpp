@@ -16,11 +16,16 @@ constexpr double kTransportCfl = 0.9;   // of the positivity bound
 constexpr double kFlat = 1e-12;         // differences below which a phase does not limit slopes
 constexpr double kTrace = 1e-14;        // φ below which a phase may dip to −kTrace
 
+// Whether any of the n grain species in the fractions v is above kTrace.
+KOKKOS_INLINE_FUNCTION bool grains_present(const Real* v, int n) {
+  bool grains = false;
+  for (int q = 0; q < n; ++q) grains = grains || v[q] > kTrace;
+  return grains;
+}
+
 // Bit 0: air, bit 1: grains above kTrace in the fractions v (air = phase air).
 KOKKOS_INLINE_FUNCTION int presence_bits(const Real* v, int air) {
-  bool grains = false;
-  for (int q = 0; q < air; ++q) grains = grains || v[q] > kTrace;
-  return (v[air] > kTrace ? 1 : 0) | (grains ? 2 : 0);
+  return (v[air] > kTrace ? 1 : 0) | (grains_present(v, air) ? 2 : 0);
 }
 
 // Equal substeps for what remains of a step, each within limit.
@@ -969,12 +974,12 @@ void PhaseTransport::mark_live(const RealArray3D& phi, const RealArray2D& marker
   if (!skip_grain_free_) return;
   const auto kappa = cut_.volume_fraction;
   const auto here = grain_here_, live = live_, grouped = grouped_;
-  const int air = std::max(1, phases_ - 1), bit = live_bits_;  // (phases_ ≥ 2)
+  const int air = phases_ - 1, bit = live_bits_;
   par_for_spans(
       "transport_grain_here", cells_, KOKKOS_LAMBDA(int j, int i) {
         Real v[kMaxPhases];
-        for (int q = 0; q <= air; ++q) v[q] = phi(q, j, i);
-        const bool g = (presence_bits(v, air) & 2) != 0 || marker(j, i) > kTrace;
+        for (int q = 0; q < air; ++q) v[q] = phi(q, j, i);
+        const bool g = grains_present(v, air) || marker(j, i) > kTrace;
         here(j, i) = kappa(j, i) > 0 && g ? 1 : 0;
       });
   const int cz = grid_.range.cells_z(), cx = grid_.range.cells_x();
