@@ -38,11 +38,12 @@ namespace detail {
 // Host threads' loops over rows (or lines, or groups): each thread starts on
 // its own contiguous share of the rows and takes it from the front in
 // chunks of a quarter of what is left; then it takes halves of what is left
-// of the other threads' shares, from their back. The rows of a drum's cells hold very different amounts of
-// work (see policy_2d), and one of the VM's two cores may come late to a
-// loop: the taking evens that out, as Kokkos' dynamic schedule does, at two
-// to three microseconds less a loop (its schedule meets the threads at a
-// barrier before the first row; 1 200 loops a step). Each row runs exactly
+// of the other threads' shares, from their back. The rows of a drum's cells
+// hold very different amounts of work (see policy_2d), and one of the VM's
+// two cores may come late to a loop: the taking evens that out, as Kokkos'
+// dynamic schedule does, at two to three microseconds less a loop (its
+// schedule meets the threads at a barrier before the first row; 1 200 loops
+// a step). Each row runs exactly
 // once, on one thread; which thread does not change a result (every row's
 // work is independent of the others', and the sums below keep their order).
 struct alignas(64) RowShare {
