@@ -539,6 +539,116 @@ void par_for_spans_where(const std::string& name, const RowSpans& s, const Where
   }
 }
 
+// A set of cells as bits: per grid row j, a word of 64 bits for the cells
+// 64 w … 64 w + 63, and the same row widened by 1 … kMaxRadius columns
+// either way (host memory; a band of cells for par_for_near).
+struct CellBits {
+  static constexpr int kMaxWords = 64;  // rows of at most 4 096 cells
+  static constexpr int kMaxRadius = 3;
+  Kokkos::View<uint64_t***, Kokkos::LayoutRight, Kokkos::HostSpace> words;  // (r, j, w)
+  CellBits() = default;
+  CellBits(const std::string& name, int rows, int columns)
+      : words(name, kMaxRadius + 1, rows, (columns + 63) / 64) {}
+  bool usable() const { return words.extent(2) > 0 && words.extent(2) <= kMaxWords; }
+  bool has(int j, int i) const { return (words(0, j, i >> 6) >> (i & 63)) & 1; }
+};
+
+namespace detail {
+// visit(j, i) at the points of the spans s within `radius` (≤
+// CellBits::kMaxRadius) rows and columns of a point of *near (all of them
+// where near is null), each once, in row order, on host threads; *marked
+// (if given) becomes the set of those where visit returned true (every row
+// of it rewritten, with its widened rows).
+template <class Visit>
+void near_rows(const std::string& name, const RowSpans& s, const CellBits* near, int radius,
+               const CellBits* marked, const Visit& visit) {
+  if (s.je < s.jb || s.ie < s.ib) return;
+  count_loop();
+  using Words = decltype(CellBits::words);
+  const int jb = s.jb, r = radius;
+  const RowSpans sp = s;
+  const bool all = near == nullptr, mark = marked != nullptr;
+  const Words nb = all ? Words() : near->words, mb = mark ? marked->words : Words();
+  const int nrows = all ? 0 : int(nb.extent(1)), mwords = mark ? int(mb.extent(2)) : 0;
+  auto row = [=](const int j) {
+    const int lo = sp.first(j - jb), hi = sp.last(j - jb);
+    uint64_t out[CellBits::kMaxWords];
+    for (int w = 0; w < mwords; ++w) out[w] = 0;
+    for (int w = lo >> 6; lo <= hi && w <= hi >> 6; ++w) {
+      // The word's cells within the row's span and within r of a cell of
+      // near: rows j − r … j + r of near widened by r.
+      uint64_t in = ~uint64_t(0);
+      if (w == lo >> 6) in &= ~uint64_t(0) << (lo & 63);
+      if (w == hi >> 6 && (hi & 63) != 63) in &= (uint64_t(1) << ((hi & 63) + 1)) - 1;
+      if (!all) {
+        uint64_t band = 0;
+        for (int jj = j - r > 0 ? j - r : 0; jj <= j + r && jj < nrows; ++jj) band |= nb(r, jj, w);
+        in &= band;
+      }
+      while (in) {  // each run of set bits [b, e)
+        const int b = __builtin_ctzll(in);
+        const uint64_t rest = ~(in >> b);
+        const int e = rest ? b + __builtin_ctzll(rest) : 64;
+        in = e < 64 ? in & (~uint64_t(0) << e) : 0;
+        for (int k = b; k < e; ++k)
+          if (visit(j, 64 * w + k) && mark) out[w] |= uint64_t(1) << k;
+      }
+    }
+    for (int d = 0; d <= CellBits::kMaxRadius && mark; ++d)
+      for (int w = 0; w < mwords; ++w) {
+        uint64_t v = out[w];
+        const uint64_t left = w > 0 ? out[w - 1] : 0, right = w + 1 < mwords ? out[w + 1] : 0;
+        for (int k = 1; k <= d; ++k)
+          v |= (out[w] << k) | (left >> (64 - k)) | (out[w] >> k) | (right << (64 - k));
+        mb(d, j, w) = v;
+      }
+  };
+  if (runs_serially(s.jb, s.je, s.ib, s.ie)) {
+    for (int j = s.jb; j <= s.je; ++j) row(j);
+    return;
+  }
+  host_rows(name, s.jb, s.je, row);
+}
+}  // namespace detail
+
+// par_for_spans (f inlined) and par_for_spans_where (f called only where
+// where(j, i) holds, and out of line) restricted to a band: on host threads
+// only the points of the spans within `radius` rows and columns of a point
+// of *near are visited (where the caller knows that the loop would do
+// nothing farther away), and where the where-form finds work, *marked (if
+// given) becomes the set of those points. near = nullptr: all the points.
+// A device visits every point of the spans, as par_for_spans(_where), and
+// leaves *marked as it is: callers pass near and marked on host threads
+// only. Each point is visited once, as by par_for_spans, so no result
+// differs from those loops'.
+template <class F>
+void par_for_near(const std::string& name, const RowSpans& s, const CellBits* near, int radius,
+                  const F& f) {
+  if constexpr (kHostKernels) {
+    detail::near_rows(name, s, near, radius, nullptr, [&](const int j, const int i) {
+      f(j, i);
+      return false;
+    });
+  } else {
+    (void)near, (void)radius;
+    par_for_spans(name, s, f);
+  }
+}
+template <class Where, class F>
+void par_for_near(const std::string& name, const RowSpans& s, const CellBits* near, int radius,
+                  const Where& where, const F& f, const CellBits* marked) {
+  if constexpr (kHostKernels) {
+    detail::near_rows(name, s, near, radius, marked, [&](const int j, const int i) {
+      if (!where(j, i)) return false;
+      detail::call_outline(f, j, i);
+      return true;
+    });
+  } else {
+    (void)near, (void)radius, (void)marked;
+    par_for_spans_where(name, s, where, f);
+  }
+}
+
 // par_sum_2d_to over the spans: out(slot) = Σ f(j, i, acc), each row in i
 // order, then the rows in order. Where f adds 0 outside the spans (the
 // points there hold 0) this is bitwise par_sum_2d_to over the box.

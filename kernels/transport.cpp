@@ -131,6 +131,8 @@ PhaseTransport::PhaseTransport(const Problem& p)
     air_contact_ = DevArray2D<int>("air_contact", cz, cx);
     air_active_ = DevArray2D<int>("air_active", cz, cx);
     air_presence_ = DevArray2D<int>("air_presence", cz, cx);
+    if (kHostKernels)
+      for (auto& b : air_bits_) b = CellBits("air_active_bits", cz, cx);
     open_faces_ = DevArray2D<int>("open_faces", cz, cx);
     set_open_faces();
     group_flag_ = Kokkos::View<int*, MemSpace>("group_unequal", std::max(1, groups_));
@@ -256,8 +258,9 @@ void PhaseTransport::compute_rates_n(const Fields& f, const RealArray2D& strain)
       "transport_rates", cells_, KOKKOS_LAMBDA(int j, int i) { return (live(j, i) & bit) != 0; },
       KOKKOS_LAMBDA(int j, int i) {
         const int nphase = NP > 0 ? NP : nphase_all;
-        const SegregationLaw s = fixed_species<NP>(s_all);
-        const int npair = s.pairs();
+        const SegregationLaw& s = s_all;
+        constexpr int NS = kSpeciesOf<NP>;
+        const int npair = s.pairs<NS>();
         if (!(kappa(j, i) > 0)) {
           for (int q = 0; q < npair; ++q) pf(q, j, i) = 0;
           diff(j, i) = 0;
@@ -266,8 +269,8 @@ void PhaseTransport::compute_rates_n(const Fields& f, const RealArray2D& strain)
         }
         Real ph[kMaxPhases], c[8], fq[28];
         for (int k = 0; k < nphase; ++k) ph[k] = phi(k, j, i);
-        const Real dbar = s.concentrations(ph, c);
-        s.pair_velocities(ph, strain(j, i), p(j, i), fq);
+        const Real dbar = s.concentrations<NS>(ph, c);
+        s.pair_velocities<NS>(ph, strain(j, i), p(j, i), fq);
         for (int q = 0; q < npair; ++q) pf(q, j, i) = s.enabled ? (fixed ? cf : fq[q]) : Real(0);
         diff(j, i) =
             s.enabled ? (fixed ? cd : s.diffusivity(strain(j, i), dbar)) * inv_h : Real(0);
@@ -521,7 +524,8 @@ void PhaseTransport::face_fluxes_n(const Fields& f, double gx, double gz, const 
   par_for_spans(
       "transport_face_fluxes", faces_, KOKKOS_LAMBDA(int j, int i) {
         const int nphase = NP > 0 ? NP : nphase_all;
-        const SegregationLaw s = fixed_species<NP>(s_all);
+        const SegregationLaw& s = s_all;
+        constexpr int NS = kSpeciesOf<NP>;
         // Face between A (side sa of it) and B (side sb), normal from A to B,
         // open length a h, volume flux U, ĝ·n = gn; into (jo, io) of out.
         auto one = [&](int ja, int ia, int jb, int ib, int sa, int sb, Real a, Real U, Real gn,
@@ -551,8 +555,8 @@ void PhaseTransport::face_fluxes_n(const Fields& f, double gx, double gz, const 
             sb_[k] = states ? fb : cb[k];
           }
           mk(jo, io) = U * (U > 0 ? face(4 * nphase + sa, ja, ia) : face(4 * nphase + sb, jb, ib));
-          for (int q = 0; q < s.pairs(); ++q) fq[q] = Real(0.5) * (pf(q, ja, ia) + pf(q, jb, ib));
-          swap_fluxes(s, ca, cb, sa_, sb_, fq, Real(0.5) * (diff(ja, ia) + diff(jb, ib)), gn, a * h,
+          for (int q = 0; q < s.pairs<NS>(); ++q) fq[q] = Real(0.5) * (pf(q, ja, ia) + pf(q, jb, ib));
+          swap_fluxes<NS>(s, ca, cb, sa_, sb_, fq, Real(0.5) * (diff(ja, ia) + diff(jb, ib)), gn, a * h,
                       F, B, with_air);
           for (int k = 0; k < nphase; ++k) fwd(k, jo, io) = F[k], bwd(k, jo, io) = B[k];
         };
@@ -706,7 +710,8 @@ void PhaseTransport::update(const RealArray3D& phi0, const RealArray2D& marker0,
 template <int NP>
 void PhaseTransport::air_stage_n(const RealArray3D& src, const RealArray3D& base, double w_base,
                                const RealArray3D& out, const RealArray2D& marker, double dt,
-                               double gx, double gz, bool presence, bool mark) {
+                               double gx, double gz, bool presence, bool mark,
+                               const CellBits* near, const CellBits* marked) {
   const auto kappa = cut_.volume_fraction;
   const auto ax = cut_.flow_aperture_x, az = cut_.flow_aperture_z;
   const auto content = content_;
@@ -718,8 +723,11 @@ void PhaseTransport::air_stage_n(const RealArray3D& src, const RealArray3D& base
   const Real wb = w_base, ws = 1 - w_base, c = dt / (grid_.dx * grid_.dx), h = grid_.dx;
   const Real ggx = gx, ggz = gz;
   const int nphase_all = phases_;
-  par_for_spans_where(
-      "transport_air_stage", cells_,
+  // Within 2 of the last substep's active cells (near, the first stage)
+  // lies every cell that this one may make active; the second stage's are
+  // those the first marked (radius 0).
+  par_for_near(
+      "transport_air_stage", cells_, near, mark ? 2 : 0,
       KOKKOS_LAMBDA(int j, int i) {
         if (!(kappa(j, i) > 0)) return false;
         if (!mark) return active(j, i) != 0;
@@ -734,7 +742,8 @@ void PhaseTransport::air_stage_n(const RealArray3D& src, const RealArray3D& base
       },
       KOKKOS_LAMBDA(int j, int i) {
         const int nphase = NP > 0 ? NP : nphase_all, air = nphase - 1, gsum = nphase + 1;
-        const SegregationLaw s = fixed_species<NP>(s_all);
+        const SegregationLaw& s = s_all;
+        constexpr int NS = kSpeciesOf<NP>;
         const Real k = kappa(j, i);
         Real net[kMaxPhases] = {};
         // Face from A to B with open fraction a: what leaves (j, i) is the
@@ -746,7 +755,7 @@ void PhaseTransport::air_stage_n(const RealArray3D& src, const RealArray3D& base
             pa[q] = src(q, ja, ia) > kTrace ? src(q, ja, ia) : Real(0);
             pb[q] = src(q, jb, ib) > kTrace ? src(q, jb, ib) : Real(0);
           }
-          air_expulsion_swaps(s, pa, pb, gn, std::fabs(gn) * a * h, F, B);
+          air_expulsion_swaps<NS>(s, pa, pb, gn, std::fabs(gn) * a * h, F, B);
           for (int q = 0; q < nphase; ++q) net[q] += here_is_a ? F[q] - B[q] : B[q] - F[q];
         };
         face(j, i - 1, j, i, ax(j, i), ggx, false);
@@ -772,15 +781,18 @@ void PhaseTransport::air_stage_n(const RealArray3D& src, const RealArray3D& base
                      wb * g_base + ws * (g_src - c * g_net / k), v);
         for (int q = 0; q <= air; ++q) out(q, j, i) = v[q];
         if (presence) has(j, i) = presence_bits(v, air);
-      });
+      },
+      marked);
   share_group_content(out, marker, nullptr, presence);
 }
 
 void PhaseTransport::air_stage(const RealArray3D& src, const RealArray3D& base, double w_base,
                                const RealArray3D& out, const RealArray2D& marker, double dt,
-                               double gx, double gz, bool presence, bool mark) {
+                               double gx, double gz, bool presence, bool mark,
+                               const CellBits* near, const CellBits* marked) {
   with_phases([&](auto np) {
-    air_stage_n<decltype(np)::value>(src, base, w_base, out, marker, dt, gx, gz, presence, mark);
+    air_stage_n<decltype(np)::value>(src, base, w_base, out, marker, dt, gx, gz, presence, mark,
+                                     near, marked);
   });
 }
 
@@ -796,12 +808,18 @@ void PhaseTransport::air_stage(const RealArray3D& src, const RealArray3D& base, 
 // (sharing spreads any change over the group). In the packed bed (no air)
 // and the air above it (no grains) nothing is active. phi1_ holds φ wherever
 // a substep is not active, so that the second stage reads φ¹ = φ there.
-void PhaseTransport::mark_air_contacts() {
+//
+// A substep changes air_presence_ only in its active cells, so a cell can
+// become a contact cell only within 1 of the last substep's active cells,
+// and active within 2 of them (par_for_near's bands; the contacts are
+// needed, exactly, one further out than that, where the first stage reads
+// them). near = nullptr: every cell.
+void PhaseTransport::mark_air_contacts(const CellBits* near) {
   const auto kappa = cut_.volume_fraction;
   const auto open = open_faces_, has = air_presence_;
   const auto contact = air_contact_, grouped = grouped_;
-  par_for_spans(
-      "transport_air_contacts", cells_, KOKKOS_LAMBDA(int j, int i) {
+  par_for_near(
+      "transport_air_contacts", cells_, near, 3, KOKKOS_LAMBDA(int j, int i) {
         if (!(kappa(j, i) > 0)) return;
         const int o = open(j, i), h = has(j, i);
         const int nj[4] = {j, j, j - 1, j + 1}, ni[4] = {i - 1, i + 1, i, i};
@@ -860,13 +878,19 @@ int PhaseTransport::advance_air(Fields& f, double t, double dt) {
   Kokkos::deep_copy(phi1_, f.phase_fraction);
   fill_2d(air_active_, 0);
   set_air_presence(f.phase_fraction);
+  // Host threads visit only the band around the last substep's active
+  // cells (air_bits_, see mark_air_contacts); the first substep, and a
+  // device, every cell.
+  const bool band = air_bands();
   for (int k = 0; k < n; ++k) {
     drum_gravity(1, omega_, t + (k + 0.5) * hs, gx, gz);  // one ĝ per substep
-    mark_air_contacts();
+    const CellBits* last = band && k > 0 ? &air_bits_[k & 1] : nullptr;
+    const CellBits* now = band ? &air_bits_[(k + 1) & 1] : nullptr;
+    mark_air_contacts(last);
     air_stage(f.phase_fraction, f.phase_fraction, 0, phi1_, f.core_marker, hs, gx, gz, false,
-              true);
+              true, last, now);
     air_stage(phi1_, f.phase_fraction, 0.5, f.phase_fraction, f.core_marker, hs, gx, gz, true,
-              false);
+              false, now, nullptr);
   }
   return n;
 }

@@ -135,13 +135,16 @@ class PhaseTransport {
   void equalise_groups(Fields& f);  // groups whose cells differ take their mean
   void set_open_faces();                    // open_faces_ from the apertures
   void set_air_presence(const RealArray3D& phi);
-  void mark_air_contacts();
+  void mark_air_contacts(const CellBits* near);
   // presence: also set air_presence_ where out is written (the last stage).
   // mark (the first stage): set air_active_ from air_contact_ as it goes,
-  // and out = src in the cells that stop being active.
+  // and out = src in the cells that stop being active; on host threads only
+  // within 2 of the cells of *near (all if null), and *marked = the active
+  // cells. Not mark: only the cells of *near (all if null).
   void air_stage(const RealArray3D& src, const RealArray3D& base, double w_base,
                  const RealArray3D& out, const RealArray2D& marker, double dt, double gx,
-                 double gz, bool presence, bool mark);
+                 double gz, bool presence, bool mark, const CellBits* near,
+                 const CellBits* marked);
   void clear_marker(Fields& f);
   // live_ for an evaluation of `stage` from phi and marker (see live_).
   void mark_live(const RealArray3D& phi, const RealArray2D& marker, int stage);
@@ -161,9 +164,15 @@ class PhaseTransport {
   template <int NP>
   void air_stage_n(const RealArray3D& src, const RealArray3D& base, double w_base,
                    const RealArray3D& out, const RealArray2D& marker, double dt, double gx,
-                   double gz, bool presence, bool mark);
+                   double gz, bool presence, bool mark, const CellBits* near,
+                   const CellBits* marked);
   // Use the run-time kernels (NP = 0) for every mixture (tests compare them).
   void set_generic_kernels(bool on) { generic_kernels_ = on; }
+  // The split air expulsion's substeps after the first visit only the band
+  // around the last one's active cells (host threads; the same values as
+  // visiting every cell, which tests compare with `false`).
+  void set_air_bands(bool on) { air_bands_ = on; }
+  bool air_bands() const { return air_bands_ && kHostKernels && air_bits_[0].usable(); }
   template <class F>
   void with_phases(const F& f) const {
     if (phases_ == 3 && !generic_kernels_)
@@ -202,6 +211,7 @@ class PhaseTransport {
   // them: the kernels visit nothing outside (what they write there is 0).
   RowSpans cells_, faces_;
   bool generic_kernels_ = false;
+  bool air_bands_ = true;
   RealArray3D pair_f_;              // f_νλ per pair and cell, m/s
   RealArray2D diff_;                // 𝒟/Δx per cell, m/s
   RealArray2D inertial_;            // I per cell
@@ -219,6 +229,7 @@ class PhaseTransport {
   RealArray3D phi0_;                // φ at the start of a substep
   RealArray3D phi1_;                // first stage of an air-expulsion substep (split)
   DevArray2D<int> air_contact_, air_active_;  // cells the air substep can change (split)
+  CellBits air_bits_[2];  // host threads: the active cells of the last and this substep
   // Per cell: bit 0 air, bit 1 grains above the trace level kTrace (kept
   // up to date through an air-expulsion half-step); the open faces W, E, S,
   // N as bits 0–3 (split).

@@ -304,6 +304,101 @@ TEST(Parallel, RowSharesHandOutEveryRowOnceAlsoWhenThreadsTakeFromEachOther) {
   for (int k = 0; k < n; ++k) EXPECT_EQ(hh(k), 20) << k;
 }
 
+// Bands of cells (par_for_near, host threads): the where-form with no band
+// visits every point of the spans once and marks where its test held, with
+// the widened rows of the marks; then each radius 0 … 3 around those marks
+// visits exactly the points of the spans within that many rows and columns
+// of a mark, once. The marks sit at the words' edges (columns 63, 64, 127,
+// 128) among others, on rows of 190 cells (three words), and in the first
+// and last rows. (Free functions: CUDA takes no device lambda in a test body.)
+void near_mark(const drumseg::RowSpans& s, const Kokkos::View<int**, drumseg::MemSpace>& pattern,
+               const Kokkos::View<int**, drumseg::MemSpace>& tested,
+               const Kokkos::View<int**, drumseg::MemSpace>& worked,
+               const drumseg::CellBits& marked) {
+  drumseg::par_for_near(
+      "near_mark", s, nullptr, 0,
+      KOKKOS_LAMBDA(int j, int i) {
+        tested(j, i) += 1;
+        return pattern(j, i) != 0;
+      },
+      KOKKOS_LAMBDA(int j, int i) { worked(j, i) += 1; }, &marked);
+}
+void near_visit(const drumseg::RowSpans& s, const drumseg::CellBits& near, int radius,
+                const Kokkos::View<int**, drumseg::MemSpace>& hits) {
+  drumseg::par_for_near(
+      "near_visit", s, &near, radius, KOKKOS_LAMBDA(int j, int i) { hits(j, i) += 1; });
+}
+
+TEST(Parallel, NearBandsVisitThePointsWithinTheRadiusOfTheMarksOnce) {
+  using namespace drumseg;
+  if constexpr (!kHostKernels) GTEST_SKIP() << "bands are visited on host threads only";
+  const int nz = 40, nx = 192;  // spans: rows 1 … 38, columns 1 … 190 (less in some rows)
+  Kokkos::View<int**, MemSpace> open("open", nz, nx), pattern("pattern", nz, nx);
+  auto ho = Kokkos::create_mirror_view(open), hp = Kokkos::create_mirror_view(pattern);
+  for (int j = 0; j < nz; ++j)
+    for (int i = 0; i < nx; ++i) {
+      ho(j, i) = (j % 7 == 3) ? (i >= 20 && i <= 150) : 1;
+      const bool edge = (i == 63 || i == 64 || i == 127 || i == 128) && j % 5 == 0;
+      hp(j, i) = edge || (j * 131 + i * 71) % 97 == 0 || (j == 1 && i == 1) || (j == 38 && i == 190);
+    }
+  Kokkos::deep_copy(open, ho);
+  Kokkos::deep_copy(pattern, hp);
+  const RowSpans s = row_spans("near_spans", 1, nz - 2, 1, nx - 2, MaskOpen{open});
+  auto hs = Kokkos::create_mirror_view_and_copy(HostSpace(), s.span);
+  auto in_spans = [&](int j, int i) {
+    return j >= 1 && j <= nz - 2 && i >= hs(j - 1, 0) && i <= hs(j - 1, 1);
+  };
+  Kokkos::View<int**, MemSpace> tested("tested", nz, nx), worked("worked", nz, nx);
+  CellBits marks("near_marks", nz, nx);
+  ASSERT_TRUE(marks.usable());
+  near_mark(s, pattern, tested, worked, marks);
+  auto ht = Kokkos::create_mirror_view_and_copy(HostSpace(), tested);
+  auto hw = Kokkos::create_mirror_view_and_copy(HostSpace(), worked);
+  long n_marks = 0;
+  for (int j = 0; j < nz; ++j)
+    for (int i = 0; i < nx; ++i) {
+      const bool in = in_spans(j, i), mark = in && hp(j, i);
+      EXPECT_EQ(ht(j, i), in ? 1 : 0) << j << ", " << i;
+      EXPECT_EQ(hw(j, i), mark ? 1 : 0) << j << ", " << i;
+      EXPECT_EQ(marks.has(j, i), mark) << j << ", " << i;
+      n_marks += mark;
+      for (int d = 1; d <= CellBits::kMaxRadius; ++d) {  // the widened rows
+        bool near = false;
+        for (int di = -d; di <= d; ++di)
+          near = near || (i + di >= 0 && i + di < nx && marks.has(j, i + di));
+        EXPECT_EQ(((marks.words(d, j, i >> 6) >> (i & 63)) & 1) != 0, near) << d << ": " << j << ", " << i;
+      }
+    }
+  EXPECT_GT(n_marks, 60);
+  long n_spans = 0, last = 0;
+  for (int j = 0; j < nz; ++j)
+    for (int i = 0; i < nx; ++i) n_spans += in_spans(j, i);
+  for (int r = 0; r <= CellBits::kMaxRadius; ++r) {
+    Kokkos::View<int**, MemSpace> hits("near_hits", nz, nx);
+    near_visit(s, marks, r, hits);
+    auto hh = Kokkos::create_mirror_view_and_copy(HostSpace(), hits);
+    long visited = 0;
+    for (int j = 0; j < nz; ++j)
+      for (int i = 0; i < nx; ++i) {
+        bool near = false;
+        for (int dj = -r; dj <= r; ++dj)
+          for (int di = -r; di <= r; ++di) {
+            const int jj = j + dj, ii = i + di;
+            near = near || (jj >= 0 && jj < nz && ii >= 0 && ii < nx && marks.has(jj, ii));
+          }
+        const bool want = in_spans(j, i) && near;
+        EXPECT_EQ(hh(j, i), want ? 1 : 0) << "radius " << r << " at " << j << ", " << i;
+        visited += hh(j, i);
+      }
+    if (r == 0) {
+      EXPECT_EQ(visited, n_marks);
+    }
+    EXPECT_LT(visited, n_spans) << r;  // a band, not all the points
+    EXPECT_GT(visited, last) << r;
+    last = visited;
+  }
+}
+
 // commit_file (core/io/files.cpp): the temporary file replaces the real one whole
 // and is gone; a missing temporary is an error naming it, and the real file is
 // left as it was.

@@ -506,6 +506,56 @@ TEST(Transport, ThreePhaseKernelsAreBitwiseTheRunTimeOnes) {
   }
 }
 
+// The split air expulsion visits, after a step's first substep, only the
+// band around the last substep's active cells (host threads): bitwise the
+// values of visiting every cell. Two cases: the stirred drum, and a bubble
+// of air under packed grains at rest, which rises by up to a cell a
+// substep, so that the active cells spread (a band of radius 0 or 1 gives
+// other values there).
+TEST(Transport, SplitAirBandsGiveBitwiseTheValuesOfTheFullVisits) {
+  for (const bool bubble : {false, true}) {
+    SCOPED_TRACE(bubble ? "bubble" : "stirred");
+    Problem a = stirred_drum("drum_bands", 5, "split"), b = stirred_drum("drum_full", 5, "split");
+    const auto& r = a.grid.range;
+    const int air = a.fields.air();
+    if (bubble) {
+      auto phi = Kokkos::create_mirror_view_and_copy(HostSpace(), a.fields.phase_fraction);
+      const int jc = (r.js + r.je) / 2, ic = (r.is + r.ie) / 2;
+      for (int j = r.js; j <= r.je; ++j)
+        for (int i = r.is; i <= r.ie; ++i) {
+          const bool in = std::abs(j - jc) <= 2 && std::abs(i - ic) <= 2;
+          for (int k = 0; k < air; ++k) phi(k, j, i) = in ? 0.0 : 1.0 / air;
+          phi(air, j, i) = in ? 1.0 : 0.0;
+        }
+      for (Problem* p : {&a, &b}) {
+        Kokkos::deep_copy(p->fields.phase_fraction, phi);
+        Kokkos::deep_copy(p->fields.velocity_x, 0);
+        Kokkos::deep_copy(p->fields.velocity_z, 0);
+      }
+    }
+    auto p0 = Kokkos::create_mirror(HostSpace(), a.fields.phase_fraction);
+    Kokkos::deep_copy(p0, a.fields.phase_fraction);
+    PhaseTransport ta(a), tb(b);
+    tb.set_air_bands(false);
+    EXPECT_EQ(ta.air_bands(), kHostKernels);
+    EXPECT_FALSE(tb.air_bands());
+    for (int step = 0; step < 10; ++step) {
+      ta.advance(a.fields, step * 2e-3, 2e-3);
+      tb.advance(b.fields, step * 2e-3, 2e-3);
+    }
+    auto pa = Kokkos::create_mirror_view_and_copy(HostSpace(), a.fields.phase_fraction);
+    auto pb = Kokkos::create_mirror_view_and_copy(HostSpace(), b.fields.phase_fraction);
+    long differ = 0, air_moved = 0;
+    for (size_t k = 0; k < pa.size(); ++k) differ += pa.data()[k] != pb.data()[k];
+    for (int j = r.js; j <= r.je; ++j)
+      for (int i = r.is; i <= r.ie; ++i) air_moved += pa(air, j, i) != p0(air, j, i);
+    std::printf("%s: %ld cells' air moved in 10 steps, %ld values differ with the bands\n",
+                bubble ? "bubble" : "stirred", air_moved, differ);
+    EXPECT_GT(air_moved, 50);
+    EXPECT_EQ(differ, 0);
+  }
+}
+
 // numerics.transport_skip_grain_free: cells more than two cells from any
 // grains above 1e-14 are left as they are. Against the transport that works
 // everywhere, only grain traces differ (≤ 1e-14 of a cell); a trace of 1e-16

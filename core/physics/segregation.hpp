@@ -73,12 +73,22 @@ struct SegregationLaw {
     return 2 * A * strain * dbar * dbar;
   }
 
+  // The species count: N where N > 0 (fixed when compiled, so that a
+  // kernel's loops over the species unroll; it must equal `species`), else
+  // `species`. The functions below take the same N.
+  template <int N>
+  KOKKOS_INLINE_FUNCTION int count() const {
+    return N > 0 ? N : species;
+  }
+
   // Relative concentrations c^ν = φ^ν/φ^g (c̄^ν where φ^g < 1e-9) and d̄.
+  template <int N = 0>
   KOKKOS_INLINE_FUNCTION Real concentrations(const Real* phi, Real* c) const {
+    const int n = count<N>();
     Real g = 0;
-    for (int k = 0; k < species; ++k) g += phi[k];
+    for (int k = 0; k < n; ++k) g += phi[k];
     Real dbar = 0;
-    for (int k = 0; k < species; ++k) {
+    for (int k = 0; k < n; ++k) {
       c[k] = g > Real(1e-9) ? phi[k] / g : mean_fraction[k];
       dbar += c[k] * diameter[k];
     }
@@ -87,14 +97,16 @@ struct SegregationLaw {
 
   // Pairwise segregation velocities f_νλ (m/s) of one cell, pair index
   // pair_index(ν, λ) for ν < λ, from ‖D‖, p and its phase fractions.
+  template <int N = 0>
   KOKKOS_INLINE_FUNCTION void pair_velocities(const Real* phi, Real strain, Real p,
                                               Real* f) const {
+    const int n = count<N>();
     Real c[8];
-    const Real dbar = concentrations(phi, c);
+    const Real dbar = concentrations<N>(phi, c);
     const Real scale = velocity_scale(strain, dbar, p);
     int q = 0;
-    for (int v = 0; v < species; ++v)
-      for (int l = v + 1; l < species; ++l) f[q++] = pair_velocity(v, l, c, scale);
+    for (int v = 0; v < n; ++v)
+      for (int l = v + 1; l < n; ++l) f[q++] = pair_velocity(v, l, c, scale);
   }
   // f of the pair (k, m) in either order: 𝓕 with R = d_large/d_small > 1 and
   // Λ of the smaller species' concentration.
@@ -102,17 +114,19 @@ struct SegregationLaw {
     const int v = diameter[k] < diameter[m] ? k : m, l = v == k ? m : k;
     return scale * packing(diameter[l] / diameter[v], c[v], c[l]);
   }
-  KOKKOS_INLINE_FUNCTION int pairs() const { return species * (species - 1) / 2; }
+  template <int N = 0>
+  KOKKOS_INLINE_FUNCTION int pairs() const {
+    return count<N>() * (count<N>() - 1) / 2;
+  }
 };
 
-// s with its species count fixed at compile time where NP > 0 (NP phases:
-// NP − 1 species and air), so that a kernel's loops over them unroll; NP = 0
-// keeps s as it is.
+// The species count N for a kernel of NP phases known when compiled (NP − 1
+// species and air), 0 (counted at run time) for NP = 0. A kernel passes it
+// to the law's functions instead of copying the law with its count changed
+// (a copy of the law, 0.2 kB, in every cell's work cost the air expulsion's
+// stages 10 % of their time).
 template <int NP>
-KOKKOS_INLINE_FUNCTION SegregationLaw fixed_species(SegregationLaw s) {
-  if (NP > 0) s.species = NP - 1;
-  return s;
-}
+inline constexpr int kSpeciesOf = NP > 0 ? NP - 1 : 0;
 
 // One-way volume fluxes of every phase across one face between cell A and
 // cell B, n the unit normal from A to B, g_n = ĝ·n: the swaps of segregation
@@ -127,10 +141,11 @@ KOKKOS_INLINE_FUNCTION SegregationLaw fixed_species(SegregationLaw s) {
 // transport.hpp advances it by itself): grains along ĝ, air against it, at
 // g f_ag φ^ν_upper φ^air_lower, of the positive parts a, b of the two cells'
 // values, g = |ĝ·n| w.
+template <int N = 0>
 KOKKOS_INLINE_FUNCTION void air_expulsion_swaps(const SegregationLaw& s, const Real* a,
                                                 const Real* b, Real g_n, Real g, Real* fwd,
                                                 Real* bwd) {
-  const int n = s.species, air = n;
+  const int n = s.count<N>(), air = n;
   for (int v = 0; v < n; ++v) {
     if (g_n > 0) {
       const Real e = g * s.air_velocity * a[v] * b[air];
@@ -143,11 +158,12 @@ KOKKOS_INLINE_FUNCTION void air_expulsion_swaps(const SegregationLaw& s, const R
 }
 
 // with_air = false leaves out the air expulsion (the split transport).
+template <int N = 0>
 KOKKOS_INLINE_FUNCTION void swap_fluxes(const SegregationLaw& s, const Real* cA, const Real* cB,
                                         const Real* sA, const Real* sB, const Real* f,
                                         Real diff_over_dx, Real g_n, Real w, Real* fwd,
                                         Real* bwd, bool with_air = true) {
-  const int n = s.species;
+  const int n = s.count<N>();
   // Only positive amounts swap: round-off traces below zero (air = 1 − Σ
   // grains carries ±1e-16) must not drive a flux, or they would collect.
   Real a[kMaxPhases], b[kMaxPhases], sa[kMaxPhases], sb[kMaxPhases];
@@ -178,7 +194,7 @@ KOKKOS_INLINE_FUNCTION void swap_fluxes(const SegregationLaw& s, const Real* cA,
         bwd[l] += D * b[l] * a[v];
       }
   }
-  if (with_air) air_expulsion_swaps(s, a, b, g_n, g, fwd, bwd);
+  if (with_air) air_expulsion_swaps<N>(s, a, b, g_n, g, fwd, bwd);
 }
 
 }  // namespace drumseg
