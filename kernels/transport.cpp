@@ -750,13 +750,12 @@ void PhaseTransport::air_stage_n(const RealArray3D& src, const RealArray3D& base
         // A→B flux if it is A, the B→A flux if it is B.
         auto face = [&](int ja, int ia, int jb, int ib, Real a, Real gn, bool here_is_a) {
           if (!(a > 0)) return;
-          Real pa[kMaxPhases], pb[kMaxPhases], F[kMaxPhases] = {}, B[kMaxPhases] = {};
+          Real pa[kMaxPhases], pb[kMaxPhases];
           for (int q = 0; q < nphase; ++q) {
             pa[q] = src(q, ja, ia) > kTrace ? src(q, ja, ia) : Real(0);
             pb[q] = src(q, jb, ib) > kTrace ? src(q, jb, ib) : Real(0);
           }
-          air_expulsion_swaps<NS>(s, pa, pb, gn, std::fabs(gn) * a * h, F, B);
-          for (int q = 0; q < nphase; ++q) net[q] += here_is_a ? F[q] - B[q] : B[q] - F[q];
+          air_expulsion_net<NS>(s, pa, pb, gn, std::fabs(gn) * a * h, here_is_a, net);
         };
         face(j, i - 1, j, i, ax(j, i), ggx, false);
         face(j, i, j, i + 1, ax(j, i + 1), ggx, true);

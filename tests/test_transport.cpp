@@ -7,6 +7,7 @@
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
+#include <cstring>
 #include <string>
 #include <vector>
 
@@ -128,6 +129,51 @@ void net_swap_fluxes(const SegregationLaw& s, const Real* a, const Real* b, cons
   }
 }
 }  // namespace
+
+// air_expulsion_net (the split air stages' sums) adds bitwise what adding
+// fwd − bwd (the cell is A) or bwd − fwd (it is B) of air_expulsion_swaps'
+// fluxes does, for two and three species counted at run time or fixed,
+// ĝ·n of either sign and 0, with zeros among the fractions, over a running
+// sum; and it is not the same as adding the wrong side's net.
+TEST(Segregation, AirExpulsionNetIsBitwiseTheNetOfTheSwaps) {
+  for (int n : {2, 3}) {
+    const SegregationLaw s =
+        n == 2 ? law_for({})
+               : law_for({"mixture.diameters=[0.15e-3,0.45e-3,0.7e-3]",
+                          "mixture.fractions=[0.3,0.4,0.3]",
+                          "mixture.names=[\"small\",\"medium\",\"large\"]"});
+    unsigned seed = 777u + n;
+    long checked = 0, sides_differ = 0;
+    Real run[2][kMaxPhases] = {}, mine[2][kMaxPhases] = {}, fixed[2][kMaxPhases] = {};
+    for (int trial = 0; trial < 2000; ++trial) {
+      Real a[kMaxPhases], b[kMaxPhases];
+      random_phases(n, seed, a);
+      random_phases(n, seed, b);
+      if (trial % 7 == 0) a[trial % (n + 1)] = 0;
+      if (trial % 11 == 0) b[trial % (n + 1)] = 0;
+      const Real gn = trial % 13 == 0 ? Real(0) : 2 * rnd(seed) - 1, g = std::fabs(gn) * 1e-3;
+      for (int side = 0; side < 2; ++side) {
+        Real F[kMaxPhases] = {}, B[kMaxPhases] = {};
+        air_expulsion_swaps(s, a, b, gn, g, F, B);
+        for (int q = 0; q <= n; ++q) run[side][q] += side == 0 ? F[q] - B[q] : B[q] - F[q];
+        air_expulsion_net(s, a, b, gn, g, side == 0, mine[side]);
+        if (n == 2) air_expulsion_net<2>(s, a, b, gn, g, side == 0, fixed[side]);
+      }
+      for (int side = 0; side < 2; ++side)
+        for (int q = 0; q <= n; ++q) {
+          EXPECT_EQ(std::memcmp(&mine[side][q], &run[side][q], sizeof(Real)), 0)
+              << n << " species, trial " << trial << ", phase " << q;
+          if (n == 2) {
+            EXPECT_EQ(std::memcmp(&fixed[side][q], &run[side][q], sizeof(Real)), 0);
+          }
+          ++checked;
+        }
+      sides_differ += mine[0][0] != mine[1][0];
+    }
+    EXPECT_EQ(checked, 2000L * 2 * (n + 1));
+    EXPECT_GT(sides_differ, 1000);
+  }
+}
 
 TEST(Segregation, SwapFluxesSumToZeroAndMatchTheContinuumFluxes) {
   for (int n : {2, 3}) {

@@ -157,6 +157,36 @@ KOKKOS_INLINE_FUNCTION void air_expulsion_swaps(const SegregationLaw& s, const R
   }
 }
 
+// What air_expulsion_swaps moves out of a cell, added to net[0..n]: fwd −
+// bwd where the cell is A (out_of_a), bwd − fwd where it is B, of the
+// fluxes it would add to zeroed arrays; bitwise the same sums (each flux e
+// is ≥ 0, so x + (e − 0) = x + e and x + (0 − e) = x − e), without the two
+// arrays: the split air expulsion's stages need only the net (through
+// the arrays in memory, the sums cost its stages a third of their time).
+template <int N = 0>
+KOKKOS_INLINE_FUNCTION void air_expulsion_net(const SegregationLaw& s, const Real* a,
+                                              const Real* b, Real g_n, Real g, bool out_of_a,
+                                              Real* net) {
+  const int n = s.count<N>(), air = n;
+  if (!(g_n > 0) && !(g_n < 0)) return;
+  const bool grains_a_to_b = g_n > 0;                 // A is the upper cell
+  const bool grains_leave = grains_a_to_b == out_of_a;  // and the air comes in
+  Real sum = 0;
+  for (int v = 0; v < n; ++v) {
+    const Real e = grains_a_to_b ? g * s.air_velocity * a[v] * b[air]
+                                 : g * s.air_velocity * b[v] * a[air];
+    sum += e;
+    if (grains_leave)
+      net[v] += e;
+    else
+      net[v] -= e;
+  }
+  if (grains_leave)
+    net[air] -= sum;
+  else
+    net[air] += sum;
+}
+
 // with_air = false leaves out the air expulsion (the split transport).
 template <int N = 0>
 KOKKOS_INLINE_FUNCTION void swap_fluxes(const SegregationLaw& s, const Real* cA, const Real* cB,
