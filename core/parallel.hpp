@@ -476,6 +476,23 @@ inline RowSpans span_union(const std::string& name, const RowSpans& a, const Row
 // (i + j) mod 2 = colour (a red–black half-sweep). Host threads take whole
 // rows (as par_for_2d); a device launches over the spans' box and skips the
 // points outside the row's span.
+// Host threads only: row(j, first, last) for every row of the spans, each
+// once on one thread, for a loop that walks a row itself.
+template <class Row>
+void par_for_span_rows(const std::string& name, const RowSpans& s, const Row& row) {
+  static_assert(kHostKernels || sizeof(Row) == 0, "par_for_span_rows: host threads only");
+  if (s.je < s.jb || s.ie < s.ib) return;
+  count_loop();
+  const int jb = s.jb;
+  const RowSpans sp = s;
+  auto one = [=](const int j) { row(j, sp.first(j - jb), sp.last(j - jb)); };
+  if (runs_serially(s.jb, s.je, s.ib, s.ie)) {
+    for (int j = s.jb; j <= s.je; ++j) one(j);
+    return;
+  }
+  detail::host_rows(name, s.jb, s.je, one);
+}
+
 template <class F>
 void par_for_spans(const std::string& name, const RowSpans& s, const F& f, int colour = -1) {
   if (s.je < s.jb || s.ie < s.ib) return;

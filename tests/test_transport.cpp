@@ -28,6 +28,14 @@ SegregationLaw law_for(const std::vector<std::string>& overrides) {
   return SegregationLaw::from(parse_config_string("", "law", overrides));
 }
 
+// The law of the default 50:50 mixture (n = 2) or of three species.
+SegregationLaw law_of_species(int n) {
+  return n == 2 ? law_for({})
+                : law_for({"mixture.diameters=[0.15e-3,0.45e-3,0.7e-3]",
+                           "mixture.fractions=[0.3,0.4,0.3]",
+                           "mixture.names=[\"small\",\"medium\",\"large\"]"});
+}
+
 // A deterministic number in [0, 1).
 double rnd(unsigned& s) {
   s = s * 1664525u + 1013904223u;
@@ -137,11 +145,7 @@ void net_swap_fluxes(const SegregationLaw& s, const Real* a, const Real* b, cons
 // sum; and it is not the same as adding the wrong side's net.
 TEST(Segregation, AirExpulsionNetIsBitwiseTheNetOfTheSwaps) {
   for (int n : {2, 3}) {
-    const SegregationLaw s =
-        n == 2 ? law_for({})
-               : law_for({"mixture.diameters=[0.15e-3,0.45e-3,0.7e-3]",
-                          "mixture.fractions=[0.3,0.4,0.3]",
-                          "mixture.names=[\"small\",\"medium\",\"large\"]"});
+    const SegregationLaw s = law_of_species(n);
     unsigned seed = 777u + n;
     long checked = 0, sides_differ = 0;
     Real run[2][kMaxPhases] = {}, mine[2][kMaxPhases] = {}, fixed[2][kMaxPhases] = {};
@@ -177,11 +181,7 @@ TEST(Segregation, AirExpulsionNetIsBitwiseTheNetOfTheSwaps) {
 
 TEST(Segregation, SwapFluxesSumToZeroAndMatchTheContinuumFluxes) {
   for (int n : {2, 3}) {
-    const SegregationLaw s =
-        n == 2 ? law_for({})
-               : law_for({"mixture.diameters=[0.15e-3,0.45e-3,0.7e-3]",
-                          "mixture.fractions=[0.3,0.4,0.3]",
-                          "mixture.names=[\"small\",\"medium\",\"large\"]"});
+    const SegregationLaw s = law_of_species(n);
     unsigned seed = 12345u + n;
     double worst_sum = 0, worst_cont = 0, worst_diff = 0;
     for (int trial = 0; trial < 1000; ++trial) {
