@@ -7,6 +7,7 @@
 #include <atomic>
 #include <cstdint>
 #include <memory>
+#include <stdexcept>
 #include <string>
 #include <type_traits>
 
@@ -472,10 +473,6 @@ inline RowSpans span_union(const std::string& name, const RowSpans& a, const Row
   return s;
 }
 
-// f(j, i) at every point of the spans; with colour ≥ 0 only at those with
-// (i + j) mod 2 = colour (a red–black half-sweep). Host threads take whole
-// rows (as par_for_2d); a device launches over the spans' box and skips the
-// points outside the row's span.
 // Host threads only: row(j, first, last) for every row of the spans, each
 // once on one thread, for a loop that walks a row itself.
 template <class Row>
@@ -493,6 +490,10 @@ void par_for_span_rows(const std::string& name, const RowSpans& s, const Row& ro
   detail::host_rows(name, s.jb, s.je, one);
 }
 
+// f(j, i) at every point of the spans; with colour ≥ 0 only at those with
+// (i + j) mod 2 = colour (a red–black half-sweep). Host threads take whole
+// rows (as par_for_2d); a device launches over the spans' box and skips the
+// points outside the row's span.
 template <class F>
 void par_for_spans(const std::string& name, const RowSpans& s, const F& f, int colour = -1) {
   if (s.je < s.jb || s.ie < s.ib) return;
@@ -574,11 +575,15 @@ namespace detail {
 // visit(j, i) at the points of the spans s within `radius` (≤
 // CellBits::kMaxRadius) rows and columns of a point of *near (all of them
 // where near is null), each once, in row order, on host threads; *marked
-// (if given) becomes the set of those where visit returned true (every row
-// of it rewritten, with its widened rows).
+// (if given) becomes the set of those where visit returned true (each row
+// of the spans rewritten, with its widened rows). near and marked have the
+// rows and columns of the arrays the spans index.
 template <class Visit>
 void near_rows(const std::string& name, const RowSpans& s, const CellBits* near, int radius,
                const CellBits* marked, const Visit& visit) {
+  if (radius < 0 || radius > CellBits::kMaxRadius)
+    throw std::invalid_argument(name + ": band radius " + std::to_string(radius) +
+                                " outside 0 … " + std::to_string(CellBits::kMaxRadius));
   if (s.je < s.jb || s.ie < s.ib) return;
   count_loop();
   using Words = decltype(CellBits::words);

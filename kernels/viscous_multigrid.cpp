@@ -4,6 +4,7 @@
 #include <Eigen/SparseCore>
 #include <cmath>
 #include <stdexcept>
+#include <type_traits>
 
 namespace drumseg {
 
@@ -161,6 +162,8 @@ KOKKOS_INLINE_FUNCTION RowOf<X> row_of(const X& x, int j) {
 }
 template <class T, class... P>
 KOKKOS_INLINE_FUNCTION const Real* row_of(const Kokkos::View<T**, P...>& x, int j) {
+  static_assert(std::is_same_v<typename Kokkos::View<T**, P...>::array_layout, Kokkos::LayoutRight>,
+                "row_of: a row must be contiguous");
   return &x(j, 0);
 }
 
@@ -179,6 +182,8 @@ struct WRow {
 };
 template <class S, class X>
 KOKKOS_INLINE_FUNCTION auto u_row(const S& su, const S& sx, const X& u, const X& w, int j) {
+  static_assert(std::is_same_v<typename S::array_layout, Kokkos::LayoutRight>,
+                "u_row: the couplings' rows must be contiguous");
   return URow<decltype(row_of(u, j))>{
       &su(1, j, 0),    &su(2, j, 0),        &su(2, j + 1, 0),    &sx(0, j, 0),
       &sx(1, j, 0),    &sx(2, j, 0),        &sx(3, j, 0),        row_of(u, j),
@@ -186,6 +191,8 @@ KOKKOS_INLINE_FUNCTION auto u_row(const S& su, const S& sx, const X& u, const X&
 }
 template <class S, class X>
 KOKKOS_INLINE_FUNCTION auto w_row(const S& sw, const S& sx, const X& u, const X& w, int j) {
+  static_assert(std::is_same_v<typename S::array_layout, Kokkos::LayoutRight>,
+                "w_row: the couplings' rows must be contiguous");
   return WRow<decltype(row_of(w, j))>{
       &sw(1, j, 0),    &sw(1, j + 1, 0),    &sw(2, j, 0),        &sx(0, j, 0),
       &sx(2, j - 1, 0), &sx(1, j, 0),       &sx(3, j - 1, 0),    row_of(w, j),
@@ -359,7 +366,7 @@ KOKKOS_INLINE_FUNCTION void dense_solve_at(const Kokkos::View<Real**, Layout, Me
 
 // One colour class of one component: the points with (i + j) mod 2 = colour.
 // Host threads walk each row with the rows it reads (u_row, w_row) found
-// once: the values of smooth_u_at and smooth_w_at, 5-7 % faster. (A
+// once: the values of smooth_u_at and smooth_w_at, 5-8 % faster. (A
 // template, so that a device build leaves the host's branch out.)
 template <bool Host = kHostKernels>
 void smooth(const ViscousLevel& level, bool u_component, int colour) {
