@@ -123,8 +123,8 @@ struct SegregationLaw {
 // The species count N for a kernel of NP phases known when compiled (NP − 1
 // species and air), 0 (counted at run time) for NP = 0. A kernel passes it
 // to the law's functions instead of copying the law with its count changed
-// (a copy of the law, 0.2 kB, in every cell's work cost the air expulsion's
-// stages 10 % of their time).
+// (with a copy of the law, 0.2 kB, in every cell's work the face fluxes took
+// 26 % and the rates 74 % longer).
 template <int NP>
 inline constexpr int kSpeciesOf = NP > 0 ? NP - 1 : 0;
 
