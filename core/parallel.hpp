@@ -496,36 +496,32 @@ void par_for_span_rows(const std::string& name, const RowSpans& s, const Row& ro
 // points outside the row's span.
 template <class F>
 void par_for_spans(const std::string& name, const RowSpans& s, const F& f, int colour = -1) {
-  if (s.je < s.jb || s.ie < s.ib) return;
-  count_loop();
-  const int jb = s.jb, ib = s.ib;
-  const RowSpans sp = s;
   if constexpr (kHostKernels) {
-    auto row = [=](const int j) {
-      const int lo = sp.first(j - jb), hi = sp.last(j - jb);
+    par_for_span_rows(name, s, [=](const int j, const int lo, const int hi) {
       if (colour < 0) {
         for (int i = lo; i <= hi; ++i) f(j, i);
       } else {
         for (int i = lo + ((lo + j + colour) & 1); i <= hi; i += 2) f(j, i);
       }
-    };
-    if (runs_serially(s.jb, s.je, s.ib, s.ie)) {
-      for (int j = s.jb; j <= s.je; ++j) row(j);
-      return;
-    }
-    detail::host_rows(name, s.jb, s.je, row);
-  } else if (colour < 0) {
-    Kokkos::parallel_for(
-        name, policy_2d(s.jb, s.je, s.ib, s.ie), KOKKOS_LAMBDA(const int j, const int i) {
-          if (i >= sp.first(j - jb) && i <= sp.last(j - jb)) f(j, i);
-        });
+    });
   } else {
-    Kokkos::parallel_for(
-        name, policy_2d(s.jb, s.je, 0, (s.ie - s.ib) / 2),
-        KOKKOS_LAMBDA(const int j, const int k) {
-          const int i = ib + 2 * k + ((ib + j + colour) & 1);
-          if (i >= sp.first(j - jb) && i <= sp.last(j - jb)) f(j, i);
-        });
+    if (s.je < s.jb || s.ie < s.ib) return;
+    count_loop();
+    const int jb = s.jb, ib = s.ib;
+    const RowSpans sp = s;
+    if (colour < 0) {
+      Kokkos::parallel_for(
+          name, policy_2d(s.jb, s.je, s.ib, s.ie), KOKKOS_LAMBDA(const int j, const int i) {
+            if (i >= sp.first(j - jb) && i <= sp.last(j - jb)) f(j, i);
+          });
+    } else {
+      Kokkos::parallel_for(
+          name, policy_2d(s.jb, s.je, 0, (s.ie - s.ib) / 2),
+          KOKKOS_LAMBDA(const int j, const int k) {
+            const int i = ib + 2 * k + ((ib + j + colour) & 1);
+            if (i >= sp.first(j - jb) && i <= sp.last(j - jb)) f(j, i);
+          });
+    }
   }
 }
 
@@ -584,16 +580,12 @@ void near_rows(const std::string& name, const RowSpans& s, const CellBits* near,
   if (radius < 0 || radius > CellBits::kMaxRadius)
     throw std::invalid_argument(name + ": band radius " + std::to_string(radius) +
                                 " outside 0 … " + std::to_string(CellBits::kMaxRadius));
-  if (s.je < s.jb || s.ie < s.ib) return;
-  count_loop();
   using Words = decltype(CellBits::words);
-  const int jb = s.jb, r = radius;
-  const RowSpans sp = s;
+  const int r = radius;
   const bool all = near == nullptr, mark = marked != nullptr;
   const Words nb = all ? Words() : near->words, mb = mark ? marked->words : Words();
   const int nrows = all ? 0 : int(nb.extent(1)), mwords = mark ? int(mb.extent(2)) : 0;
-  auto row = [=](const int j) {
-    const int lo = sp.first(j - jb), hi = sp.last(j - jb);
+  par_for_span_rows(name, s, [=](const int j, const int lo, const int hi) {
     uint64_t out[CellBits::kMaxWords];
     for (int w = 0; w < mwords; ++w) out[w] = 0;
     for (int w = lo >> 6; lo <= hi && w <= hi >> 6; ++w) {
@@ -624,12 +616,7 @@ void near_rows(const std::string& name, const RowSpans& s, const CellBits* near,
           v |= (out[w] << k) | (left >> (64 - k)) | (out[w] >> k) | (right << (64 - k));
         mb(d, j, w) = v;
       }
-  };
-  if (runs_serially(s.jb, s.je, s.ib, s.ie)) {
-    for (int j = s.jb; j <= s.je; ++j) row(j);
-    return;
-  }
-  host_rows(name, s.jb, s.je, row);
+  });
 }
 }  // namespace detail
 
