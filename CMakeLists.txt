@@ -56,6 +56,7 @@ add_library(drumseg_core STATIC
   core/diagnostics.cpp
   core/mesh/drum.cpp
   core/fields.cpp
+  core/host_pool.cpp
   core/io/files.cpp
   core/io/frames.cpp
   core/mesh/grid.cpp

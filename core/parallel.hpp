@@ -12,6 +12,7 @@
 #include <type_traits>
 
 #include "drumseg.hpp"
+#include "host_pool.hpp"
 #include "profiling.hpp"
 
 namespace drumseg {
@@ -66,10 +67,18 @@ inline bool take_rows(RowShare& s, bool front, uint32_t div, int& lo, int& hi) {
     }
   }
 }
-// row(k) for k in [kb, ke] on the host's threads.
+// row(k) for k in [kb, ke] on the host's threads (the pool of host_pool.hpp;
+// a thread that does not come to the loop leaves its share to the others).
+// Reported to Kokkos' tools as a parallel_for of this name when a tool is
+// listening (the benchmark's kernel table, kernel timers).
 template <class F>
 void host_rows(const std::string& name, int kb, int ke, const F& row) {
-  const int threads = std::max(1, int(ExecSpace().concurrency()));
+  if (HostPool::in_job()) {  // a loop in a loop's row: on this thread, in order
+    for (int k = kb; k <= ke; ++k) row(k);
+    return;
+  }
+  HostPool& pool = HostPool::get(int(ExecSpace().concurrency()));
+  const int threads = pool.threads();
   thread_local std::unique_ptr<RowShare[]> shares;
   thread_local int capacity = 0;
   if (capacity < threads) shares.reset(new RowShare[threads]), capacity = threads;
@@ -78,14 +87,26 @@ void host_rows(const std::string& name, int kb, int ke, const F& row) {
     shares[t].range.store(pack_rows(uint32_t(n * t / threads), uint32_t(n * (t + 1) / threads)),
                           std::memory_order_relaxed);
   RowShare* const sh = shares.get();
-  Kokkos::parallel_for(
-      name, Kokkos::RangePolicy<ExecSpace, Kokkos::Schedule<Kokkos::Static>>(0, threads),
-      [=](const int t) {
-        int lo, hi;
-        for (int d = 0; d < threads; ++d)  // own share (d = 0), then the others'
-          while (take_rows(sh[(t + d) % threads], d == 0, d == 0 ? 4 : 2, lo, hi))
-            for (int k = lo; k < hi; ++k) row(kb + k);
-      });
+  const auto share = [=](const int t) {
+    int lo, hi;
+    for (int d = 0; d < threads; ++d)  // own share (d = 0), then the others'
+      while (take_rows(sh[(t + d) % threads], d == 0, d == 0 ? 4 : 2, lo, hi))
+        for (int k = lo; k < hi; ++k) row(kb + k);
+  };
+  if (!pool.enabled()) {  // DRUMSEG_HOST_POOL=0: an OpenMP region per loop
+    Kokkos::parallel_for(
+        name, Kokkos::RangePolicy<ExecSpace, Kokkos::Schedule<Kokkos::Static>>(0, threads),
+        [=](const int t) {
+          HostPool::JobScope in;
+          share(t);
+        });
+    return;
+  }
+  const bool tool = Kokkos::Tools::profileLibraryLoaded();
+  uint64_t id = 0;
+  if (tool) Kokkos::Tools::beginParallelFor(name, 0, &id);
+  pool.run(share);
+  if (tool) Kokkos::Tools::endParallelFor(id);
 }
 }  // namespace detail
 
@@ -151,13 +172,22 @@ void par_for_1d(const std::string& name, int kb, int ke, const F& f) {
       name, Kokkos::RangePolicy<ExecSpace, Kokkos::Schedule<Kokkos::Dynamic>>(kb, ke + 1), f);
 }
 
-// Loop over k in [0, n) in equal static chunks: for streaming kernels over
-// whole arrays (the triad of the benchmarks), where a dynamic schedule only
-// adds cost.
+// Loop over k in [0, n): for streaming kernels over whole arrays (the triad
+// of the benchmarks). On a device in equal static chunks, where a dynamic
+// schedule only adds cost; on the host in blocks of 4 096 shared out by
+// host_rows (each thread starts on its own contiguous share).
 template <class F>
 void par_for_stream(const std::string& name, size_t n, const F& f) {
   if (n == 0) return;
   count_loop();
+  if constexpr (kHostKernels) {  // blocks of 4096 on the host's threads (host_rows)
+    constexpr size_t kBlock = 4096;
+    detail::host_rows(name, 0, int((n - 1) / kBlock), [=](const int b) {
+      const size_t end = std::min(n, (size_t(b) + 1) * kBlock);
+      for (size_t k = size_t(b) * kBlock; k < end; ++k) f(k);
+    });
+    return;
+  }
   Kokkos::parallel_for(name, Kokkos::RangePolicy<ExecSpace>(0, n), f);
 }
 
@@ -348,15 +378,19 @@ void par_fold_2d(const std::string& name, int jb, int je, int ib, int ie, const 
     }
   }
   T m = init;
-  using Reducer = std::conditional_t<Largest, Kokkos::Max<T>, Kokkos::Min<T>>;
-  if constexpr (kHostKernels && !kFlatLoops) {  // whole rows per thread, as par_for_2d
-    Kokkos::parallel_reduce(
-        name, Kokkos::RangePolicy<ExecSpace, Kokkos::Schedule<Kokkos::Dynamic>>(jb, je + 1),
-        [=](const int j, T& acc) {
-          for (int i = ib; i <= ie; ++i) f(j, i, acc);
-        },
-        Reducer(m));
+  if constexpr (kHostKernels && !kFlatLoops) {
+    // Whole rows per thread, as par_for_2d: each row's extreme from init,
+    // then theirs on the calling thread.
+    const auto& s = RowScratch<T>::get(je - jb + 1);
+    const auto rows = s.rows;
+    host_rows(name, 0, je - jb, [=](const int k) {
+      T acc = init;
+      for (int i = ib; i <= ie; ++i) f(jb + k, i, acc);
+      rows(k) = acc;
+    });
+    for (int k = 0; k <= je - jb; ++k) m = Largest ? (rows(k) > m ? rows(k) : m) : (rows(k) < m ? rows(k) : m);
   } else {
+    using Reducer = std::conditional_t<Largest, Kokkos::Max<T>, Kokkos::Min<T>>;
     Kokkos::parallel_reduce(name, policy_2d(jb, je, ib, ie), f, Reducer(m));
   }
   result = Largest ? (m > init ? m : init) : (m < init ? m : init);
@@ -735,6 +769,35 @@ KOKKOS_INLINE_FUNCTION void team_for_spans(const TeamMember& t, const RowSpans& 
       const int i = ib + 2 * k + ((ib + j + colour) & 1);
       if (i >= s.first(j - jb) && i <= s.last(j - jb)) f(j, i);
     });
+  }
+}
+
+// dst = src for two views of the same extents and layout. On the host the
+// contiguous spans are copied by par_for_stream (the pool's threads; inline
+// when small), where Kokkos' deep_copy of a large array would start an OpenMP
+// region of its own beside the pool's threads; on a device Kokkos' copy.
+template <class Dst, class Src>
+void copy_view(const Dst& dst, const Src& src) {
+  if constexpr (kHostKernels) {
+    static_assert(std::is_same_v<typename Dst::array_layout, typename Src::array_layout>,
+                  "copy_view: views of one layout");
+    for (unsigned r = 0; r < Dst::rank; ++r)
+      if (dst.extent(r) != src.extent(r)) throw std::logic_error("copy_view: views of different extents");
+    if (!dst.span_is_contiguous() || !src.span_is_contiguous()) {
+      Kokkos::deep_copy(dst, src);
+      return;
+    }
+    const size_t n = dst.span();
+    const auto d = dst.data();
+    const auto s = src.data();
+    if (n <= size_t(kSerialLoopPoints)) {
+      count_loop();
+      for (size_t k = 0; k < n; ++k) d[k] = s[k];
+      return;
+    }
+    par_for_stream("copy", n, [=](const size_t k) { d[k] = s[k]; });
+  } else {
+    Kokkos::deep_copy(dst, src);
   }
 }
 

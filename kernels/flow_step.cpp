@@ -26,8 +26,8 @@ FlowSolver::FlowSolver(Problem& problem)
   w0_ = RealArray2D("w_old", r.cells_z() + 1, r.cells_x());
   u_visc_ = RealArray2D("u_viscous", r.cells_z(), r.cells_x() + 1);
   w_visc_ = RealArray2D("w_viscous", r.cells_z() + 1, r.cells_x());
-  Kokkos::deep_copy(u_visc_, p_.fields.velocity_x);
-  Kokkos::deep_copy(w_visc_, p_.fields.velocity_z);
+  copy_view(u_visc_, p_.fields.velocity_x);
+  copy_view(w_visc_, p_.fields.velocity_z);
   gauge_sums_ = Kokkos::View<GaugeSums*, MemSpace>("gauge_sums", 1);
   // The retry state, allocated once (no allocation inside the time loop).
   saved_u_ = RealArray2D("velocity_x_saved", r.cells_z(), r.cells_x() + 1);
@@ -70,28 +70,28 @@ void FlowSolver::hydrostatic_pressure() {
 }
 
 void FlowSolver::save_state() {
-  Kokkos::deep_copy(saved_u_, p_.fields.velocity_x);
-  Kokkos::deep_copy(saved_w_, p_.fields.velocity_z);
-  Kokkos::deep_copy(saved_p_, p_.fields.pressure);
-  Kokkos::deep_copy(saved_uv_, u_visc_);
-  Kokkos::deep_copy(saved_wv_, w_visc_);
+  copy_view(saved_u_, p_.fields.velocity_x);
+  copy_view(saved_w_, p_.fields.velocity_z);
+  copy_view(saved_p_, p_.fields.pressure);
+  copy_view(saved_uv_, u_visc_);
+  copy_view(saved_wv_, w_visc_);
   saved_dt_prev_ = dt_prev_;
   if (u_prev_.data() && dt_prev_ > 0) {
-    Kokkos::deep_copy(saved_up_, u_prev_);
-    Kokkos::deep_copy(saved_wp_, w_prev_);
+    copy_view(saved_up_, u_prev_);
+    copy_view(saved_wp_, w_prev_);
   }
 }
 
 void FlowSolver::restore_state() {
-  Kokkos::deep_copy(p_.fields.velocity_x, saved_u_);
-  Kokkos::deep_copy(p_.fields.velocity_z, saved_w_);
-  Kokkos::deep_copy(p_.fields.pressure, saved_p_);
-  Kokkos::deep_copy(u_visc_, saved_uv_);
-  Kokkos::deep_copy(w_visc_, saved_wv_);
+  copy_view(p_.fields.velocity_x, saved_u_);
+  copy_view(p_.fields.velocity_z, saved_w_);
+  copy_view(p_.fields.pressure, saved_p_);
+  copy_view(u_visc_, saved_uv_);
+  copy_view(w_visc_, saved_wv_);
   dt_prev_ = saved_dt_prev_;
   if (u_prev_.data() && dt_prev_ > 0) {
-    Kokkos::deep_copy(u_prev_, saved_up_);
-    Kokkos::deep_copy(w_prev_, saved_wp_);
+    copy_view(u_prev_, saved_up_);
+    copy_view(w_prev_, saved_wp_);
   }
 }
 
@@ -100,8 +100,8 @@ void FlowSolver::set_previous_viscous(const RealArray2D& u, const RealArray2D& w
     dt_prev_ = 0;
     return;
   }
-  Kokkos::deep_copy(u_prev_, u);
-  Kokkos::deep_copy(w_prev_, w);
+  copy_view(u_prev_, u);
+  copy_view(w_prev_, w);
   dt_prev_ = dt;
 }
 
@@ -192,8 +192,8 @@ StepReport FlowSolver::step(double t, double dt) {
   }
   {  // 2. explicit advection and drum-frame forces (u0, w0 keep u^n)
     StageTimer timer(Stage::Advection);
-    Kokkos::deep_copy(u0_, f.velocity_x);
-    Kokkos::deep_copy(w0_, f.velocity_z);
+    copy_view(u0_, f.velocity_x);
+    copy_view(w0_, f.velocity_z);
     advect_momentum(u0_, w0_, p_.cut, p_.grid, dt, f.velocity_x, f.velocity_z);
     add_drum_frame_forces(u0_, w0_, f.velocity_x, f.velocity_z, p_.cut, p_.grid, c.drum.gravity,
                           c.omega(), t, dt);
@@ -211,12 +211,12 @@ StepReport FlowSolver::step(double t, double dt) {
                                  extrapolate ? &u_prev_ : nullptr,
                                  extrapolate ? &w_prev_ : nullptr, extrapolate ? dt / dt_prev_ : 0);
     if (g == ViscousGuess::Extrapolated) {
-      Kokkos::deep_copy(u_prev_, u_visc_);
-      Kokkos::deep_copy(w_prev_, w_visc_);
+      copy_view(u_prev_, u_visc_);
+      copy_view(w_prev_, w_visc_);
       dt_prev_ = dt;
     }
-    Kokkos::deep_copy(u_visc_, f.velocity_x);
-    Kokkos::deep_copy(w_visc_, f.velocity_z);
+    copy_view(u_visc_, f.velocity_x);
+    copy_view(w_visc_, f.velocity_z);
   }
   {  // 4. sidewall friction
     StageTimer timer(Stage::Advection);

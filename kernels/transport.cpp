@@ -187,8 +187,8 @@ void PhaseTransport::set_fluxes(const RealArray2D& u, const RealArray2D& w) {
 }
 
 void PhaseTransport::set_volume_fluxes(const RealArray2D& ux, const RealArray2D& uz) {
-  Kokkos::deep_copy(ux_, ux);
-  Kokkos::deep_copy(uz_, uz);
+  copy_view(ux_, ux);
+  copy_view(uz_, uz);
   correct_divergence();
 }
 
@@ -874,7 +874,7 @@ int PhaseTransport::advance_air(Fields& f, double t, double dt) {
   const double bound = kTransportCfl * air_substep_bound(agx, agz);
   const int n = int(std::max(1.0, std::ceil(dt / bound)));
   const double hs = dt / n;
-  Kokkos::deep_copy(phi1_, f.phase_fraction);
+  copy_view(phi1_, f.phase_fraction);
   fill_2d(air_active_, 0);
   set_air_presence(f.phase_fraction);
   // Host threads visit only the band around the last substep's active
@@ -1067,8 +1067,8 @@ void PhaseTransport::advance_coupled(Fields& f, const RealArray2D& strain, doubl
       ++rep.substeps;
       continue;
     }
-    Kokkos::deep_copy(phi0_, f.phase_fraction);
-    Kokkos::deep_copy(marker0_, f.core_marker);
+    copy_view(phi0_, f.phase_fraction);
+    copy_view(marker0_, f.core_marker);
     evaluate(f, strain, gx, gz, stage_[0], 0);
     double hs = equal_steps(kTransportCfl * max_substep(phi0_, nullptr, stage_[0]));
     for (;;) {
@@ -1100,8 +1100,8 @@ void PhaseTransport::advance_rk32(Fields& f, const RealArray2D& strain, double t
     const double remaining = dt - done;
     Real gx, gz;
     drum_gravity(1, omega_, t + done, gx, gz);
-    Kokkos::deep_copy(phi0_, f.phase_fraction);
-    Kokkos::deep_copy(marker0_, f.core_marker);
+    copy_view(phi0_, f.phase_fraction);
+    copy_view(marker0_, f.core_marker);
     evaluate(f, strain, gx, gz, stage_[0], 0);
     double hs = equal_substep(remaining, 2 * kTransportCfl * max_substep(phi0_, nullptr, stage_[0]));
     for (;;) {

@@ -342,8 +342,8 @@ PcgResult ViscousSolver::solve(const RealArray2D& u, const RealArray2D& w, doubl
           if (i < int(w.extent(1))) w(j, i) = gw(j, i) + a * (gw(j, i) - pw(j, i));
         });
   } else if (guess_u && guess_w) {
-    Kokkos::deep_copy(u, *guess_u);
-    Kokkos::deep_copy(w, *guess_w);
+    copy_view(u, *guess_u);
+    copy_view(w, *guess_w);
   }
   const PcgResult res = solve_with_rhs(bu_, bw_, u, w, rel_tol, max_iterations);
   zero_outside(u, w);  // velocity points outside the drum are no-slip ghosts, not fluid

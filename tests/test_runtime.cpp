@@ -4,7 +4,10 @@
 // replacement of core/io/files.cpp.
 #include <gtest/gtest.h>
 
+#include <atomic>
+#include <chrono>
 #include <cmath>
+#include <thread>
 #include <vector>
 #include <unistd.h>
 
@@ -426,4 +429,76 @@ TEST(Files, CommitFileReplacesTheTargetOrFailsLeavingIt) {
   }
   EXPECT_EQ(read(path), "new contents");
   fs::remove_all(dir);
+}
+
+// The host pool of the loop layer (core/host_pool.hpp, host backends): every
+// row of every loop runs once and has run when the loop returns, also when
+// the first loop after a pause finds the workers asleep (in those loops and
+// the first one the caller's first row waits, up to 10 s, until another
+// thread has run a row: the workers wake and join); a loop started in a
+// loop's row runs all its rows on that thread; the pool's threads flush
+// subnormals to zero as the caller does. (A template, so that a device build
+// compiles no host loop here.)
+template <bool Host = drumseg::kHostKernels>
+void check_host_pool() {
+  if constexpr (Host) {
+    using namespace drumseg;
+    const auto& pool = detail::HostPool::get(int(ExecSpace().concurrency()));
+    const bool workers = pool.threads() > 1;
+    const int n = 20000;
+    std::vector<int> hits(n, 0), nonzero(n, 1);
+    const auto caller = std::this_thread::get_id();
+    std::atomic<int> off_caller{0};
+    std::atomic<bool> waited{false};
+    // Run by the caller's first row of a loop that must see a worker.
+    const auto wait_for_a_worker = [&] {
+      if (waited.exchange(true)) return;
+      const auto t0 = std::chrono::steady_clock::now();
+      while (off_caller.load() == 0 && std::chrono::steady_clock::now() - t0 < std::chrono::seconds(10))
+        std::this_thread::yield();
+    };
+    for (int round = 1; round <= 120; ++round) {
+      const bool must_join = workers && (round == 1 || round % 40 == 0);
+      if (round % 40 == 0)  // longer than the workers spin: they sleep
+        std::this_thread::sleep_for(std::chrono::milliseconds(10));
+      off_caller = 0, waited = false;
+      detail::host_rows("pool_rows", 0, n - 1, [&](const int k) {
+        hits[size_t(k)] += 1;
+        if (std::this_thread::get_id() != caller)
+          off_caller.fetch_add(1);
+        else if (must_join)
+          wait_for_a_worker();
+      });
+      int wrong = 0;
+      for (int k = 0; k < n; ++k) wrong += hits[size_t(k)] != round;
+      ASSERT_EQ(wrong, 0) << "round " << round;
+      if (must_join) EXPECT_GT(off_caller.load(), 0) << "round " << round;
+    }
+    std::printf("host pool: %d threads, %s\n", pool.threads(),
+                pool.enabled() ? "on" : "off (DRUMSEG_HOST_POOL)");
+
+    std::vector<int> inner(64 * 100, 0);
+    detail::host_rows("outer", 0, 63, [&](const int a) {
+      detail::host_rows("inner", 0, 99, [&](const int b) { inner[size_t(a * 100 + b)] += 1; });
+    });
+    for (int k = 0; k < 6400; ++k) EXPECT_EQ(inner[size_t(k)], 1) << k;
+
+    off_caller = 0, waited = false;
+    detail::host_rows("pool_subnormals", 0, n - 1, [&](const int k) {
+      volatile double a = 1e-200 * (1 + 1e-3 * (k % 7));  // a run-time value
+      nonzero[size_t(k)] = a * 1e-120 != 0;
+      if (std::this_thread::get_id() != caller)
+        off_caller.fetch_add(1);
+      else if (workers)
+        wait_for_a_worker();
+    });
+    int count = 0;
+    for (int k = 0; k < n; ++k) count += nonzero[size_t(k)];
+    EXPECT_EQ(count, 0);
+    if (workers) EXPECT_GT(off_caller.load(), 0);
+  }
+}
+
+TEST(Parallel, HostPoolRunsEveryRowOnceAlsoAfterItsThreadsSleptAndInNestedLoops) {
+  check_host_pool();
 }
