@@ -6,6 +6,8 @@
 #endif
 
 #include "drumseg.hpp"
+#include "host_pool.hpp"
+#include "parallel.hpp"
 #include "version.hpp"
 
 namespace drumseg {
@@ -55,11 +57,20 @@ int concurrency() {
   return ExecSpace().concurrency();
 }
 
+std::string host_loops() {
+  if constexpr (!kHostKernels) return "none (device kernels)";
+  const auto& pool = detail::HostPool::get(concurrency());
+  if (!pool.enabled()) return "an OpenMP region each (DRUMSEG_HOST_POOL=0)";
+  return "drumseg's pool, " + std::to_string(pool.threads()) +
+         (pool.threads() == 1 ? " thread" : " threads");
+}
+
 std::string version_banner() {
   std::ostringstream s;
   s << "drumseg " << version() << " (git " << git_hash() << ")\n"
     << "Kokkos " << kokkos_version() << ", backend " << backend() << ", concurrency "
     << concurrency() << "\n"
+    << "host loops: " << host_loops() << "\n"
 #ifdef DRUMSEG_SINGLE_PRECISION
     << "Real = float\n";
 #else

@@ -21,6 +21,7 @@ std::string git_hash();        // short hash at build time, "-dirty" if modified
 std::string kokkos_version();  // "3.4.1"
 std::string backend();         // execution space name, e.g. "OpenMP" or "Cuda"
 int concurrency();             // threads (host) or the device's concurrency
+std::string host_loops();      // how host loops run: "drumseg's pool, 2 threads", …
 std::string version_banner();  // the full --version text
 
 }  // namespace drumseg

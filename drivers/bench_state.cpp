@@ -116,8 +116,9 @@ void compare_velocity(const Problem& a, const Problem& b) {
 }  // namespace
 
 int bench_state_command(const BenchOptions& opt) {
-  std::printf("drumseg %s (git %s), Kokkos %s %s, concurrency %d\n", version().c_str(),
-              git_hash().c_str(), kokkos_version().c_str(), backend().c_str(), concurrency());
+  std::printf("drumseg %s (git %s), Kokkos %s %s, concurrency %d; host loops: %s\n",
+              version().c_str(), git_hash().c_str(), kokkos_version().c_str(), backend().c_str(),
+              concurrency(), host_loops().c_str());
   const double triad = stream_triad_gbs(size_t(1) << 25, 5);
   std::printf("STREAM-like triad (3 x 2^25 doubles): %.2f GB/s\n", triad);
   // The state's configuration with this version's defaults for the keys it

@@ -104,6 +104,7 @@ TEST(Cli, VersionHelpAndCheckSucceed) {
                              std::to_string(KOKKOS_VERSION % 100);
   EXPECT_NE(v.output.find(kokkos), std::string::npos) << kokkos << " in: " << v.output;
   EXPECT_NE(v.output.find("concurrency"), std::string::npos) << v.output;
+  EXPECT_NE(v.output.find("host loops: "), std::string::npos) << v.output;
   EXPECT_EQ(run("--help").status, 0);
   const Result c =
       run("check " + std::string(DRUMSEG_SOURCE_DIR) + "/configs/triangle_fill70_small50.toml");
