@@ -472,7 +472,9 @@ void check_host_pool() {
       int wrong = 0;
       for (int k = 0; k < n; ++k) wrong += hits[size_t(k)] != round;
       ASSERT_EQ(wrong, 0) << "round " << round;
-      if (must_join) EXPECT_GT(off_caller.load(), 0) << "round " << round;
+      if (must_join) {
+        EXPECT_GT(off_caller.load(), 0) << "round " << round;
+      }
     }
     std::printf("host pool: %d threads, %s\n", pool.threads(),
                 pool.enabled() ? "on" : "off (DRUMSEG_HOST_POOL)");
@@ -495,7 +497,9 @@ void check_host_pool() {
     int count = 0;
     for (int k = 0; k < n; ++k) count += nonzero[size_t(k)];
     EXPECT_EQ(count, 0);
-    if (workers) EXPECT_GT(off_caller.load(), 0);
+    if (workers) {
+      EXPECT_GT(off_caller.load(), 0);
+    }
   }
 }
 
