@@ -74,6 +74,12 @@ HostPool& HostPool::get(int threads) {
 HostPool::HostPool(int threads) : threads_(threads), enabled_(pool_wanted()) {
   if (threads_ == 1 || !enabled_) return;
   const auto sets = openmp_affinities(threads_);
+  // The CPUs of all the threads (the caller's own set may be one CPU when
+  // OpenMP binds its threads).
+  cpu_set_t all;
+  CPU_ZERO(&all);
+  for (const auto& c : sets) CPU_OR(&all, &all, &c);
+  if (CPU_COUNT(&all) > 0 && CPU_COUNT(&all) < threads_) spin_seconds_ = 0;
 #if defined(__x86_64__) || defined(__SSE2__)
   // The caller's floating-point mode (runtime.cpp: subnormals flushed to
   // zero), set explicitly rather than trusted to be inherited.
@@ -144,7 +150,7 @@ void HostPool::work(int t) {
       if (quit_.load(std::memory_order_relaxed)) return;
       spin_pause();
       if ((polls & 255u) == 255u &&
-          std::chrono::duration<double>(Clock::now() - idle_since).count() > kSpinSeconds) {
+          std::chrono::duration<double>(Clock::now() - idle_since).count() > spin_seconds_) {
         sleepers_.fetch_add(1, std::memory_order_seq_cst);
         {
           std::unique_lock<std::mutex> lock(mutex_);

@@ -72,8 +72,11 @@ class HostPool {
   HostPool& operator=(const HostPool&) = delete;
   ~HostPool();
 
-  // A worker spins this long after a loop before it sleeps.
+  // A worker spins this long after a loop before it sleeps (not at all when
+  // the pool has more threads than the process has CPUs: a spinning worker
+  // would take the CPU of one with work).
   static constexpr double kSpinSeconds = 2e-3;
+  double spin_seconds() const { return spin_seconds_; }
 
  private:
   explicit HostPool(int threads);
@@ -83,6 +86,7 @@ class HostPool {
 
   int threads_;
   bool enabled_;
+  double spin_seconds_ = kSpinSeconds;
   std::vector<std::thread> workers_;
   // state_: (generation << 32) | closed bit (1 << 31) | workers in the loop.
   static constexpr uint64_t kClosed = uint64_t(1) << 31;
