@@ -1,11 +1,11 @@
 #include "host_pool.hpp"
 
+#include <pthread.h>
+#include <sched.h>
+
 #include <chrono>
 #include <cstdlib>
 #include <string>
-
-#include <pthread.h>
-#include <sched.h>
 #ifdef _OPENMP
 #include <omp.h>
 #endif
@@ -62,9 +62,15 @@ bool pool_wanted() {
 
 }  // namespace
 
-bool HostPool::in_job() { return t_in_job; }
-HostPool::JobScope::JobScope() { t_in_job = true; }
-HostPool::JobScope::~JobScope() { t_in_job = false; }
+bool HostPool::in_job() {
+  return t_in_job;
+}
+HostPool::JobScope::JobScope() {
+  t_in_job = true;
+}
+HostPool::JobScope::~JobScope() {
+  t_in_job = false;
+}
 
 HostPool& HostPool::get(int threads) {
   static HostPool pool(threads < 1 ? 1 : threads);
@@ -89,7 +95,8 @@ HostPool::HostPool(int threads) : threads_(threads), enabled_(pool_wanted()) {
   for (int t = 1; t < threads_; ++t) {
     workers_.emplace_back([this, t
 #if defined(__x86_64__) || defined(__SSE2__)
-                           , csr
+                           ,
+                           csr
 #endif
     ] {
 #if defined(__x86_64__) || defined(__SSE2__)

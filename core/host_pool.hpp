@@ -52,8 +52,7 @@ class HostPool {
   // Called from inside a job (a loop in a loop), it runs job(0) alone.
   template <class F>
   void run(const F& job) {
-    run_erased(
-        [](const void* f, int t) { (*static_cast<const F*>(f))(t); }, &job);
+    run_erased([](const void* f, int t) { (*static_cast<const F*>(f))(t); }, &job);
   }
 
   // Whether the calling thread is running a job of the pool (a loop inside a

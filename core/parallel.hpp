@@ -388,7 +388,8 @@ void par_fold_2d(const std::string& name, int jb, int je, int ib, int ie, const 
       for (int i = ib; i <= ie; ++i) f(jb + k, i, acc);
       rows(k) = acc;
     });
-    for (int k = 0; k <= je - jb; ++k) m = Largest ? (rows(k) > m ? rows(k) : m) : (rows(k) < m ? rows(k) : m);
+    for (int k = 0; k <= je - jb; ++k)
+      m = Largest ? (rows(k) > m ? rows(k) : m) : (rows(k) < m ? rows(k) : m);
   } else {
     using Reducer = std::conditional_t<Largest, Kokkos::Max<T>, Kokkos::Min<T>>;
     Kokkos::parallel_reduce(name, policy_2d(jb, je, ib, ie), f, Reducer(m));
@@ -782,7 +783,8 @@ void copy_view(const Dst& dst, const Src& src) {
     static_assert(std::is_same_v<typename Dst::array_layout, typename Src::array_layout>,
                   "copy_view: views of one layout");
     for (unsigned r = 0; r < Dst::rank; ++r)
-      if (dst.extent(r) != src.extent(r)) throw std::logic_error("copy_view: views of different extents");
+      if (dst.extent(r) != src.extent(r))
+        throw std::logic_error("copy_view: views of different extents");
     if (!dst.span_is_contiguous() || !src.span_is_contiguous()) {
       Kokkos::deep_copy(dst, src);
       return;

@@ -454,7 +454,8 @@ void check_host_pool() {
     const auto wait_for_a_worker = [&] {
       if (waited.exchange(true)) return;
       const auto t0 = std::chrono::steady_clock::now();
-      while (off_caller.load() == 0 && std::chrono::steady_clock::now() - t0 < std::chrono::seconds(10))
+      while (off_caller.load() == 0 &&
+             std::chrono::steady_clock::now() - t0 < std::chrono::seconds(10))
         std::this_thread::yield();
     };
     for (int round = 1; round <= 120; ++round) {
