@@ -776,7 +776,9 @@ KOKKOS_INLINE_FUNCTION void team_for_spans(const TeamMember& t, const RowSpans& 
 // dst = src for two views of the same extents and layout. On the host the
 // contiguous spans are copied by par_for_stream (the pool's threads; inline
 // when small), where Kokkos' deep_copy of a large array would start an OpenMP
-// region of its own beside the pool's threads; on a device Kokkos' copy.
+// region of its own beside the pool's threads. On a device Kokkos' copy on
+// the execution space: ordered with the kernels around it, without the fence
+// (a host synchronisation) of the plain deep_copy.
 template <class Dst, class Src>
 void copy_view(const Dst& dst, const Src& src) {
   if constexpr (kHostKernels) {
@@ -799,7 +801,7 @@ void copy_view(const Dst& dst, const Src& src) {
     }
     par_for_stream("copy", n, [=](const size_t k) { d[k] = s[k]; });
   } else {
-    Kokkos::deep_copy(dst, src);
+    Kokkos::deep_copy(ExecSpace(), dst, src);
   }
 }
 
