@@ -135,16 +135,23 @@ void HostPool::run_erased(Job fn, const void* ctx) {
     std::lock_guard<std::mutex> lock(mutex_);
     wake_.notify_all();
   }
-  {
+  // Close it, then wait for the workers that joined before that (also when
+  // the caller's part throws: no worker may still run it afterwards).
+  const auto close_and_wait = [this] {
+    uint64_t s = state_.fetch_or(kClosed, std::memory_order_acq_rel);
+    while ((s & kCount) != 0) {
+      spin_pause();
+      s = state_.load(std::memory_order_acquire);
+    }
+  };
+  try {
     InJob in;
     fn(ctx, 0);
+  } catch (...) {
+    close_and_wait();
+    throw;
   }
-  // Close it, then wait for the workers that joined before that.
-  uint64_t s = state_.fetch_or(kClosed, std::memory_order_acq_rel);
-  while ((s & kCount) != 0) {
-    spin_pause();
-    s = state_.load(std::memory_order_acquire);
-  }
+  close_and_wait();
 }
 
 void HostPool::work(int t) {

@@ -7,6 +7,7 @@
 #include <atomic>
 #include <chrono>
 #include <cmath>
+#include <stdexcept>
 #include <thread>
 #include <vector>
 #include <unistd.h>
@@ -435,8 +436,9 @@ TEST(Files, CommitFileReplacesTheTargetOrFailsLeavingIt) {
 // row of every loop runs once and has run when the loop returns, also when
 // the first loop after a pause finds the workers asleep (in those loops and
 // the first one the caller's first row waits, up to 10 s, until another
-// thread has run a row: the workers wake and join); a loop started in a
-// loop's row runs all its rows on that thread; the pool's threads flush
+// thread has run a row: the workers wake and join); a loop whose caller
+// throws ends cleanly; a loop started in a loop's row runs all its rows on
+// that thread; the pool's threads flush
 // subnormals to zero as the caller does. (A template, so that a device build
 // compiles no host loop here.)
 template <bool Host = drumseg::kHostKernels>
@@ -479,6 +481,44 @@ void check_host_pool() {
     }
     std::printf("host pool: %d threads, %s\n", pool.threads(),
                 pool.enabled() ? "on" : "off (DRUMSEG_HOST_POOL)");
+
+    // A row of the caller's that throws once a worker is in the loop: the
+    // exception leaves the loop only after that worker has left it (no row
+    // runs afterwards), and the next loop runs every row once. (Only with
+    // the pool: an OpenMP region cannot pass an exception on.)
+    if (pool.enabled() && workers) {
+      const int m = 2000;
+      std::atomic<int> late{0};
+      bool threw = false;
+      try {
+        detail::host_rows("pool_throw", 0, m - 1, [&](const int k) {
+          if (std::this_thread::get_id() != caller) {
+            const auto t0 = std::chrono::steady_clock::now();
+            while (std::chrono::steady_clock::now() - t0 < std::chrono::microseconds(20)) {
+            }
+            late.fetch_add(1);
+          } else if (k == 7) {
+            const auto t0 = std::chrono::steady_clock::now();
+            while (late.load() == 0 &&
+                   std::chrono::steady_clock::now() - t0 < std::chrono::seconds(10))
+              std::this_thread::yield();
+            throw std::runtime_error("row 7");
+          }
+        });
+      } catch (const std::runtime_error&) {
+        threw = true;
+      }
+      const int at_throw = late.load();
+      std::this_thread::sleep_for(std::chrono::milliseconds(50));
+      EXPECT_TRUE(threw);
+      EXPECT_GT(at_throw, 0);
+      EXPECT_EQ(late.load(), at_throw) << "rows ran after the loop had thrown";
+      std::vector<int> again(n, 0);
+      detail::host_rows("pool_after_throw", 0, n - 1, [&](const int k) { again[size_t(k)] += 1; });
+      int wrong = 0;
+      for (int k = 0; k < n; ++k) wrong += again[size_t(k)] != 1;
+      EXPECT_EQ(wrong, 0);
+    }
 
     std::vector<int> inner(64 * 100, 0);
     detail::host_rows("outer", 0, 63, [&](const int a) {
