@@ -30,11 +30,6 @@ inline void spin_pause() {
 // alone).
 thread_local bool t_in_job = false;
 
-struct InJob {
-  InJob() { t_in_job = true; }
-  ~InJob() { t_in_job = false; }
-};
-
 // The CPUs each OpenMP thread may run on, so that worker t runs where
 // OpenMP's thread t would (OMP_PROC_BIND, OMP_PLACES): a thread started by a
 // bound caller would inherit the caller's single CPU.
@@ -120,7 +115,7 @@ HostPool::~HostPool() {
 
 void HostPool::run_erased(Job fn, const void* ctx) {
   if (threads_ == 1 || t_in_job) {
-    InJob in;
+    JobScope in;
     fn(ctx, 0);
     return;
   }
@@ -145,7 +140,7 @@ void HostPool::run_erased(Job fn, const void* ctx) {
     }
   };
   try {
-    InJob in;
+    JobScope in;
     fn(ctx, 0);
   } catch (...) {
     close_and_wait();
@@ -184,7 +179,7 @@ void HostPool::work(int t) {
       if (state_.compare_exchange_weak(s, s + 1, std::memory_order_acq_rel,
                                        std::memory_order_acquire)) {
         {
-          InJob in;
+          JobScope in;
           fn_(ctx_, t);
         }
         state_.fetch_sub(1, std::memory_order_release);

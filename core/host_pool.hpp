@@ -58,8 +58,8 @@ class HostPool {
   // Whether the calling thread is running a job of the pool (a loop inside a
   // loop's row).
   static bool in_job();
-  // Marks the calling thread as running a job for its scope (the jobs that
-  // run without the pool, DRUMSEG_HOST_POOL=0).
+  // Marks the calling thread as running a job for its scope (the pool's own
+  // jobs, and those that run without it, DRUMSEG_HOST_POOL=0).
   struct JobScope {
     JobScope();
     ~JobScope();
@@ -75,7 +75,6 @@ class HostPool {
   // the pool has more threads than the process has CPUs: a spinning worker
   // would take the CPU of one with work).
   static constexpr double kSpinSeconds = 2e-3;
-  double spin_seconds() const { return spin_seconds_; }
 
  private:
   explicit HostPool(int threads);

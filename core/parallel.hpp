@@ -173,14 +173,19 @@ void par_for_1d(const std::string& name, int kb, int ke, const F& f) {
 }
 
 // Loop over k in [0, n): for streaming kernels over whole arrays (the triad
-// of the benchmarks). On a device in equal static chunks, where a dynamic
-// schedule only adds cost; on the host in blocks of 4 096 shared out by
-// host_rows (each thread starts on its own contiguous share).
+// of the benchmarks, array copies). On a device in equal static chunks,
+// where a dynamic schedule only adds cost; on the host inline up to
+// kSerialLoopPoints, else in blocks of 4 096 shared out by host_rows (each
+// thread starts on its own contiguous share).
 template <class F>
 void par_for_stream(const std::string& name, size_t n, const F& f) {
   if (n == 0) return;
   count_loop();
   if constexpr (kHostKernels) {  // blocks of 4096 on the host's threads (host_rows)
+    if (n <= size_t(kSerialLoopPoints)) {
+      for (size_t k = 0; k < n; ++k) f(k);
+      return;
+    }
     constexpr size_t kBlock = 4096;
     detail::host_rows(name, 0, int((n - 1) / kBlock), [=](const int b) {
       const size_t end = std::min(n, (size_t(b) + 1) * kBlock);
@@ -236,12 +241,13 @@ T serial_sum(int jb, int je, const Columns& cols, const F& f) {
   }
   return result;
 }
-// The row sums of f (one thread per row, i in order) into rows(0 .. je − jb).
+// The row sums of f (one thread per row, i in order, from init) into
+// rows(0 .. je − jb); with a folding f (par_fold_2d) the rows' extremes.
 template <class F, class T>
 void row_sums(const std::string& name, int jb, int je, int ib, int ie, const F& f,
-              const Kokkos::View<T*, MemSpace>& rows) {
+              const Kokkos::View<T*, MemSpace>& rows, T init = T(0)) {
   const auto row = KOKKOS_LAMBDA(const int k) {
-    T acc = T(0);
+    T acc = init;
     for (int i = ib; i <= ie; ++i) f(jb + k, i, acc);
     rows(k) = acc;
   };
@@ -381,13 +387,8 @@ void par_fold_2d(const std::string& name, int jb, int je, int ib, int ie, const 
   if constexpr (kHostKernels && !kFlatLoops) {
     // Whole rows per thread, as par_for_2d: each row's extreme from init,
     // then theirs on the calling thread.
-    const auto& s = RowScratch<T>::get(je - jb + 1);
-    const auto rows = s.rows;
-    host_rows(name, 0, je - jb, [=](const int k) {
-      T acc = init;
-      for (int i = ib; i <= ie; ++i) f(jb + k, i, acc);
-      rows(k) = acc;
-    });
+    const auto rows = RowScratch<T>::get(je - jb + 1).rows;
+    row_sums(name, jb, je, ib, ie, f, rows, init);
     for (int k = 0; k <= je - jb; ++k)
       m = Largest ? (rows(k) > m ? rows(k) : m) : (rows(k) < m ? rows(k) : m);
   } else {
@@ -791,15 +792,9 @@ void copy_view(const Dst& dst, const Src& src) {
       Kokkos::deep_copy(dst, src);
       return;
     }
-    const size_t n = dst.span();
     const auto d = dst.data();
     const auto s = src.data();
-    if (n <= size_t(kSerialLoopPoints)) {
-      count_loop();
-      for (size_t k = 0; k < n; ++k) d[k] = s[k];
-      return;
-    }
-    par_for_stream("copy", n, [=](const size_t k) { d[k] = s[k]; });
+    par_for_stream("copy", dst.span(), [=](const size_t k) { d[k] = s[k]; });
   } else {
     Kokkos::deep_copy(ExecSpace(), dst, src);
   }

@@ -452,13 +452,15 @@ void check_host_pool() {
     const auto caller = std::this_thread::get_id();
     std::atomic<int> off_caller{0};
     std::atomic<bool> waited{false};
+    // Until done() holds, at most 10 s.
+    const auto wait_until = [](const auto& done) {
+      const auto t0 = std::chrono::steady_clock::now();
+      while (!done() && std::chrono::steady_clock::now() - t0 < std::chrono::seconds(10))
+        std::this_thread::yield();
+    };
     // Run by the caller's first row of a loop that must see a worker.
     const auto wait_for_a_worker = [&] {
-      if (waited.exchange(true)) return;
-      const auto t0 = std::chrono::steady_clock::now();
-      while (off_caller.load() == 0 &&
-             std::chrono::steady_clock::now() - t0 < std::chrono::seconds(10))
-        std::this_thread::yield();
+      if (!waited.exchange(true)) wait_until([&] { return off_caller.load() > 0; });
     };
     for (int round = 1; round <= 120; ++round) {
       const bool must_join = workers && (round == 1 || round % 40 == 0);
@@ -498,10 +500,7 @@ void check_host_pool() {
             }
             late.fetch_add(1);
           } else if (k == 7) {
-            const auto t0 = std::chrono::steady_clock::now();
-            while (late.load() == 0 &&
-                   std::chrono::steady_clock::now() - t0 < std::chrono::seconds(10))
-              std::this_thread::yield();
+            wait_until([&] { return late.load() > 0; });
             throw std::runtime_error("row 7");
           }
         });
