@@ -80,6 +80,7 @@ add_library(drumseg_core STATIC
   kernels/transport.cpp
   kernels/viscosity.cpp
   kernels/viscous_multigrid.cpp
+  kernels/viscous_interface.cpp
 )
 add_dependencies(drumseg_core drumseg_version_header)
 # Host-only sources (toml++ does not compile under nvcc): with Kokkos' nvcc_wrapper

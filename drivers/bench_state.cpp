@@ -134,6 +134,8 @@ int bench_state_command(const BenchOptions& opt) {
                           "numerics.coarse_cycle",
                           "numerics.viscous_deflation", "numerics.viscous_deflation_harvest",
                           "numerics.viscous_deflation_threshold",
+                          "numerics.viscous_interface_solve",
+                          "numerics.viscous_interface_contrast",
                           "numerics.solver_checks",
                           "numerics.preconditioner_precision"}) {
     const std::string k = std::string(key) + "=";
@@ -282,7 +284,12 @@ int bench_state_command(const BenchOptions& opt) {
     // right-hand side and the solution once and writes it (13 array passes);
     // 2ν sweeps, the residual (13), restriction and prolongation (2 each).
     const int nu = sim.problem().config.numerics.viscous_smoothing;
-    time_cycle("viscous coupled (u, w)", vmg->levels(), 2 * (13.0 * 2 * nu + 17),
+    const std::string what =
+        vmg->interface_points() > 0
+            ? "viscous coupled (u, w), in the interface solve of " +
+                  std::to_string(vmg->interface_points()) + " points"
+            : std::string("viscous coupled (u, w)");
+    time_cycle(what.c_str(), vmg->levels(), 2 * (13.0 * 2 * nu + 17),
                [&] { vmg->vcycle(bu, bw, xu, xw); });
   } else {
     time_vcycle(sim.flow()->viscous().multigrid_u(), "viscous u-block");

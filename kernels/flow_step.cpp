@@ -4,6 +4,7 @@
 #include <cmath>
 
 #include "advection.hpp"
+#include "error.hpp"
 #include "forces.hpp"
 #include "parallel.hpp"
 
@@ -42,6 +43,8 @@ FlowSolver::FlowSolver(Problem& problem)
     saved_wp_ = RealArray2D("w_viscous_previous_saved", r.cells_z() + 1, r.cells_x());
   }
   viscous_.set_preconditioner(problem.config.numerics.viscous_preconditioner);
+  viscous_.set_interface_solve(interface_solve_contrast(problem.config),
+                               problem.config.mixture.air_viscosity);
   if (const NumericsConfig& n = problem.config.numerics; n.viscous_deflation > 0)
     viscous_.set_deflation(n.viscous_deflation, n.viscous_deflation_harvest,
                            n.viscous_deflation_threshold);
@@ -53,6 +56,17 @@ FlowSolver::FlowSolver(Problem& problem)
     viscous_.krylov().set_schedule(s);
   }
   hydrostatic_pressure();
+}
+
+double interface_solve_contrast(const Config& cfg) {
+  const NumericsConfig& n = cfg.numerics;
+  const bool on = n.viscous_interface_solve == InterfaceSolve::On ||
+                  (n.viscous_interface_solve == InterfaceSolve::Auto && kHostKernels);
+  if (!on || n.viscous_preconditioner != ViscousPreconditioner::CoupledMultigrid) return 0;
+  if (!kHostKernels)
+    throw InputError("numerics.viscous_interface_solve", "on",
+                     "the interface solve runs on host backends only; use \"auto\" or \"off\"");
+  return n.viscous_interface_contrast;
 }
 
 void FlowSolver::hydrostatic_pressure() {

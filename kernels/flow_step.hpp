@@ -27,6 +27,11 @@ struct StepReport {
   double max_speed = 0;  // m/s relative to the drum, after the step
 };
 
+// The viscosity contrast of the viscous multigrid's interface solve under cfg
+// (numerics.viscous_interface_*), 0 where the solve is off. Throws
+// InputError for "on" on a device.
+double interface_solve_contrast(const Config& cfg);
+
 // max over the faces of |u| (x-faces) and |w| (z-faces) in the range.
 double max_face_speed(const IndexRange& r, const RealArray2D& u, const RealArray2D& w);
 

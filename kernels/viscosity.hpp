@@ -82,6 +82,12 @@ class ViscousSolver {
   // constructor applies to the block V-cycles). Call before
   // set_coefficients().
   void set_preconditioner(ViscousPreconditioner p);
+  // The coupled multigrid's interface solve (ViscousMultigrid::
+  // set_interface_solve; contrast 0: none; floor: the air's viscosity, Pa s).
+  // Call after set_preconditioner(); ignored with a block preconditioner.
+  void set_interface_solve(double contrast, double floor) {
+    if (coupled_) coupled_->set_interface_solve(contrast, floor);
+  }
   void set_block_gauss_seidel(bool on) {
     set_preconditioner(on ? ViscousPreconditioner::BlockGaussSeidel
                           : ViscousPreconditioner::BlockJacobi);

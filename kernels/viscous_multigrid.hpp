@@ -38,6 +38,10 @@
 // its dense inverse, applied by one kernel. On a device the levels of at most
 // kFusedLevelCells cells and the coarsest run as one team kernel, the fused
 // coarse cycle (one launch per V-cycle for them instead of 19 per level).
+// On host backends the V-cycle is by default wrapped in the interface solve
+// of viscous_interface.hpp (an exact solve on the thin band of soft points
+// next to stiff cells, before and after it), which takes out the slow modes
+// of the free surface and the yield surface that no level holds.
 #pragma once
 
 #include <memory>
@@ -80,7 +84,8 @@ struct ViscousLevel {
   RowSpans span_u, span_w, span_uw;
 };
 
-class ViscousCoarseSolver;  // viscous_multigrid.cpp
+class ViscousCoarseSolver;    // viscous_multigrid.cpp
+class ViscousInterfaceSolve;  // viscous_interface.hpp
 
 class ViscousMultigrid {
  public:
@@ -100,8 +105,20 @@ class ViscousMultigrid {
   void set_coefficients(const RealArray2D& wc, const RealArray2D& wk, const RealArray2D& du,
                         const RealArray2D& dw);
 
+  // The interface solve of viscous_interface.hpp around every V-cycle, its
+  // band the points between cells whose η differs from a neighbour's by
+  // `contrast` (> 1) or more, every η taken as at least `floor` (Pa s, > 0:
+  // the air's, so that the cells outside the drum count as air); contrast
+  // 0: none (the default). Host backends only. Takes effect at the next
+  // set_coefficients().
+  void set_interface_solve(double contrast, double floor);
+  // The band's points at the current operator (0 without the solve).
+  int interface_points() const;
+
   // (xu, xw) ≈ A⁻¹ (bu, bw) by one V-cycle from 0 (field layout; xu, xw are
-  // written everywhere, 0 at the points that are not unknowns).
+  // written everywhere, 0 at the points that are not unknowns), wrapped in
+  // the interface solve where it is on. (bu, bw) are read only, but the
+  // interface solve changes them around its band while the V-cycle runs.
   void vcycle(const RealArray2D& bu, const RealArray2D& bw, const RealArray2D& xu,
               const RealArray2D& xw);
 
@@ -124,6 +141,8 @@ class ViscousMultigrid {
   int fused_from_ = 0;
   std::vector<ViscousLevel> levels_;
   std::unique_ptr<ViscousCoarseSolver> coarse_;
+  std::unique_ptr<ViscousInterfaceSolve> interface_;
+  Real interface_contrast_ = 0, interface_floor_ = 0;  // floor: of 2η
 };
 
 }  // namespace drumseg

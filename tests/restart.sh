@@ -243,8 +243,10 @@ memory_restart() {
   done
   cmp "$work/${name}_once/steps.csv" "$work/${name}_split/steps.csv"
 }
-# The deflated viscous CG's space W; the extrapolated viscous guess's
-# solution of the step before the checkpoint's, and that step's dt.
-memory_restart defl deflation_u --set numerics.viscous_deflation=16
+# The deflated viscous CG's space W (without the interface solve, which takes
+# out the slow modes the deflation would keep here); the extrapolated viscous
+# guess's solution of the step before the checkpoint's, and that step's dt.
+memory_restart defl deflation_u --set numerics.viscous_deflation=16 \
+  --set numerics.viscous_interface_solve='"off"'
 memory_restart extr previous_viscous_velocity_x --set numerics.viscous_initial_guess='"extrapolated"'
 echo "restart: OK (T = $T s + restart to $T2 s, SIGKILL and SIGTERM restarts, the deflated CG's and the extrapolated guess's too: identical to one run; reused folders)"

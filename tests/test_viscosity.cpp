@@ -6,6 +6,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <tuple>
 
 #include "config.hpp"
 #include "materials.hpp"
@@ -641,4 +642,106 @@ TEST(ViscousDeflation, RecycledRitzVectorsCutTheIterationsOfLaterSolves) {
               its_deflated[1], its_deflated[2], its_deflated[3]);
   EXPECT_EQ(its_deflated[0], its_plain[0]);  // nothing to deflate yet: the same CG
   for (int k = 2; k < 4; ++k) EXPECT_LE(its_deflated[k], 0.7 * its_plain[k]) << k;
+}
+
+namespace {
+
+// η of a bed at the cap under an inclined interface z = z₀ + (x − x₀)/2
+// (26.6°, across the grid's lines): 1e5 below, a soft layer of grains
+// three cells deep (1 Pa s) above it, then air (1e-3), as at the avalanche
+// onset.
+void inclined_bed(const Problem& p, const RealArray2D& eta) {
+  const IndexRange r = p.grid.range;
+  const Grid g = p.grid;
+  const double xm = 0.5 * (g.x_face(r.is) + g.x_face(r.ie + 1)), zm = p.surface_height;
+  const double h = g.dx;
+  par_for_2d(
+      "inclined_bed", 0, r.cells_z() - 1, 0, r.cells_x() - 1, KOKKOS_LAMBDA(int j, int i) {
+        const double d = g.z_centre(j) - (zm - 0.1 * (g.x_face(r.ie + 1) - xm) +
+                                          0.5 * (g.x_centre(i) - xm));
+        eta(j, i) = d < 0 ? Real(1e5) : d < 3 * h ? Real(1) : Real(1e-3);
+      });
+}
+
+// The viscous CG's iterations to 1e-10 for the inclined bed, with the
+// interface solve at that contrast (0: none), and the band's size.
+std::pair<int, int> inclined_bed_iterations(int cells, double contrast) {
+  const Problem p = problem({"numerics.cells_across=" + std::to_string(cells)});
+  RealArray2D eta, rho;
+  properties(p, 1e5, 1e-3, eta, rho);
+  inclined_bed(p, eta);
+  ViscousSolver vs(p.grid, p.cut, p.drum, 2, 0.5);
+  vs.set_preconditioner(ViscousPreconditioner::CoupledMultigrid);
+  vs.set_interface_solve(contrast, 1e-3);
+  vs.set_coefficients(eta, rho, 1e-3);
+  Fields f = make_fields(p.grid, 2);
+  fill_random_velocity(f, p.cut, 0.1, 7);
+  const PcgResult res = vs.solve(f.velocity_x, f.velocity_z, 1e-10, 400);
+  EXPECT_TRUE(res.converged) << cells << " " << contrast;
+  return {res.iterations, vs.coupled_multigrid()->interface_points()};
+}
+
+}  // namespace
+
+// The interface solve (kernels/viscous_interface.hpp) keeps the V-cycle a
+// symmetric positive definite preconditioner, and leaves the right-hand side
+// it works on as it was (bitwise).
+TEST(ViscousInterfaceSolve, KeepsTheVCycleSymmetricPositiveDefiniteAndTheRightHandSide) {
+  if (!kHostKernels) GTEST_SKIP() << "the interface solve runs on host backends only";
+  const Problem p = problem({"numerics.cells_across=128", "drum.orientation_deg=17"});
+  RealArray2D eta, rho;
+  properties(p, 1e5, 1e-3, eta, rho);
+  inclined_bed(p, eta);
+  ViscousSolver vs(p.grid, p.cut, p.drum, 2, 0.5);
+  vs.set_preconditioner(ViscousPreconditioner::CoupledMultigrid);
+  vs.set_interface_solve(100, 1e-3);
+  vs.set_coefficients(eta, rho, 1e-3);
+  ViscousMultigrid& mg = *vs.coupled_multigrid();
+  EXPECT_GT(mg.interface_points(), 100);
+  Fields r = make_fields(p.grid, 2), s = make_fields(p.grid, 2), mr = make_fields(p.grid, 2),
+         ms = make_fields(p.grid, 2), r0 = make_fields(p.grid, 2);
+  fill_random_velocity(r, p.cut, 1.0, 31);
+  fill_random_velocity(s, p.cut, 1.0, 41);
+  fill_random_velocity(r0, p.cut, 1.0, 31);
+  mg.vcycle(r.velocity_x, r.velocity_z, mr.velocity_x, mr.velocity_z);
+  mg.vcycle(s.velocity_x, s.velocity_z, ms.velocity_x, ms.velocity_z);
+  EXPECT_EQ(relative_difference(r, r0), 0);
+  const auto mrs = component_dot(mr.velocity_x, mr.velocity_z, s.velocity_x, s.velocity_z);
+  const auto rms = component_dot(r.velocity_x, r.velocity_z, ms.velocity_x, ms.velocity_z);
+  const auto mrr = component_dot(mr.velocity_x, mr.velocity_z, r.velocity_x, r.velocity_z);
+  std::printf("with the interface solve (%d points): <Mr,s> = %.15g, <r,Ms> = %.15g, <Mr,r> = %.6g\n",
+              mg.interface_points(), mrs.first, rms.first, mrr.first);
+  EXPECT_NEAR(mrs.first, rms.first, 1e-12 * std::max(mrs.second, rms.second));
+  EXPECT_GT(mrr.first, 0);
+}
+
+namespace {
+
+// The comparison of the test below (a function: on a device, where the test
+// is skipped, its loops would be unreachable code in the test's body).
+void compare_inclined_bed() {
+  int plain[2], with[2], points[2];
+  for (int k = 0; k < 2; ++k) {
+    const int n = k ? 256 : 128;
+    plain[k] = inclined_bed_iterations(n, 0).first;
+    std::tie(with[k], points[k]) = inclined_bed_iterations(n, 100);
+  }
+  std::printf(
+      "viscous CG under an inclined bed, 128 / 256 cells: plain %d / %d, with the interface "
+      "solve %d / %d (band %d / %d points)\n",
+      plain[0], plain[1], with[0], with[1], points[0], points[1]);
+  for (int k = 0; k < 2; ++k) EXPECT_LE(with[k], 0.25 * plain[k]) << k;
+  EXPECT_LE(with[1], 1.4 * with[0]);
+}
+
+}  // namespace
+
+// Under an inclined interface between a bed at the cap and soft grains and
+// air, the plain coupled V-cycle needs over a hundred CG iterations; with the
+// interface solve a fifth of that on both grids. Measured (to 1e-10): plain
+// 109 and 119, with the solve 17 and 21 (bands of 1 052 and 2 125 points), at
+// 128 and 256 cells across.
+TEST(ViscousInterfaceSolve, CutsTheIterationsUnderAnInclinedInterfaceOnEveryGrid) {
+  if (!kHostKernels) GTEST_SKIP() << "the interface solve runs on host backends only";
+  compare_inclined_bed();
 }

@@ -44,6 +44,9 @@ enum class SolverChecks { Auto, EveryIteration, Predicted };
 // How the multigrids run their coarse levels: a kernel per loop and level, or
 // the small ones fused into one team kernel; auto: fused on devices.
 enum class CoarseCycle { Auto, Fused, PerLevel };
+// The coupled viscous multigrid's interface solve (viscous_interface.hpp):
+// on host backends (auto), always, or never.
+enum class InterfaceSolve { Auto, On, Off };
 
 struct DrumConfig {
   DrumKind shape = DrumKind::Triangle;
@@ -111,6 +114,8 @@ struct NumericsConfig {
   int viscous_deflation_harvest = 16;  // preconditioned residuals each harvest looks at
   double viscous_deflation_threshold = 0.05;  // keep Ritz vectors of M A below this
   double viscous_link_fraction = 0.5;  // smaller cut cells take the fullest neighbour's η
+  InterfaceSolve viscous_interface_solve = InterfaceSolve::Auto;
+  double viscous_interface_contrast = 100;  // η ratio of neighbouring cells that makes a band
   TransportScheme transport_scheme = TransportScheme::SecondOrder;
   SlopeLimiter transport_limiter = SlopeLimiter::Superbee;
   TransportIntegrator transport_integrator = TransportIntegrator::SspRk22;

@@ -54,6 +54,7 @@ struct Range {
   std::string text() const {
     if (lo == 0 && lo_open && hi == kInf) return "> 0";
     if (lo == 0 && !lo_open && hi == kInf) return ">= 0";
+    if (lo == 1 && lo_open && hi == kInf) return "> 1";
     return std::string(lo_open ? "(" : "[") + fmt(lo) + ", " + fmt(hi) + (hi_open ? ")" : "]");
   }
 };
@@ -62,6 +63,7 @@ const Range kNonNegative{0, kInf, false, false};
 const Range kOpenUnit{0, 1, true, true};
 const Range kUnit{0, 1, false, false};
 const Range kHalfOpenUnit{0, 1, true, false};  // (0, 1]
+const Range kAboveOne{1, kInf, true, false};     // (1, inf]
 
 bool always(const Config&) {
   return true;
@@ -484,6 +486,19 @@ std::vector<KeySpec> build() {
       [](auto& c) -> auto& { return c.numerics.viscous_link_fraction; }, kUnit,
       "cut cells with less than this fraction of their area inside the drum take the viscosity "
       "of their fullest edge neighbour in the implicit viscous solve (0: never)"));
+  k.push_back(choice<InterfaceSolve>(
+      "numerics.viscous_interface_solve",
+      [](auto& c) -> auto& { return c.numerics.viscous_interface_solve; },
+      {{"auto", InterfaceSolve::Auto}, {"on", InterfaceSolve::On}, {"off", InterfaceSolve::Off}},
+      "around each V-cycle of the coupled viscous multigrid, an exact solve on the thin band "
+      "of velocity points where the viscosity jumps (free surface, yield surface: the chains "
+      "of stiff couplings the V-cycle cannot move); auto: on host backends, off on devices "
+      "(where it is not available)"));
+  k.push_back(real(
+      "numerics.viscous_interface_contrast",
+      [](auto& c) -> auto& { return c.numerics.viscous_interface_contrast; }, kAboveOne,
+      "the interface solve's band: the velocity points between two cells that each have a "
+      "neighbour (of eight) whose viscosity differs from theirs by this factor or more"));
   k.push_back(choice<TransportScheme>(
       "numerics.transport_scheme", [](auto& c) -> auto& { return c.numerics.transport_scheme; },
       {{"second_order", TransportScheme::SecondOrder},
