@@ -104,32 +104,7 @@ int ViscousInterfaceSolve::set_operator(const ViscousLevel& L, Real contrast, Re
   auto add = [&](int row, int col, double v) {
     if (col >= 0 && col <= row && v != 0) t.emplace_back(row, col, v);
   };
-  for (const Point& p : band_) {
-    const int j = p.j, i = p.i;
-    if (p.u) {
-      const int row = id_u_(j, i);
-      add(row, row, 1 / su(0, j, i));
-      add(row, id_u_(j, i - 1), su(1, j, i));
-      add(row, id_u_(j, i + 1), su(1, j, i + 1));
-      add(row, id_u_(j - 1, i), su(2, j, i));
-      add(row, id_u_(j + 1, i), su(2, j + 1, i));
-      add(row, id_w_(j, i), sx(0, j, i));
-      add(row, id_w_(j, i - 1), sx(1, j, i));
-      add(row, id_w_(j + 1, i), sx(2, j, i));
-      add(row, id_w_(j + 1, i - 1), sx(3, j, i));
-    } else {
-      const int row = id_w_(j, i);
-      add(row, row, 1 / sw(0, j, i));
-      add(row, id_w_(j - 1, i), sw(1, j, i));
-      add(row, id_w_(j + 1, i), sw(1, j + 1, i));
-      add(row, id_w_(j, i - 1), sw(2, j, i));
-      add(row, id_w_(j, i + 1), sw(2, j, i + 1));
-      add(row, id_u_(j, i), sx(0, j, i));
-      add(row, id_u_(j - 1, i), sx(2, j - 1, i));
-      add(row, id_u_(j, i + 1), sx(1, j, i + 1));
-      add(row, id_u_(j - 1, i + 1), sx(3, j - 1, i + 1));
-    }
-  }
+  for (const Point& p : band_) vmg::add_stencil_row(add, id_u_, id_w_, su, sw, sx, p.j, p.i, p.u);
   Eigen::SparseMatrix<double> A(n, n);
   A.setFromTriplets(t.begin(), t.end());
   ldlt_.compute(A);  // the pattern changes with the band: analysed each time

@@ -544,26 +544,14 @@ class ViscousCoarseSolver {
     auto add = [&](int row, int col, double v) {
       if (col >= 0 && col <= row) t.emplace_back(row, col, v);  // the lower triangle
     };
+    // (Numbered u-points first, each row's lower triangle is its west and
+    // south couplings, and for a w-point also its four u-couplings.)
     for (int j = r_.js; j <= r_.je; ++j)
-      for (int i = r_.is; i <= r_.ie + 1; ++i) {
-        const int row = id_u_(j, i);
-        if (row < 0) continue;
-        add(row, row, 1 / su(0, j, i));
-        add(row, id_u_(j, i - 1), su(1, j, i));
-        add(row, id_u_(j - 1, i), su(2, j, i));
-      }
+      for (int i = r_.is; i <= r_.ie + 1; ++i)
+        if (id_u_(j, i) >= 0) vmg::add_stencil_row(add, id_u_, id_w_, su, sw, sx, j, i, true);
     for (int j = r_.js; j <= r_.je + 1; ++j)
-      for (int i = r_.is; i <= r_.ie; ++i) {
-        const int row = id_w_(j, i);
-        if (row < 0) continue;
-        add(row, row, 1 / sw(0, j, i));
-        add(row, id_w_(j - 1, i), sw(1, j, i));
-        add(row, id_w_(j, i - 1), sw(2, j, i));
-        add(row, id_u_(j, i), sx(0, j, i));
-        add(row, id_u_(j - 1, i), sx(2, j - 1, i));
-        add(row, id_u_(j, i + 1), sx(1, j, i + 1));
-        add(row, id_u_(j - 1, i + 1), sx(3, j - 1, i + 1));
-      }
+      for (int i = r_.is; i <= r_.ie; ++i)
+        if (id_w_(j, i) >= 0) vmg::add_stencil_row(add, id_u_, id_w_, su, sw, sx, j, i, false);
     Eigen::SparseMatrix<double> A(n_, n_);
     A.setFromTriplets(t.begin(), t.end());
     if (!analysed_) ldlt_.analyzePattern(A), analysed_ = true;  // the same pattern every time

@@ -96,5 +96,38 @@ KOKKOS_INLINE_FUNCTION Real apply_w(const S& sw, const S& sx, const O& ow, const
   return ow(j, i) > 0 ? w(j, i) / sw(0, j, i) + off_w(sw, sx, u, w, j, i) : Real(0);
 }
 
+// The row of A at the u-point (j, i) (u true) or the w-point, for assembling
+// A on the host: add(row, column, value) for the diagonal and every
+// coupling (four of its own component, four of the other), with id_u, id_w
+// the unknowns' numbers (−1 where a point is none). The caller keeps what
+// it needs (a lower triangle: column ≤ row).
+template <class Add, class Id, class S>
+void add_stencil_row(Add&& add, const Id& id_u, const Id& id_w, const S& su, const S& sw,
+                     const S& sx, int j, int i, bool u) {
+  if (u) {
+    const int row = id_u(j, i);
+    add(row, row, 1 / su(0, j, i));
+    add(row, id_u(j, i - 1), su(1, j, i));
+    add(row, id_u(j, i + 1), su(1, j, i + 1));
+    add(row, id_u(j - 1, i), su(2, j, i));
+    add(row, id_u(j + 1, i), su(2, j + 1, i));
+    add(row, id_w(j, i), sx(0, j, i));
+    add(row, id_w(j, i - 1), sx(1, j, i));
+    add(row, id_w(j + 1, i), sx(2, j, i));
+    add(row, id_w(j + 1, i - 1), sx(3, j, i));
+  } else {
+    const int row = id_w(j, i);
+    add(row, row, 1 / sw(0, j, i));
+    add(row, id_w(j - 1, i), sw(1, j, i));
+    add(row, id_w(j + 1, i), sw(1, j + 1, i));
+    add(row, id_w(j, i - 1), sw(2, j, i));
+    add(row, id_w(j, i + 1), sw(2, j, i + 1));
+    add(row, id_u(j, i), sx(0, j, i));
+    add(row, id_u(j - 1, i), sx(2, j - 1, i));
+    add(row, id_u(j, i + 1), sx(1, j, i + 1));
+    add(row, id_u(j - 1, i + 1), sx(3, j - 1, i + 1));
+  }
+}
+
 }  // namespace vmg
 }  // namespace drumseg
