@@ -1,6 +1,7 @@
 // Implicit viscous operator (docs/physics.md §2): symmetric positive definite, second-order
 // accurate against a manufactured no-slip flow in a circle, and solvable by CG with the
-// block and the coupled multigrid preconditioners at the 1e5 : 1e-3 viscosity contrast.
+// block and the coupled multigrid preconditioners at the 1e5 : 1e-3 viscosity contrast, the
+// coupled one also with its interface solve.
 #include <gtest/gtest.h>
 
 #include <algorithm>
