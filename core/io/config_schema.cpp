@@ -498,7 +498,8 @@ std::vector<KeySpec> build() {
       "numerics.viscous_interface_contrast",
       [](auto& c) -> auto& { return c.numerics.viscous_interface_contrast; }, kAboveOne,
       "the interface solve's band: the velocity points between two cells that each have a "
-      "neighbour (of eight) whose viscosity differs from theirs by this factor or more"));
+      "neighbour (of eight) whose viscosity differs from theirs by this factor or more (every "
+      "viscosity taken as at least the air's: cells outside the drum count as air)"));
   k.push_back(choice<TransportScheme>(
       "numerics.transport_scheme", [](auto& c) -> auto& { return c.numerics.transport_scheme; },
       {{"second_order", TransportScheme::SecondOrder},
