@@ -567,6 +567,10 @@ Config restart_config(const RunOptions& opt, const std::string& checkpoint) {
     std::printf("restart: %s predates numerics.viscous_deflation; continuing with the plain "
                 "viscous CG, as it was run\n",
                 checkpoint.c_str());
+  if (notes.predates_interface_solve)
+    std::printf("restart: %s predates numerics.viscous_interface_solve; continuing without the "
+                "interface solve, as it was run\n",
+                checkpoint.c_str());
   if (notes.predates_check_tolerance)
     std::printf("restart: %s predates run.check_tolerance; continuing with the checks at "
                 "1e-10, as it was run (--set run.check_tolerance=1e-12 for the new default)\n",

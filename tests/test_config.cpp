@@ -141,8 +141,9 @@ TEST(Config, DifferencesNameExactlyTheChangedKeys) {
   const Config old = run_config_from_text("[drum]\nfill = 0.5\n", "old", {}, &notes);
   EXPECT_TRUE(notes.predates_linking && notes.predates_check_tolerance);
   EXPECT_TRUE(notes.predates_air_expulsion && notes.predates_solver_levers);
-  EXPECT_TRUE(notes.predates_deflation);
+  EXPECT_TRUE(notes.predates_deflation && notes.predates_interface_solve);
   EXPECT_EQ(old.numerics.viscous_deflation, 0);
+  EXPECT_EQ(old.numerics.viscous_interface_solve, InterfaceSolve::Off);
   EXPECT_EQ(old.numerics.air_expulsion, AirExpulsion::Coupled);
   EXPECT_EQ(old.numerics.viscous_initial_guess, ViscousGuess::Explicit);
   EXPECT_EQ(old.numerics.pressure_tolerance, 1e-12);
@@ -161,8 +162,9 @@ TEST(Config, DifferencesNameExactlyTheChangedKeys) {
   const Config current = run_config_from_text(to_toml(b), "new", {}, &notes);
   EXPECT_FALSE(notes.predates_linking || notes.predates_check_tolerance ||
                notes.predates_air_expulsion || notes.predates_solver_levers ||
-               notes.predates_deflation);
+               notes.predates_deflation || notes.predates_interface_solve);
   EXPECT_EQ(current.numerics.viscous_initial_guess, ViscousGuess::Previous);
+  EXPECT_EQ(current.numerics.viscous_interface_solve, InterfaceSolve::Auto);
   EXPECT_EQ(current.numerics.pressure_tolerance, 1e-9);
   EXPECT_TRUE(config_differences(b, current).empty());
   const Config split = run_config_from_text("[numerics]\nair_expulsion = \"split\"\n", "split", {}, &notes);

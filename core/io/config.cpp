@@ -358,6 +358,9 @@ Config run_config_from_text(const std::string& text, const std::string& source,
   n.predates_deflation = !text_sets_key(text, "numerics.viscous_deflation") &&
                          !overridden("numerics.viscous_deflation");
   if (n.predates_deflation) cfg.numerics.viscous_deflation = 0;
+  n.predates_interface_solve = !text_sets_key(text, "numerics.viscous_interface_solve") &&
+                               !overridden("numerics.viscous_interface_solve");
+  if (n.predates_interface_solve) cfg.numerics.viscous_interface_solve = InterfaceSolve::Off;
   if (!text_sets_key(text, "numerics.pressure_tolerance") && !overridden("numerics.pressure_tolerance"))
     cfg.numerics.pressure_tolerance = 1e-12;
   if (notes) *notes = n;

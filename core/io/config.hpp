@@ -209,6 +209,7 @@ struct RunConfigNotes {
   bool predates_air_expulsion = false;     // ran with the air expulsion coupled
   bool predates_solver_levers = false;     // ran from u* at a pressure tolerance of 1e-12
   bool predates_deflation = false;         // ran the viscous CG without deflation
+  bool predates_interface_solve = false;   // ran the V-cycle without the interface solve
 };
 Config run_config_from_text(const std::string& text, const std::string& source,
                             const std::vector<std::string>& overrides = {},
