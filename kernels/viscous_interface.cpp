@@ -41,8 +41,8 @@ int ViscousInterfaceSolve::set_operator(const ViscousLevel& L, Real contrast, Re
   const auto wc = L.wc, ou = L.open_u, ow = L.open_w;
   const auto su = L.su, sw = L.sw, sx = L.sx;
   // Undo the previous band's numbers and marks.
-  for (const Point& p : band_) (p.u ? id_u_ : id_w_)(p.j, p.i) = -1;
-  for (const Point& p : near_) (p.u ? mark_u_ : mark_w_)(p.j, p.i) = 0;
+  for (const Point& p : band_) at(id_u_, id_w_, p) = -1;
+  for (const Point& p : near_) at(mark_u_, mark_w_, p) = 0;
   band_.clear();
   near_.clear();
   // Edge cells, in parallel: cells one of whose eight neighbours has a 2η at
@@ -116,24 +116,19 @@ int ViscousInterfaceSolve::set_operator(const ViscousLevel& L, Real contrast, Re
   return n;
 }
 
-Real ViscousInterfaceSolve::rhs_at(const RealArray2D& bu, const RealArray2D& bw,
-                                   const Point& p) const {
-  return p.u ? bu(p.j, p.i) : bw(p.j, p.i);
-}
-
 void ViscousInterfaceSolve::before(const ViscousLevel& L, const RealArray2D& bu,
                                    const RealArray2D& bw) {
   require_host();
   Kokkos::fence();
-  for (int k = 0; k < n_; ++k) y_[k] = rhs_at(bu, bw, band_[k]);
+  for (int k = 0; k < n_; ++k) y_[k] = at(bu, bw, band_[k]);
   x1_ = ldlt_.solve(y_);
   for (int k = 0; k < n_; ++k) {
     const Point& p = band_[k];
-    (p.u ? zu_ : zw_)(p.j, p.i) = Real(x1_[k]);
+    at(zu_, zw_, p) = Real(x1_[k]);
   }
   // b − A x₁: 0 on the band (y_ keeps b there), and around it (A x₁ read
   // before any b changes: it does not depend on b).
-  for (const Point& p : band_) (p.u ? bu : bw)(p.j, p.i) = 0;
+  for (const Point& p : band_) at(bu, bw, p) = 0;
   const auto su = L.su, sw = L.sw, sx = L.sx;
   const auto ou = L.open_u, ow = L.open_w;
   const auto zu = zu_, zw = zw_;
@@ -142,13 +137,13 @@ void ViscousInterfaceSolve::before(const ViscousLevel& L, const RealArray2D& bu,
   par_for_1d(
       "vis_rhs_near_band", 0, int(near_.size()) - 1, KOKKOS_LAMBDA(const int k) {
         const Point& p = near[k];
-        const Real b = p.u ? bu(p.j, p.i) : bw(p.j, p.i);
+        const Real b = at(bu, bw, p);
         saved[k] = b;
         const Real ax = p.u ? vmg::apply_u(su, sx, ou, zu, zw, p.j, p.i)
                             : vmg::apply_w(sw, sx, ow, zu, zw, p.j, p.i);
-        (p.u ? bu : bw)(p.j, p.i) = b - ax;
+        at(bu, bw, p) = b - ax;
       });
-  for (const Point& p : band_) (p.u ? zu_ : zw_)(p.j, p.i) = 0;
+  for (const Point& p : band_) at(zu_, zw_, p) = 0;
 }
 
 void ViscousInterfaceSolve::after(const ViscousLevel& L, const RealArray2D& bu,
@@ -158,12 +153,12 @@ void ViscousInterfaceSolve::after(const ViscousLevel& L, const RealArray2D& bu,
   Kokkos::fence();
   for (size_t k = 0; k < near_.size(); ++k) {
     const Point& p = near_[k];
-    (p.u ? bu : bw)(p.j, p.i) = saved_[k];
+    at(bu, bw, p) = saved_[k];
   }
   for (int k = 0; k < n_; ++k) {
     const Point& p = band_[k];
-    (p.u ? bu : bw)(p.j, p.i) = Real(y_[k]);
-    (p.u ? xu : xw)(p.j, p.i) += Real(x1_[k]);
+    at(bu, bw, p) = Real(y_[k]);
+    at(xu, xw, p) += Real(x1_[k]);
   }
   const auto su = L.su, sw = L.sw, sx = L.sx;
   const auto ou = L.open_u, ow = L.open_w;
@@ -174,12 +169,12 @@ void ViscousInterfaceSolve::after(const ViscousLevel& L, const RealArray2D& bu,
         const Point& p = band[k];
         const Real ax = p.u ? vmg::apply_u(su, sx, ou, xu, xw, p.j, p.i)
                             : vmg::apply_w(sw, sx, ow, xu, xw, p.j, p.i);
-        y[k] = (p.u ? bu(p.j, p.i) : bw(p.j, p.i)) - ax;
+        y[k] = at(bu, bw, p) - ax;
       });
   const Eigen::VectorXd x3 = ldlt_.solve(y_);
   for (int k = 0; k < n_; ++k) {
     const Point& p = band_[k];
-    (p.u ? xu : xw)(p.j, p.i) += Real(x3[k]);
+    at(xu, xw, p) += Real(x3[k]);
   }
 }
 

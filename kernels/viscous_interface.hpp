@@ -59,6 +59,13 @@ class ViscousInterfaceSolve {
     bool u;  // a u-point (else a w-point)
   };
 
+  // The entry of point p in the pair (u-array, w-array) of its kind.
+  template <class V>
+  KOKKOS_INLINE_FUNCTION static typename V::reference_type at(const V& u, const V& w,
+                                                              const Point& p) {
+    return p.u ? u(p.j, p.i) : w(p.j, p.i);
+  }
+
   bool empty() const { return n_ == 0; }
   int size() const { return n_; }
 
@@ -71,7 +78,6 @@ class ViscousInterfaceSolve {
              const RealArray2D& xu, const RealArray2D& xw);
 
  private:
-  Real rhs_at(const RealArray2D& bu, const RealArray2D& bw, const Point& p) const;
   // The band, and the points outside it whose rows of A read a band point.
   std::vector<Point> band_, near_;
   Kokkos::View<int**, HostSpace> id_u_, id_w_;      // band number or −1

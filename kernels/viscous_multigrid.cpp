@@ -6,7 +6,6 @@
 #include <Eigen/SparseCore>
 #include <cmath>
 #include <stdexcept>
-#include <type_traits>
 
 namespace drumseg {
 

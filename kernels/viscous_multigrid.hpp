@@ -39,9 +39,10 @@
 // kFusedLevelCells cells and the coarsest run as one team kernel, the fused
 // coarse cycle (one launch per V-cycle for them instead of 19 per level).
 // On host backends the V-cycle is by default wrapped in the interface solve
-// of viscous_interface.hpp (an exact solve on the thin band of soft points
-// next to stiff cells, before and after it), which takes out the slow modes
-// of the free surface and the yield surface that no level holds.
+// of viscous_interface.hpp (an exact solve, before and after it, on the thin
+// band of points along the sharp jumps of η: the free surface, the yield
+// surface, the bed against the wall), which takes out the slow modes there
+// that no level holds.
 #pragma once
 
 #include <memory>
