@@ -135,7 +135,7 @@ int bench_state_command(const BenchOptions& opt) {
                           "numerics.viscous_deflation", "numerics.viscous_deflation_harvest",
                           "numerics.viscous_deflation_threshold",
                           "numerics.viscous_interface_solve",
-                          "numerics.viscous_interface_contrast",
+                          "numerics.viscous_interface_contrast", "numerics.viscous_cycle",
                           "numerics.solver_checks",
                           "numerics.preconditioner_precision"}) {
     const std::string k = std::string(key) + "=";
@@ -240,10 +240,11 @@ int bench_state_command(const BenchOptions& opt) {
     }
   }
 
-  // One V-cycle of each solver on this state's operators: cycle() runs one
+  // One cycle of each solver on this state's operators: cycle() runs one
   // (after a first, untimed), `passes` is the traffic model's array passes
   // of 8 B per fine cell inside the drum (the loops visit the drum's row
-  // spans, not the box), ×4/3 for the coarser levels.
+  // spans, not the box), ×4/3 for the coarser levels of a V-cycle (×5/3 for
+  // a W-cycle at the finest level, which visits them twice).
   const double inside = [&] {
     auto kappa = Kokkos::create_mirror_view_and_copy(HostSpace(), p.cut.volume_fraction);
     const IndexRange& r = p.grid.range;
@@ -252,7 +253,7 @@ int bench_state_command(const BenchOptions& opt) {
       for (int i = r.is; i <= r.ie; ++i) n += kappa(j, i) > 0 ? 1 : 0;
     return n;
   }();
-  auto time_cycle = [&](const char* what, int levels, double passes, const auto& cycle) {
+  auto time_cycle = [&](const char* what, int levels, double passes, bool w, const auto& cycle) {
     const double fine = inside;
     cycle();
     const int repeat = 10;
@@ -261,17 +262,18 @@ int bench_state_command(const BenchOptions& opt) {
     for (int k = 0; k < repeat; ++k) cycle();
     Kokkos::fence();
     const double s = since(t0) / repeat;
-    const double bytes = passes * 4.0 / 3.0 * sizeof(Real) * fine;
-    std::printf("V-cycle, %s: %.3f ms, %d levels, %.3g MB modelled traffic = %.2f GB/s = %.2f of "
+    const double bytes = passes * (w ? 5.0 : 4.0) / 3.0 * sizeof(Real) * fine;
+    std::printf("%c-cycle, %s: %.3f ms, %d levels, %.3g MB modelled traffic = %.2f GB/s = %.2f of "
                 "the triad\n",
-                what, s * 1e3, levels, bytes / 1e6, bytes / s / 1e9, bytes / s / 1e9 / triad);
+                w ? 'W' : 'V', what, s * 1e3, levels, bytes / 1e6, bytes / s / 1e9,
+                bytes / s / 1e9 / triad);
   };
   auto time_vcycle = [&](Multigrid& mg, const char* what) {
     RealArray2D b = mg_array(mg.fine(), "bench_b"), x = mg_array(mg.fine(), "bench_x");
     Kokkos::deep_copy(b, 1.0);
     // Fine level: 2+2 red–black sweeps (2 passes of 7 arrays each), residual
     // (7), restriction and prolongation (5 each) = 45 array passes.
-    time_cycle(what, mg.levels(), 45, [&] { mg.vcycle(b, x); });
+    time_cycle(what, mg.levels(), 45, false, [&] { mg.vcycle(b, x); });
   };
   if (ViscousMultigrid* vmg = sim.flow()->viscous().coupled_multigrid()) {
     const ViscousLevel& f = vmg->level(0);
@@ -289,7 +291,7 @@ int bench_state_command(const BenchOptions& opt) {
             ? "viscous coupled (u, w), in the interface solve of " +
                   std::to_string(vmg->interface_points()) + " points"
             : std::string("viscous coupled (u, w)");
-    time_cycle(what.c_str(), vmg->levels(), 2 * (13.0 * 2 * nu + 17),
+    time_cycle(what.c_str(), vmg->levels(), 2 * (13.0 * 2 * nu + 17), vmg->w_cycle(),
                [&] { vmg->vcycle(bu, bw, xu, xw); });
   } else {
     time_vcycle(sim.flow()->viscous().multigrid_u(), "viscous u-block");

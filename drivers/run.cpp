@@ -348,7 +348,9 @@ class TimeLoop {
       dt = sim_->stable_dt(limit);
       double target = next_output();
       if (end < target * (1 - 1e-9)) target = end;
-      if (c_.t + dt >= target * (1 - 1e-12)) dt = target - c_.t, limit = "output";
+      bool lands = false;
+      dt = step_to_output(c_.t, target, dt, lands);
+      if (lands) limit = "output";
       if (!(dt > 0))
         throw RunError("internal: time step " + fmt_sci(dt) + " s at t = " + fmt_sci(c_.t) +
                        " s (next output at " + fmt_sci(target) + " s)");
@@ -570,6 +572,10 @@ Config restart_config(const RunOptions& opt, const std::string& checkpoint) {
   if (notes.predates_interface_solve)
     std::printf("restart: %s predates numerics.viscous_interface_solve; continuing without the "
                 "interface solve, as it was run\n",
+                checkpoint.c_str());
+  if (notes.predates_viscous_cycle)
+    std::printf("restart: %s predates numerics.viscous_cycle; continuing with V-cycles, as it "
+                "was run\n",
                 checkpoint.c_str());
   if (notes.predates_check_tolerance)
     std::printf("restart: %s predates run.check_tolerance; continuing with the checks at "

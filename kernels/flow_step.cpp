@@ -45,6 +45,7 @@ FlowSolver::FlowSolver(Problem& problem)
   viscous_.set_preconditioner(problem.config.numerics.viscous_preconditioner);
   viscous_.set_interface_solve(interface_solve_contrast(problem.config),
                                problem.config.mixture.air_viscosity);
+  viscous_.set_w_cycle(viscous_w_cycle(problem.config));
   if (const NumericsConfig& n = problem.config.numerics; n.viscous_deflation > 0)
     viscous_.set_deflation(n.viscous_deflation, n.viscous_deflation_harvest,
                            n.viscous_deflation_threshold);
@@ -67,6 +68,11 @@ double interface_solve_contrast(const Config& cfg) {
     throw InputError("numerics.viscous_interface_solve", "on",
                      "the interface solve runs on host backends only; use \"auto\" or \"off\"");
   return n.viscous_interface_contrast;
+}
+
+bool viscous_w_cycle(const Config& cfg) {
+  const ViscousCycle c = cfg.numerics.viscous_cycle;
+  return c == ViscousCycle::W || (c == ViscousCycle::Auto && kHostKernels);
 }
 
 void FlowSolver::hydrostatic_pressure() {

@@ -32,6 +32,10 @@ struct StepReport {
 // InputError for "on" on a device.
 double interface_solve_contrast(const Config& cfg);
 
+// Whether the coupled viscous multigrid runs W-cycles at its finest level
+// under cfg (numerics.viscous_cycle).
+bool viscous_w_cycle(const Config& cfg);
+
 // max over the faces of |u| (x-faces) and |w| (z-faces) in the range.
 double max_face_speed(const IndexRange& r, const RealArray2D& u, const RealArray2D& w);
 

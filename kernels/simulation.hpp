@@ -6,6 +6,7 @@
 // advance the same step.
 #pragma once
 
+#include <cmath>
 #include <memory>
 #include <string>
 #include <utility>
@@ -54,6 +55,21 @@ struct StepResult {
   PhaseCheck check;
   double mass_drift = 0;  // largest |M_k/M_k(0) − 1| over the phases
 };
+
+// The step from t towards the output time `target` (> t) when the stable
+// step is `stable`: the stable step, except that the last two share what is
+// left when it is less than two stable steps (the one that lands sets
+// `lands`). Every step lies between half the stable step and all of it:
+// landing with whatever is left took slivers (a 4e-8 s step after 0.6 ms
+// ones) that jolt the solves, and spreading the time left over all the
+// steps of an interval took more steps than a run without outputs
+// (docs/performance.md, "Steps to output times").
+inline double step_to_output(double t, double target, double stable, bool& lands) {
+  const double left = target - t;
+  lands = t + stable >= target * (1 - 1e-12);
+  if (lands) return left;
+  return left < 2 * stable ? 0.5 * left : stable;
+}
 
 class Simulation {
  public:

@@ -88,6 +88,11 @@ class ViscousSolver {
   void set_interface_solve(double contrast, double floor) {
     if (coupled_) coupled_->set_interface_solve(contrast, floor);
   }
+  // The coupled multigrid's W-cycle at its finest level
+  // (ViscousMultigrid::set_w_cycle); ignored with a block preconditioner.
+  void set_w_cycle(bool on) {
+    if (coupled_) coupled_->set_w_cycle(on);
+  }
   void set_block_gauss_seidel(bool on) {
     set_preconditioner(on ? ViscousPreconditioner::BlockGaussSeidel
                           : ViscousPreconditioner::BlockJacobi);

@@ -6,6 +6,7 @@
 #include <Eigen/SparseCore>
 #include <cmath>
 #include <stdexcept>
+#include <utility>
 
 namespace drumseg {
 
@@ -342,6 +343,17 @@ void restrict_to(const ViscousLevel& F, const RealArray2D& fu, const RealArray2D
   par_for_spans(
       "vmg_restrict", C.span_uw, KOKKOS_LAMBDA(const int J, const int I) {
         restrict_at(rf, rc, ou, ow, fu_, fw_, cu_, cw_, J, I);
+      });
+}
+
+// x += (yu, yw) at the level's open points.
+void add_kept(const ViscousLevel& level) {
+  const CycleArrays L = cycle_arrays(level);
+  const Unmanaged2D yu = level.yu, yw = level.yw;
+  par_for_spans(
+      "vmg_add_kept", L.span_uw, KOKKOS_LAMBDA(const int j, const int i) {
+        if (j <= L.r.je) L.xu(j, i) += yu(j, i);
+        if (i <= L.r.ie) L.xw(j, i) += yw(j, i);
       });
 }
 
@@ -725,6 +737,14 @@ void ViscousMultigrid::set_interface_solve(double contrast, double floor) {
 
 int ViscousMultigrid::interface_points() const { return interface_ ? interface_->size() : 0; }
 
+void ViscousMultigrid::set_w_cycle(bool on) {
+  w_cycle_ = on && levels() > 2;  // with two levels the coarse visit is exact
+  if (w_cycle_ && !levels_[1].yu.data()) {
+    levels_[1].yu = like(levels_[1].open_u, "vmg_yu");
+    levels_[1].yw = like(levels_[1].open_w, "vmg_yw");
+  }
+}
+
 void ViscousMultigrid::cycle(int l) {
   const ViscousLevel& L = levels_[l];
   if (l + 1 == levels()) {
@@ -757,9 +777,18 @@ void ViscousMultigrid::cycle(int l) {
   vmg::first_sweep(L);  // = x = 0 and the first colour class of the first sweep
   smoothing(true);
   vmg::residual(L);
-  const ViscousLevel& C = levels_[l + 1];
+  ViscousLevel& C = levels_[l + 1];
   vmg::restrict_to(L, L.ru, L.rw, C, C.bu, C.bw);
   cycle(l + 1);
+  if (l == 0 && w_cycle_) {
+    // The second visit, on r = b − A x: r takes the place of b (which no
+    // one reads again) and x is kept aside while the visit writes its own.
+    vmg::residual(C);
+    std::swap(C.bu, C.ru), std::swap(C.bw, C.rw);
+    std::swap(C.xu, C.yu), std::swap(C.xw, C.yw);
+    cycle(l + 1);
+    vmg::add_kept(C);
+  }
   vmg::prolong(C, L);
   smoothing(false);
 }

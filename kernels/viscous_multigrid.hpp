@@ -80,6 +80,9 @@ struct ViscousLevel {
   RealArray2D du, dw;      // inertia
   RealArray3D su, sw, sx;  // stencils
   RealArray2D xu, xw, bu, bw, ru, rw;
+  // The first coarse visit's x while a W-cycle's second runs (allocated on
+  // the levels that need it).
+  RealArray2D yu, yw;
   // The rows' extents of the open u-points, w-points and of both (the
   // kernels visit nothing outside them: those points hold 0).
   RowSpans span_u, span_w, span_uw;
@@ -116,6 +119,12 @@ class ViscousMultigrid {
   // The band's points at the current operator (0 without the solve).
   int interface_points() const;
 
+  // A W-cycle at the finest level (its coarse correction run twice, the
+  // second time on the residual of the first: x_c = V b + V (b − A V b),
+  // symmetric as V is; V-cycles below) instead of a V-cycle (the default).
+  void set_w_cycle(bool on);
+  bool w_cycle() const { return w_cycle_; }
+
   // (xu, xw) ≈ A⁻¹ (bu, bw) by one V-cycle from 0 (field layout; xu, xw are
   // written everywhere, 0 at the points that are not unknowns), wrapped in
   // the interface solve where it is on. (bu, bw) are read only, but the
@@ -140,6 +149,7 @@ class ViscousMultigrid {
   void cycle(int l);
   int smoothing_;
   int fused_from_ = 0;
+  bool w_cycle_ = false;
   std::vector<ViscousLevel> levels_;
   std::unique_ptr<ViscousCoarseSolver> coarse_;
   std::unique_ptr<ViscousInterfaceSolve> interface_;

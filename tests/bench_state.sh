@@ -19,7 +19,7 @@ fail() { echo "bench_state: $*"; exit 1; }
 "$drumseg" bench --state "$state" --steps 3 --save-state "$work/a.h5" > "$work/plain.log"
 grep -q "^iterations per step: viscous" "$work/plain.log" || fail "no iterations line"
 grep -qE "^per step: [0-9]+ loops .* [0-9]+ host read-backs" "$work/plain.log" || fail "no counts"
-grep -q "^V-cycle, viscous coupled (u, w)" "$work/plain.log" ||
+grep -qE "^[VW]-cycle, viscous coupled \(u, w\)" "$work/plain.log" ||
   fail "a plain benchmark did not take the default preconditioner"
 [ "$(grep -cE '^ +[0-9]+ +[0-9.]+ +[0-9.]+ \|' "$work/plain.log")" -eq 3 ] || fail "not 3 step rows"
 

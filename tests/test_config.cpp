@@ -142,8 +142,10 @@ TEST(Config, DifferencesNameExactlyTheChangedKeys) {
   EXPECT_TRUE(notes.predates_linking && notes.predates_check_tolerance);
   EXPECT_TRUE(notes.predates_air_expulsion && notes.predates_solver_levers);
   EXPECT_TRUE(notes.predates_deflation && notes.predates_interface_solve);
+  EXPECT_TRUE(notes.predates_viscous_cycle);
   EXPECT_EQ(old.numerics.viscous_deflation, 0);
   EXPECT_EQ(old.numerics.viscous_interface_solve, InterfaceSolve::Off);
+  EXPECT_EQ(old.numerics.viscous_cycle, ViscousCycle::V);
   EXPECT_EQ(old.numerics.air_expulsion, AirExpulsion::Coupled);
   EXPECT_EQ(old.numerics.viscous_initial_guess, ViscousGuess::Explicit);
   EXPECT_EQ(old.numerics.pressure_tolerance, 1e-12);
@@ -162,9 +164,11 @@ TEST(Config, DifferencesNameExactlyTheChangedKeys) {
   const Config current = run_config_from_text(to_toml(b), "new", {}, &notes);
   EXPECT_FALSE(notes.predates_linking || notes.predates_check_tolerance ||
                notes.predates_air_expulsion || notes.predates_solver_levers ||
-               notes.predates_deflation || notes.predates_interface_solve);
+               notes.predates_deflation || notes.predates_interface_solve ||
+               notes.predates_viscous_cycle);
   EXPECT_EQ(current.numerics.viscous_initial_guess, ViscousGuess::Previous);
   EXPECT_EQ(current.numerics.viscous_interface_solve, InterfaceSolve::Auto);
+  EXPECT_EQ(current.numerics.viscous_cycle, ViscousCycle::Auto);
   EXPECT_EQ(current.numerics.pressure_tolerance, 1e-9);
   EXPECT_TRUE(config_differences(b, current).empty());
   const Config split = run_config_from_text("[numerics]\nair_expulsion = \"split\"\n", "split", {}, &notes);

@@ -112,3 +112,43 @@ TEST(Simulation, CoarsestCellsSetsWhereTheMultigridsStop) {
   EXPECT_EQ(coarse.first, 1);
   EXPECT_EQ(coarse.second, 1);
 }
+
+// Outputs are reached without a sliver of a step: stable steps, the last
+// two sharing what is left when it is under two stable steps. The old rule
+// (stable steps, then what is left) took a 4e-8 s step after 0.6 ms ones at
+// Δx = 0.5 mm.
+TEST(Simulation, StepsToAnOutputLeaveNoSliverAndLandOnIt) {
+  const double stable = 6e-4;
+  for (const double left : {0.1, 10.01 * stable, 2.0001 * stable, 1.99 * stable,
+                            1.00000001 * stable, (166 + 6.8e-5) * stable, 0.3 * stable}) {
+    const double t0 = 4.8, target = t0 + left;
+    double t = t0, smallest = 1e30, largest = 0;
+    int steps = 0;
+    bool lands = false;
+    while (!lands) {
+      const double dt = step_to_output(t, target, stable, lands);
+      smallest = std::min(smallest, dt), largest = std::max(largest, dt);
+      t += dt, ++steps;
+      ASSERT_LT(steps, 1000);
+    }
+    // As many steps as the old rule took (stable ones and the rest).
+    EXPECT_EQ(steps, std::max(1, int(std::ceil(left / stable * (1 - 1e-12))))) << left;
+    EXPECT_NEAR(t, target, 1e-15 * target) << left;
+    EXPECT_LE(largest, stable * (1 + 1e-12)) << left;
+    if (left > stable) {
+      EXPECT_GE(smallest, 0.5 * stable) << left;
+    }
+  }
+  // The stable step shrinking on the way (a faster flow) keeps every step
+  // within it and at least half of it.
+  double t = 0, stable2 = 1e-3;
+  bool lands = false;
+  for (int steps = 0; !lands; ++steps) {
+    const double dt = step_to_output(t, 0.1, stable2, lands);
+    EXPECT_LE(dt, stable2 * (1 + 1e-12));
+    EXPECT_GE(dt, 0.5 * stable2);
+    t += dt, stable2 = std::max(0.97 * stable2, 2e-4);
+    ASSERT_LT(steps, 1000);
+  }
+  EXPECT_NEAR(t, 0.1, 1e-15);
+}

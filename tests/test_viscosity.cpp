@@ -341,6 +341,42 @@ struct CoupledSolver {
   }
 };
 
+// ||a − b|| / ||a|| over both velocity components.
+double relative_difference(const Fields& a, const Fields& b) {
+  double d = 0, n = 0;
+  for (int c = 0; c < 2; ++c) {
+    auto ha = Kokkos::create_mirror_view_and_copy(HostSpace(), c ? a.velocity_z : a.velocity_x);
+    auto hb = Kokkos::create_mirror_view_and_copy(HostSpace(), c ? b.velocity_z : b.velocity_x);
+    for (size_t j = 0; j < ha.extent(0); ++j)
+      for (size_t i = 0; i < ha.extent(1); ++i)
+        d += (ha(j, i) - hb(j, i)) * (ha(j, i) - hb(j, i)), n += ha(j, i) * ha(j, i);
+  }
+  return std::sqrt(d / n);
+}
+
+// M r and M s of the coupled multigrid's cycle M for random r and s (seeds
+// 31 and 41), and the products that show M symmetric positive definite.
+struct CycleProducts {
+  double mrs, rms, mrr, scale;  // ⟨Mr, s⟩, ⟨r, Ms⟩, ⟨Mr, r⟩; scale of the first two
+};
+CycleProducts cycle_products(const Problem& p, ViscousMultigrid& mg, Fields& r, Fields& mr) {
+  Fields s = make_fields(p.grid, 2), ms = make_fields(p.grid, 2);
+  fill_random_velocity(r, p.cut, 1.0, 31);
+  fill_random_velocity(s, p.cut, 1.0, 41);
+  mg.vcycle(r.velocity_x, r.velocity_z, mr.velocity_x, mr.velocity_z);
+  mg.vcycle(s.velocity_x, s.velocity_z, ms.velocity_x, ms.velocity_z);
+  const auto mrs = component_dot(mr.velocity_x, mr.velocity_z, s.velocity_x, s.velocity_z);
+  const auto rms = component_dot(r.velocity_x, r.velocity_z, ms.velocity_x, ms.velocity_z);
+  const auto mrr = component_dot(mr.velocity_x, mr.velocity_z, r.velocity_x, r.velocity_z);
+  return {mrs.first, rms.first, mrr.first, std::max(mrs.second, rms.second)};
+}
+void expect_symmetric_positive_definite(const std::string& what, const CycleProducts& c) {
+  std::printf("%s: <Mr,s> = %.15g, <r,Ms> = %.15g, <Mr,r> = %.6g\n", what.c_str(), c.mrs, c.rms,
+              c.mrr);
+  EXPECT_NEAR(c.mrs, c.rms, 1e-12 * c.scale) << what;
+  EXPECT_GT(c.mrr, 0) << what;
+}
+
 }  // namespace
 
 // The coupled viscous multigrid (kernels/viscous_multigrid.hpp): its fine
@@ -383,19 +419,28 @@ TEST(ViscousCoupledMultigrid, VCycleIsSymmetricPositiveDefinite) {
   CoupledSolver c(p);
   ViscousMultigrid& mg = *c.vs.coupled_multigrid();
   EXPECT_GE(mg.levels(), 3);
-  Fields r = make_fields(p.grid, 2), s = make_fields(p.grid, 2), mr = make_fields(p.grid, 2),
-         ms = make_fields(p.grid, 2);
-  fill_random_velocity(r, p.cut, 1.0, 31);
-  fill_random_velocity(s, p.cut, 1.0, 41);
-  mg.vcycle(r.velocity_x, r.velocity_z, mr.velocity_x, mr.velocity_z);
-  mg.vcycle(s.velocity_x, s.velocity_z, ms.velocity_x, ms.velocity_z);
-  const auto mrs = component_dot(mr.velocity_x, mr.velocity_z, s.velocity_x, s.velocity_z);
-  const auto rms = component_dot(r.velocity_x, r.velocity_z, ms.velocity_x, ms.velocity_z);
-  const auto mrr = component_dot(mr.velocity_x, mr.velocity_z, r.velocity_x, r.velocity_z);
-  std::printf("V-cycle: <Mr,s> = %.15g, <r,Ms> = %.15g, <Mr,r> = %.6g\n", mrs.first, rms.first,
-              mrr.first);
-  EXPECT_NEAR(mrs.first, rms.first, 1e-12 * std::max(mrs.second, rms.second));
-  EXPECT_GT(mrr.first, 0);
+  Fields r = make_fields(p.grid, 2), mr = make_fields(p.grid, 2);
+  expect_symmetric_positive_definite("V-cycle", cycle_products(p, mg, r, mr));
+}
+
+// The W-cycle at the finest level (numerics.viscous_cycle = "W") is a
+// symmetric positive definite preconditioner too, and not the V-cycle: its
+// second coarse visit changes the result by far more than round-off.
+TEST(ViscousCoupledMultigrid, WCycleIsSymmetricPositiveDefiniteAndNotTheVCycle) {
+  const Problem p = problem({"numerics.cells_across=128", "drum.orientation_deg=17"});
+  CoupledSolver c(p);
+  ViscousMultigrid& mg = *c.vs.coupled_multigrid();
+  ASSERT_GE(mg.levels(), 3);
+  Fields r = make_fields(p.grid, 2), vr = make_fields(p.grid, 2), wr = make_fields(p.grid, 2);
+  cycle_products(p, mg, r, vr);
+  c.vs.set_w_cycle(true);
+  EXPECT_TRUE(mg.w_cycle());
+  expect_symmetric_positive_definite("W-cycle", cycle_products(p, mg, r, wr));
+  const double dv = relative_difference(wr, vr);
+  std::printf("W-cycle against the V-cycle: %.3g\n", dv);
+  EXPECT_GT(dv, 1e-8);
+  c.vs.set_w_cycle(false);
+  EXPECT_FALSE(mg.w_cycle());
 }
 
 // At the bed's contrast (η 1e5 in the grains, 1e-3 in the air, Δt = 1e-3)
@@ -555,18 +600,6 @@ void cut_free_block(const Problem& p, const RealArray2D& eta) {
       });
 }
 
-// ||a − b|| / ||a|| over both velocity components.
-double relative_difference(const Fields& a, const Fields& b) {
-  double d = 0, n = 0;
-  for (int c = 0; c < 2; ++c) {
-    auto ha = Kokkos::create_mirror_view_and_copy(HostSpace(), c ? a.velocity_z : a.velocity_x);
-    auto hb = Kokkos::create_mirror_view_and_copy(HostSpace(), c ? b.velocity_z : b.velocity_x);
-    for (size_t j = 0; j < ha.extent(0); ++j)
-      for (size_t i = 0; i < ha.extent(1); ++i)
-        d += (ha(j, i) - hb(j, i)) * (ha(j, i) - hb(j, i)), n += ha(j, i) * ha(j, i);
-  }
-  return std::sqrt(d / n);
-}
 
 }  // namespace
 
@@ -666,7 +699,7 @@ void inclined_bed(const Problem& p, const RealArray2D& eta) {
 
 // The viscous CG's iterations to 1e-10 for the inclined bed, with the
 // interface solve at that contrast (0: none), and the band's size.
-std::pair<int, int> inclined_bed_iterations(int cells, double contrast) {
+std::pair<int, int> inclined_bed_iterations(int cells, double contrast, bool w_cycle = false) {
   const Problem p = problem({"numerics.cells_across=" + std::to_string(cells)});
   RealArray2D eta, rho;
   properties(p, 1e5, 1e-3, eta, rho);
@@ -674,6 +707,7 @@ std::pair<int, int> inclined_bed_iterations(int cells, double contrast) {
   ViscousSolver vs(p.grid, p.cut, p.drum, 2, 0.5);
   vs.set_preconditioner(ViscousPreconditioner::CoupledMultigrid);
   vs.set_interface_solve(contrast, 1e-3);
+  vs.set_w_cycle(w_cycle);
   vs.set_coefficients(eta, rho, 1e-3);
   Fields f = make_fields(p.grid, 2);
   fill_random_velocity(f, p.cut, 0.1, 7);
@@ -683,6 +717,7 @@ std::pair<int, int> inclined_bed_iterations(int cells, double contrast) {
 }
 
 }  // namespace
+
 
 // The interface solve (kernels/viscous_interface.hpp) keeps the V-cycle a
 // symmetric positive definite preconditioner, and leaves the right-hand side
@@ -699,21 +734,12 @@ TEST(ViscousInterfaceSolve, KeepsTheVCycleSymmetricPositiveDefiniteAndTheRightHa
   vs.set_coefficients(eta, rho, 1e-3);
   ViscousMultigrid& mg = *vs.coupled_multigrid();
   EXPECT_GT(mg.interface_points(), 100);
-  Fields r = make_fields(p.grid, 2), s = make_fields(p.grid, 2), mr = make_fields(p.grid, 2),
-         ms = make_fields(p.grid, 2), r0 = make_fields(p.grid, 2);
-  fill_random_velocity(r, p.cut, 1.0, 31);
-  fill_random_velocity(s, p.cut, 1.0, 41);
+  Fields r = make_fields(p.grid, 2), mr = make_fields(p.grid, 2), r0 = make_fields(p.grid, 2);
+  const CycleProducts m = cycle_products(p, mg, r, mr);
   fill_random_velocity(r0, p.cut, 1.0, 31);
-  mg.vcycle(r.velocity_x, r.velocity_z, mr.velocity_x, mr.velocity_z);
-  mg.vcycle(s.velocity_x, s.velocity_z, ms.velocity_x, ms.velocity_z);
   EXPECT_EQ(relative_difference(r, r0), 0);
-  const auto mrs = component_dot(mr.velocity_x, mr.velocity_z, s.velocity_x, s.velocity_z);
-  const auto rms = component_dot(r.velocity_x, r.velocity_z, ms.velocity_x, ms.velocity_z);
-  const auto mrr = component_dot(mr.velocity_x, mr.velocity_z, r.velocity_x, r.velocity_z);
-  std::printf("with the interface solve (%d points): <Mr,s> = %.15g, <r,Ms> = %.15g, <Mr,r> = %.6g\n",
-              mg.interface_points(), mrs.first, rms.first, mrr.first);
-  EXPECT_NEAR(mrs.first, rms.first, 1e-12 * std::max(mrs.second, rms.second));
-  EXPECT_GT(mrr.first, 0);
+  expect_symmetric_positive_definite(
+      "with the interface solve (" + std::to_string(mg.interface_points()) + " points)", m);
 }
 
 namespace {
@@ -745,4 +771,55 @@ void compare_inclined_bed() {
 TEST(ViscousInterfaceSolve, CutsTheIterationsUnderAnInclinedInterfaceOnEveryGrid) {
   if (!kHostKernels) GTEST_SKIP() << "the interface solve runs on host backends only";
   compare_inclined_bed();
+}
+
+namespace {
+
+// η of a flowing layer `depth` deep on the inclined bed at the cap, falling
+// from `bottom` at its base to `top` at its surface (log-linearly, as η of
+// μ(I) falls with the shear rate), air above.
+void graded_bed(const Problem& p, const RealArray2D& eta, double depth, double top,
+                double bottom) {
+  const IndexRange r = p.grid.range;
+  const Grid g = p.grid;
+  const double xm = 0.5 * (g.x_face(r.is) + g.x_face(r.ie + 1)), zm = p.surface_height;
+  par_for_2d(
+      "graded_bed", 0, r.cells_z() - 1, 0, r.cells_x() - 1, KOKKOS_LAMBDA(int j, int i) {
+        const double d = g.z_centre(j) - (zm - 0.1 * (g.x_face(r.ie + 1) - xm) +
+                                          0.5 * (g.x_centre(i) - xm));
+        const double a = d / depth;
+        eta(j, i) = d < 0 ? Real(1e5) : a < 1 ? Real(bottom * std::pow(top / bottom, a)) : Real(1e-3);
+      });
+}
+// The viscous CG's iterations to 1e-10 under that layer, 5 % of the drum's
+// width deep, with the interface solve and V- or W-cycles.
+int graded_iterations(int cells, bool w) {
+  const Problem p = problem({"numerics.cells_across=" + std::to_string(cells)});
+  RealArray2D eta, rho;
+  properties(p, 1e5, 1e-3, eta, rho);
+  graded_bed(p, eta, 0.05 * cells * p.grid.dx, 1, 1e3);
+  ViscousSolver vs(p.grid, p.cut, p.drum, 2, 0.5);
+  vs.set_preconditioner(ViscousPreconditioner::CoupledMultigrid);
+  vs.set_interface_solve(100, 1e-3);
+  vs.set_w_cycle(w);
+  vs.set_coefficients(eta, rho, 1e-3);
+  Fields f = make_fields(p.grid, 2);
+  fill_random_velocity(f, p.cut, 0.1, 7);
+  const PcgResult res = vs.solve(f.velocity_x, f.velocity_z, 1e-10, 400);
+  EXPECT_TRUE(res.converged) << cells << " " << w;
+  return res.iterations;
+}
+
+}  // namespace
+
+// Under a flowing layer whose η falls smoothly (three decades over 5 % of
+// the drum), the W-cycle at the finest level takes fewer CG iterations than
+// the V-cycle. Measured (to 1e-10, with the interface solve): V 15 and 18,
+// W 14 and 16 at 128 and 256 cells across (V 20, W 17 at 512). On the drum's
+// own states the gain is larger (docs/performance.md, "The W-cycle").
+TEST(ViscousCoupledMultigrid, WCycleTakesFewerIterationsUnderAGradedLayer) {
+  if (!kHostKernels) GTEST_SKIP() << "the interface solve runs on host backends only";
+  const int v = graded_iterations(256, false), w = graded_iterations(256, true);
+  std::printf("viscous CG under a graded layer, 256 cells: V-cycle %d, W-cycle %d iterations\n", v, w);
+  EXPECT_LT(w, v);
 }

@@ -361,6 +361,9 @@ Config run_config_from_text(const std::string& text, const std::string& source,
   n.predates_interface_solve = !text_sets_key(text, "numerics.viscous_interface_solve") &&
                                !overridden("numerics.viscous_interface_solve");
   if (n.predates_interface_solve) cfg.numerics.viscous_interface_solve = InterfaceSolve::Off;
+  n.predates_viscous_cycle =
+      !text_sets_key(text, "numerics.viscous_cycle") && !overridden("numerics.viscous_cycle");
+  if (n.predates_viscous_cycle) cfg.numerics.viscous_cycle = ViscousCycle::V;
   if (!text_sets_key(text, "numerics.pressure_tolerance") && !overridden("numerics.pressure_tolerance"))
     cfg.numerics.pressure_tolerance = 1e-12;
   if (notes) *notes = n;

@@ -47,6 +47,7 @@ enum class CoarseCycle { Auto, Fused, PerLevel };
 // The coupled viscous multigrid's interface solve (viscous_interface.hpp):
 // on host backends (auto), always, or never.
 enum class InterfaceSolve { Auto, On, Off };
+enum class ViscousCycle { Auto, V, W };
 
 struct DrumConfig {
   DrumKind shape = DrumKind::Triangle;
@@ -116,6 +117,7 @@ struct NumericsConfig {
   double viscous_link_fraction = 0.5;  // smaller cut cells take the fullest neighbour's η
   InterfaceSolve viscous_interface_solve = InterfaceSolve::Auto;
   double viscous_interface_contrast = 100;  // η ratio of neighbouring cells that makes a band
+  ViscousCycle viscous_cycle = ViscousCycle::Auto;  // of the coupled viscous multigrid
   TransportScheme transport_scheme = TransportScheme::SecondOrder;
   SlopeLimiter transport_limiter = SlopeLimiter::Superbee;
   TransportIntegrator transport_integrator = TransportIntegrator::SspRk22;
@@ -200,6 +202,8 @@ bool text_sets_key(const std::string& text, const std::string& key);
 // numerics.viscous_initial_guess from u* (and, without
 // numerics.pressure_tolerance, at 1e-12); without
 // numerics.viscous_deflation with the plain viscous CG; without
+// numerics.viscous_interface_solve without it; without numerics.viscous_cycle
+// with V-cycles; without
 // run.check_tolerance it ran under the fixed 1e-10 of those versions (unless
 // an override gives it: then the override's value). `notes`, when given, lists
 // what applied.
@@ -210,6 +214,7 @@ struct RunConfigNotes {
   bool predates_solver_levers = false;     // ran from u* at a pressure tolerance of 1e-12
   bool predates_deflation = false;         // ran the viscous CG without deflation
   bool predates_interface_solve = false;   // ran the V-cycle without the interface solve
+  bool predates_viscous_cycle = false;     // ran V-cycles in the coupled viscous multigrid
 };
 Config run_config_from_text(const std::string& text, const std::string& source,
                             const std::vector<std::string>& overrides = {},

@@ -500,6 +500,13 @@ std::vector<KeySpec> build() {
       "the interface solve's band: the velocity points between two cells that each have a "
       "neighbour (of eight) whose viscosity differs from theirs by this factor or more (every "
       "viscosity taken as at least the air's: cells outside the drum count as air)"));
+  k.push_back(choice<ViscousCycle>(
+      "numerics.viscous_cycle", [](auto& c) -> auto& { return c.numerics.viscous_cycle; },
+      {{"auto", ViscousCycle::Auto}, {"V", ViscousCycle::V}, {"W", ViscousCycle::W}},
+      "cycle of the coupled viscous multigrid: V, or W at the finest level (its coarse "
+      "correction run twice, the second time on the residual of the first; V-cycles below): "
+      "fewer CG iterations where the avalanche starts, on fine grids most; auto: W on host "
+      "backends, V on devices (where the second visit's launches cost more than it saves)"));
   k.push_back(choice<TransportScheme>(
       "numerics.transport_scheme", [](auto& c) -> auto& { return c.numerics.transport_scheme; },
       {{"second_order", TransportScheme::SecondOrder},
