@@ -6,7 +6,6 @@
 // advance the same step.
 #pragma once
 
-#include <cmath>
 #include <memory>
 #include <string>
 #include <utility>

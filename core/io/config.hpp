@@ -47,6 +47,8 @@ enum class CoarseCycle { Auto, Fused, PerLevel };
 // The coupled viscous multigrid's interface solve (viscous_interface.hpp):
 // on host backends (auto), always, or never.
 enum class InterfaceSolve { Auto, On, Off };
+// The coupled viscous multigrid's cycle: W at the finest level on host
+// backends and V on devices (auto), V, or W.
 enum class ViscousCycle { Auto, V, W };
 
 struct DrumConfig {
