@@ -125,7 +125,8 @@ class ViscousMultigrid {
   void set_w_cycle(bool on);
   bool w_cycle() const { return w_cycle_; }
 
-  // (xu, xw) ≈ A⁻¹ (bu, bw) by one V-cycle from 0 (field layout; xu, xw are
+  // (xu, xw) ≈ A⁻¹ (bu, bw) by one cycle from 0 (V, or W at the finest
+  // level where set_w_cycle() set it; field layout; xu, xw are
   // written everywhere, 0 at the points that are not unknowns), wrapped in
   // the interface solve where it is on. (bu, bw) are read only, but the
   // interface solve changes them around its band while the V-cycle runs.
