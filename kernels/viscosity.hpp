@@ -89,7 +89,8 @@ class ViscousSolver {
     if (coupled_) coupled_->set_interface_solve(contrast, floor);
   }
   // The coupled multigrid's W-cycle at its finest level
-  // (ViscousMultigrid::set_w_cycle); ignored with a block preconditioner.
+  // (ViscousMultigrid::set_w_cycle). Call after set_preconditioner();
+  // ignored with a block preconditioner.
   void set_w_cycle(bool on) {
     if (coupled_) coupled_->set_w_cycle(on);
   }

@@ -18,6 +18,14 @@ void require_host() {
         "(numerics.viscous_interface_solve = \"off\" on a device)");
 }
 
+// (A x) at point p with the level's fine stencils (viscous_stencil.hpp).
+template <class S, class O, class X>
+KOKKOS_INLINE_FUNCTION Real apply_at(const S& su, const S& sw, const S& sx, const O& ou,
+                                     const O& ow, const X& u, const X& w,
+                                     const ViscousInterfaceSolve::Point& p) {
+  return p.u ? vmg::apply_u(su, sx, ou, u, w, p.j, p.i) : vmg::apply_w(sw, sx, ow, u, w, p.j, p.i);
+}
+
 }  // namespace
 
 ViscousInterfaceSolve::ViscousInterfaceSolve(const ViscousLevel& L) {
@@ -139,9 +147,7 @@ void ViscousInterfaceSolve::before(const ViscousLevel& L, const RealArray2D& bu,
         const Point& p = near[k];
         const Real b = at(bu, bw, p);
         saved[k] = b;
-        const Real ax = p.u ? vmg::apply_u(su, sx, ou, zu, zw, p.j, p.i)
-                            : vmg::apply_w(sw, sx, ow, zu, zw, p.j, p.i);
-        at(bu, bw, p) = b - ax;
+        at(bu, bw, p) = b - apply_at(su, sw, sx, ou, ow, zu, zw, p);
       });
   for (const Point& p : band_) at(zu_, zw_, p) = 0;
 }
@@ -167,9 +173,7 @@ void ViscousInterfaceSolve::after(const ViscousLevel& L, const RealArray2D& bu,
   par_for_1d(
       "vis_residual_band", 0, n_ - 1, KOKKOS_LAMBDA(const int k) {
         const Point& p = band[k];
-        const Real ax = p.u ? vmg::apply_u(su, sx, ou, xu, xw, p.j, p.i)
-                            : vmg::apply_w(sw, sx, ow, xu, xw, p.j, p.i);
-        y[k] = at(bu, bw, p) - ax;
+        y[k] = at(bu, bw, p) - apply_at(su, sw, sx, ou, ow, xu, xw, p);
       });
   const Eigen::VectorXd x3 = ldlt_.solve(y_);
   for (int k = 0; k < n_; ++k) {
