@@ -10,11 +10,12 @@ averaged onto it (each coarse cell gets the finest cells' small-grain and
 grain volume inside it, so the concentration is what a perfect solution
 projected onto that grid would hold); and c_error, the grain-weighted mean
 |c − c_avg| of the coarse grid's concentration against that average, with
-the order at which it falls from grid to grid. If the two S of the finest
-(its own and averaged) are close, the coarse grid could hold the fine answer
-and its shortfall is in how it gets there, not in the measure. A scheme can
-raise S while its field moves away from the finest one (fronts steepened too
-much, or moved): c_error tells.
+the order at which it falls from grid to grid; for the prescribed-flow
+drum also c_error of the layer along the free surface, in 10 mm bins. If
+the two S of the finest (its own and averaged) are close, the coarse grid
+could hold the fine answer and its shortfall is in how it gets there, not
+in the measure. A scheme can raise S while its field moves away from the
+finest one (fronts steepened too much, or moved): c_error tells.
 
 The figure (default OUT: compare_grids.png beside FINE.h5): the small-grain
 concentration c against depth below the free surface at positions X along
@@ -119,6 +120,28 @@ def field_error(coarse, ps, pg, k):
     return float((w[m] * diff[m]).sum() / w[m].sum())
 
 
+def error_along_surface(coarse, ps, pg, k, bin_width=0.01, depth=3e-3):
+    """c_error of the cells within `depth` of the flat free surface (and up
+    to half that above it), in bins of `bin_width` along it (laboratory
+    frame, metres from the drum's centre): (bin centre, c_error) pairs."""
+    xc = coarse["x0"] + (np.arange(coarse["nx"]) + 0.5) * coarse["dx"]
+    zc = coarse["z0"] + (np.arange(coarse["nz"]) + 0.5) * coarse["dx"]
+    xd, zd = np.meshgrid(xc, zc)
+    c, s = np.cos(coarse["theta"]), np.sin(coarse["theta"])
+    xl, below = c * xd - s * zd, coarse["surface"] - (s * xd + c * zd)
+    gc = coarse["phi_grains"]
+    w = np.minimum(gc, pg) * k
+    m = (w > 0) & (gc > 1e-9) & (pg > 1e-9) & (below < depth) & (below > -depth / 2)
+    diff = np.abs(concentration(coarse["phi_small"], gc, 0) - concentration(ps, pg, 0))
+    edges = np.arange(np.floor(xl[m].min() / bin_width), np.ceil(xl[m].max() / bin_width) + 1) * bin_width
+    out = []
+    for a, b in zip(edges[:-1], edges[1:]):
+        mm = m & (xl >= a) & (xl < b)
+        if w[mm].sum() > 0:
+            out.append(((a + b) / 2, float((w[mm] * diff[mm]).sum() / w[mm].sum())))
+    return out
+
+
 def deficit_by_region(coarse, ps, pg, k):
     """Split Σ w (c − c̄)² of the averaged finest minus that of the coarse grid
     over three regions set by the averaged finest's c: large-rich (c < 0.2),
@@ -190,13 +213,15 @@ def main():
     print(f"t = {fine['t']:g} s; finest grid dx = {fine['dx'] * 1e3:g} mm: S = {s_fine:.4f}")
     print("dx_mm,S_grid,S_finest_averaged_onto_it,S_finest,grid_vs_finest,averaged_vs_finest,"
           "c_error")
-    maps, shares, errors = {}, [], []
+    maps, shares, errors, along = {}, [], [], []
     for c in sorted(coarse, key=lambda d: -d["dx"]):
         ps, pg, k = average_onto(fine, c)
         s_avg = intensity(ps, pg, k)
         s_c = intensity(c["phi_small"], c["phi_grains"], c["kappa"])
         err = field_error(c, ps, pg, k)
         errors.append((c["dx"], err))
+        if fine["surface"] is not None:
+            along.append((c["dx"], error_along_surface(c, ps, pg, k)))
         print(f"{c['dx'] * 1e3:g},{s_c:.4f},{s_avg:.4f},{s_fine:.4f},"
               f"{s_c / s_fine - 1:+.3f},{s_avg / s_fine - 1:+.3f},{err:.4f}")
         maps[c["path"]] = (c, np.where(pg > 1e-9, concentration(ps, pg, 0), np.nan))
@@ -206,6 +231,11 @@ def main():
         if e0 > 0 and e1 > 0 and dx0 != dx1:
             print(f"c_error from {dx0 * 1e3:g} to {dx1 * 1e3:g} mm: ratio {e0 / e1:.2f}, "
                   f"order {np.log(e0 / e1) / np.log(dx0 / dx1):.2f}")
+    if along:
+        print("c_error of the layer (cells from 3 mm below the free surface to 1.5 mm above it), "
+              "in 10 mm bins along the surface (laboratory x, mm):")
+        for dx, bins in along:
+            print(f"  dx = {dx * 1e3:g} mm: " + " ".join(f"{x * 1e3:+.0f}:{e:.3f}" for x, e in bins))
     print("where the coarse grid's S² falls short of the averaged finest's, by the averaged "
           "finest's c (share of the deficit of Σ w (c − c̄)²):")
     for dx, sh in shares:
