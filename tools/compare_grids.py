@@ -107,32 +107,48 @@ def average_onto(fine, coarse):
     return blocks(fine["phi_small"] * k) / safe, blocks(fine["phi_grains"] * k) / safe, vk / ri**2
 
 
+def error_terms(coarse, ps, pg, k):
+    """c_error's parts per cell: the weight κ min(φ^g, φ^g_avg), the cells that
+    hold grains on both grids, and |c − c_avg|."""
+    gc = coarse["phi_grains"]
+    w = np.minimum(gc, pg) * k
+    m = (w > 0) & (gc > 1e-9) & (pg > 1e-9)
+    diff = np.abs(concentration(coarse["phi_small"], gc, 0) - concentration(ps, pg, 0))
+    return w, m, diff
+
+
 def field_error(coarse, ps, pg, k):
     """Mean |c − c_avg| over the grains, c_avg that of the finest averaged onto
     the coarse grid; each cell weighted by κ min(φ^g, φ^g_avg), so cells that
     hold grains on both grids count by the grains they share. S can rise
     while the field moves away from the finest one (a scheme that steepens
     fronts too much, or moves them, can raise it); this measures the field."""
-    gc = coarse["phi_grains"]
-    w = np.minimum(gc, pg) * k
-    m = (w > 0) & (gc > 1e-9) & (pg > 1e-9)
-    diff = np.abs(concentration(coarse["phi_small"], gc, 0) - concentration(ps, pg, 0))
+    w, m, diff = error_terms(coarse, ps, pg, k)
     return float((w[m] * diff[m]).sum() / w[m].sum())
+
+
+def cell_centres(d):
+    """The cell centres (x, z) of a snapshot's grid, drum frame, metres."""
+    xc = d["x0"] + (np.arange(d["nx"]) + 0.5) * d["dx"]
+    zc = d["z0"] + (np.arange(d["nz"]) + 0.5) * d["dx"]
+    return np.meshgrid(xc, zc)
+
+
+def lab_centres(d):
+    """The cell centres turned into the laboratory frame by the drum's angle."""
+    xd, zd = cell_centres(d)
+    c, s = np.cos(d["theta"]), np.sin(d["theta"])
+    return c * xd - s * zd, s * xd + c * zd
 
 
 def error_along_surface(coarse, ps, pg, k, bin_width=0.01, depth=3e-3):
     """c_error of the cells within `depth` of the flat free surface (and up
     to half that above it), in bins of `bin_width` along it (laboratory
     frame, metres from the drum's centre): (bin centre, c_error) pairs."""
-    xc = coarse["x0"] + (np.arange(coarse["nx"]) + 0.5) * coarse["dx"]
-    zc = coarse["z0"] + (np.arange(coarse["nz"]) + 0.5) * coarse["dx"]
-    xd, zd = np.meshgrid(xc, zc)
-    c, s = np.cos(coarse["theta"]), np.sin(coarse["theta"])
-    xl, below = c * xd - s * zd, coarse["surface"] - (s * xd + c * zd)
-    gc = coarse["phi_grains"]
-    w = np.minimum(gc, pg) * k
-    m = (w > 0) & (gc > 1e-9) & (pg > 1e-9) & (below < depth) & (below > -depth / 2)
-    diff = np.abs(concentration(coarse["phi_small"], gc, 0) - concentration(ps, pg, 0))
+    xl, zl = lab_centres(coarse)
+    below = coarse["surface"] - zl
+    w, m, diff = error_terms(coarse, ps, pg, k)
+    m = m & (below < depth) & (below > -depth / 2)
     edges = np.arange(np.floor(xl[m].min() / bin_width), np.ceil(xl[m].max() / bin_width) + 1) * bin_width
     out = []
     for a, b in zip(edges[:-1], edges[1:]):
@@ -160,11 +176,7 @@ def deficit_by_region(coarse, ps, pg, k):
 def profile(d, x_lab, half_width):
     """Depth below the free surface and c of the cells with grains whose centre
     is within half_width of x_lab (laboratory frame), sorted by depth."""
-    xc = d["x0"] + (np.arange(d["nx"]) + 0.5) * d["dx"]
-    zc = d["z0"] + (np.arange(d["nz"]) + 0.5) * d["dx"]
-    xd, zd = np.meshgrid(xc, zc)
-    c, s = np.cos(d["theta"]), np.sin(d["theta"])
-    xl, zl = c * xd - s * zd, s * xd + c * zd
+    xl, zl = lab_centres(d)
     m = (np.abs(xl - x_lab) < half_width) & (d["phi_grains"] > 1e-3) & (d["kappa"] > 0)
     depth = (d["surface"] - zl)[m]
     conc = concentration(d["phi_small"], d["phi_grains"], 0)[m]
@@ -176,9 +188,7 @@ def along_radius(d, angle_deg, half_width_deg=1.5):
     """Distance from the wall of a circular drum and the mean c of the packed
     cells (φ^g > 0.3) within half_width_deg of a drum-frame radius, in bins of
     one cell."""
-    xc = d["x0"] + (np.arange(d["nx"]) + 0.5) * d["dx"]
-    zc = d["z0"] + (np.arange(d["nz"]) + 0.5) * d["dx"]
-    xd, zd = np.meshgrid(xc, zc)
+    xd, zd = cell_centres(d)
     ang = np.degrees(np.arctan2(zd, xd))
     off = (ang - angle_deg + 180) % 360 - 180
     m = (np.abs(off) < half_width_deg) & (d["phi_grains"] > 0.3) & (d["kappa"] > 0)
