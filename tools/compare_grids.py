@@ -285,12 +285,12 @@ def main():
     c, cf = maps[coarse[0]["path"]]
     cc = np.where(c["phi_grains"] > 1e-9, concentration(c["phi_small"], c["phi_grains"], 0), np.nan)
     ext = [c["x0"], c["x0"] + c["nx"] * c["dx"], c["z0"], c["z0"] + c["nz"] * c["dx"]]
-    im = ax[len(positions)].imshow(cc - cf, origin="lower", cmap="bwr", vmin=-0.5, vmax=0.5,
-                                   extent=[e * 1e3 for e in ext])
-    ax[len(positions)].set_title(f"c at Δx = {c['dx'] * 1e3:g} mm minus\nΔx = {fine['dx'] * 1e3:g} mm averaged onto it (drum frame)",
-                     fontsize=9)
-    ax[len(positions)].set_xlabel("x (mm)")
-    plt.colorbar(im, ax=ax[len(positions)], fraction=0.046)
+    am = ax[len(positions)]  # the map, after the profiles in the first row
+    im = am.imshow(cc - cf, origin="lower", cmap="bwr", vmin=-0.5, vmax=0.5, extent=[e * 1e3 for e in ext])
+    am.set_title(f"c at Δx = {c['dx'] * 1e3:g} mm minus\nΔx = {fine['dx'] * 1e3:g} mm averaged onto it (drum frame)",
+                 fontsize=9)
+    am.set_xlabel("x (mm)")
+    plt.colorbar(im, ax=am, fraction=0.046)
     fig.suptitle(f"t = {fine['t']:g} s", fontsize=10)
     fig.tight_layout()
     out = args.out or (args.fine.rsplit("/", 1)[0] + "/compare_grids.png" if "/" in args.fine
