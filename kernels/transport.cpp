@@ -66,6 +66,7 @@ PhaseTransport::PhaseTransport(const Problem& p)
       law_(SegregationLaw::from(p.config)),
       scheme_(p.config.numerics.transport_scheme),
       limiter_(p.config.numerics.transport_limiter),
+      thinc_beta_(p.config.numerics.thinc_beta),
       integrator_(p.config.numerics.transport_integrator),
       split_air_(p.config.numerics.air_expulsion == AirExpulsion::Split) {
   phases_ = law_.species + 1;
@@ -289,8 +290,9 @@ namespace {
 // Koren: the third-order upwind-biased face value φ + (a + 2b)/6 (east) and
 // φ − (2a + b)/6 (west), limited to within 2a and 2b; MC: the slope
 // minmod(2a, 2b, (a + b)/2); van Leer: the harmonic mean 2ab/(a + b);
-// superbee: max(min(2a, b), min(a, 2b)), the most compressive TVD slope. Each
-// keeps the face values between the neighbours and in [0, 2φ] for φ ≥ 0.
+// superbee: max(min(2a, b), min(a, 2b)), the most compressive TVD slope (also
+// ThincBvd's, whose THINC alternative is thinc_offsets). Each keeps the face
+// values between the neighbours and in [0, 2φ] for φ ≥ 0.
 KOKKOS_INLINE_FUNCTION void face_offsets(SlopeLimiter lim, Real a, Real b, Real& lo, Real& hi) {
   lo = hi = 0;
   if (!(a * b > 0)) return;
@@ -303,14 +305,36 @@ KOKKOS_INLINE_FUNCTION void face_offsets(SlopeLimiter lim, Real a, Real b, Real&
     lo = -sg * Real(0.5) * min3(2 * bb, (2 * aa + bb) / 3, 2 * aa);
     return;
   }
-  const Real s = lim == SlopeLimiter::VanLeer    ? 2 * a * b / (a + b)
-                 : lim == SlopeLimiter::Superbee ? sg * max2(min2(2 * aa, bb), min2(aa, 2 * bb))
-                                                 : sg * min3(2 * aa, 2 * bb, Real(0.5) * (aa + bb));
+  const bool superbee = lim == SlopeLimiter::Superbee || lim == SlopeLimiter::ThincBvd;
+  const Real s = lim == SlopeLimiter::VanLeer ? 2 * a * b / (a + b)
+                 : superbee                   ? sg * max2(min2(2 * aa, bb), min2(aa, 2 * bb))
+                                              : sg * min3(2 * aa, 2 * bb, Real(0.5) * (aa + bb));
   hi = Real(0.5) * s;
   lo = -hi;
 }
 
 KOKKOS_INLINE_FUNCTION Real clip01(Real v) { return v < 0 ? Real(0) : (v > 1 ? Real(1) : v); }
+
+// THINC (Xiao et al. 2005): the offsets of the face values when the cell holds
+// a tanh step, H(x) = (1 + tanh(β (x − x0)))/2 on x in [0, 1], between the
+// neighbours' values c − a and c + b, x0 set so that its mean is the cell's
+// value (closed form of Deng et al. 2018, J. Comput. Phys. 371). Only where
+// monotone (a b > 0), else 0, like the limiters. The face values lie between
+// the neighbours'; the caller keeps them in [0, 2c] and [2c − 1, 1].
+struct Thinc {
+  Real beta, tanh_beta, sech_beta;
+  explicit Thinc(double b) : beta(b), tanh_beta(std::tanh(b)), sech_beta(1 / std::cosh(b)) {}
+};
+KOKKOS_INLINE_FUNCTION void thinc_offsets(const Thinc& th, Real a, Real b, Real& lo, Real& hi) {
+  lo = hi = 0;
+  if (!(a * b > 0)) return;
+  const Real d = a + b, ct = a / d;  // the cell's value between the neighbours', in (0, 1)
+  if (!(ct > Real(1e-6) && ct < 1 - Real(1e-6))) return;
+  const Real tb = th.tanh_beta, B = std::exp(th.beta * (2 * ct - 1));
+  const Real A = (B * th.sech_beta - 1) / tb;
+  lo = d * Real(0.5) * (1 + A) - a;
+  hi = d * Real(0.5) * (1 + (tb + A) / (1 + A * tb)) - a;
+}
 
 constexpr double kConcGrains = 1e-6;  // φ^g below which a cell's c does not shape slopes
 
@@ -327,6 +351,8 @@ void PhaseTransport::reconstruct_n(const Fields& f) {
   const auto face = face_;
   const int nphase_all = phases_;
   const SlopeLimiter lim = limiter_;
+  const bool bvd = limiter_ == SlopeLimiter::ThincBvd;
+  const Thinc thinc(thinc_beta_);
   const auto live = live_;
   const int bit = live_bits_;
   par_for_spans_where(
@@ -378,6 +404,36 @@ void PhaseTransport::reconstruct_n(const Fields& f) {
         int big = 0;
         for (int k = 1; k < n; ++k)
           if (c0[k] > c0[big]) big = k;
+        // thinc_bvd: the face values of species k (concentration c, differences
+        // back and ahead to the neighbours) as superbee makes them (p) and as
+        // THINC does (t; p where THINC does not apply), kept in [0, 2c] and
+        // [2c − 1, 1].
+        auto candidates = [&](Real c, Real back, Real ahead, Real* p, Real* t) {
+          face_offsets(lim, back, ahead, p[0], p[1]);
+          thinc_offsets(thinc, back, ahead, t[0], t[1]);
+          if (t[0] == 0 && t[1] == 0) {
+            t[0] = p[0], t[1] = p[1];
+          } else {
+            const Real m = c < 1 - c ? c : 1 - c;
+            for (int e = 0; e < 2; ++e) t[e] = t[e] > m ? m : (t[e] < -m ? -m : t[e]);
+          }
+          for (int e = 0; e < 2; ++e) p[e] += c, t[e] += c;
+        };
+        // The difference of species k from neighbour s (0..3) of this cell to
+        // that neighbour's own neighbour further along, where it holds grains
+        // across an open face (0 else), as that neighbour's reconstruction takes it.
+        auto far_difference = [&](int s, int k) {
+          const int jj = nj[s], ii = ni[s];
+          const int fj = s == 2 ? jj - 1 : (s == 3 ? jj + 1 : jj);
+          const int fi = s == 0 ? ii - 1 : (s == 1 ? ii + 1 : ii);
+          const bool open_far = s == 0   ? ax(jj, ii) > 0
+                                : s == 1 ? ax(jj, ii + 1) > 0
+                                : s == 2 ? az(jj, ii) > 0
+                                         : az(jj + 1, ii) > 0;
+          Real cc[8];
+          if (!open_far || !(conc(fj, fi, cc) > kConcGrains)) return Real(0);
+          return s == 0 || s == 2 ? cn[s][k] - cc[k] : cc[k] - cn[s][k];
+        };
         for (int d = 0; d < 2; ++d) {
           Real cf[2][8];
           Real rest[2] = {0, 0};
@@ -387,6 +443,26 @@ void PhaseTransport::reconstruct_n(const Fields& f) {
             const Real ahead = ok[2 * d + 1] ? cn[2 * d + 1][k] - c0[k] : Real(0);
             Real off[2];
             face_offsets(lim, back, ahead, off[0], off[1]);
+            if (bvd) {
+              // Boundary variation diminishing (Sun, Inaba & Xiao 2016): the
+              // candidate whose face values jump less against the neighbours'
+              // candidates of the same kind.
+              const Real c = c0[k];
+              Real p[2], t[2], px[2], tx[2];
+              candidates(c, back, ahead, p, t);
+              Real tbv_p = 0, tbv_t = 0;
+              if (ok[2 * d]) {  // the neighbour behind: its face towards this cell
+                candidates(cn[2 * d][k], far_difference(2 * d, k), back, px, tx);
+                tbv_p += std::fabs(px[1] - p[0]);
+                tbv_t += std::fabs(tx[1] - t[0]);
+              }
+              if (ok[2 * d + 1]) {  // the neighbour ahead
+                candidates(cn[2 * d + 1][k], ahead, far_difference(2 * d + 1, k), px, tx);
+                tbv_p += std::fabs(p[1] - px[0]);
+                tbv_t += std::fabs(t[1] - tx[0]);
+              }
+              if (tbv_t < tbv_p) off[0] = t[0] - c, off[1] = t[1] - c;
+            }
             for (int e = 0; e < 2; ++e) {
               cf[e][k] = clip01(c0[k] + off[e]);
               rest[e] += cf[e][k];

@@ -200,6 +200,7 @@ class PhaseTransport {
   SegregationLaw law_;
   TransportScheme scheme_ = TransportScheme::SecondOrder;
   SlopeLimiter limiter_ = SlopeLimiter::Koren;
+  double thinc_beta_ = 3.5;  // numerics.thinc_beta (limiter_ ThincBvd)
   TransportIntegrator integrator_ = TransportIntegrator::SspRk22;
   bool split_air_ = false;
   int phases_ = 0;  // n + 1

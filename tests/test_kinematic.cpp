@@ -144,8 +144,12 @@ TEST(Kinematic, CellsAcrossTheSurfaceAndTheBaseGetTheirGrainsShare) {
 }
 
 TEST(Kinematic, TransportConservesStaysBoundedAndSegregates) {
-  for (const char* scheme : {"second_order", "first_order"}) {
+  double S_of[3] = {0, 0, 0};
+  for (int run = 0; run < 3; ++run) {
+    const char* scheme = run == 2 ? "first_order" : "second_order";
+    const char* limiter = run == 1 ? "thinc_bvd" : "superbee";
     Problem p = kinematic_problem(64, {std::string("numerics.transport_scheme=\"") + scheme + "\"",
+                                       std::string("numerics.transport_limiter=\"") + limiter + "\"",
                                        "segregation.air_velocity=0.5"});
     PhaseTransport tr(p);
     KinematicFlow flow(p);
@@ -166,15 +170,20 @@ TEST(Kinematic, TransportConservesStaysBoundedAndSegregates) {
     auto phi = Kokkos::create_mirror_view_and_copy(HostSpace(), p.fields.phase_fraction);
     auto kappa = Kokkos::create_mirror_view_and_copy(HostSpace(), p.cut.volume_fraction);
     const double S = segregation_intensity(p, phi, kappa, 0);
-    std::printf("kinematic, %s: %d steps (%d substeps) to t = 2 s, S = %.4f; phi in [%.2g, 1 + %.2g], "
+    S_of[run] = S;
+    std::printf("kinematic, %s (%s): %d steps (%d substeps) to t = 2 s, S = %.4f; phi in [%.2g, 1 + %.2g], "
                 "max |sum - 1| %.2g, mass drift %.2g\n",
-                scheme, steps, substeps, S, lo, hi - 1, dev, drift);
+                scheme, limiter, steps, substeps, S, lo, hi - 1, dev, drift);
     EXPECT_GE(lo, -1e-13);
     EXPECT_LE(hi, 1 + 1e-13);
     EXPECT_LT(dev, 1e-13);
     EXPECT_LT(drift, 1e-13);
     EXPECT_GT(S, 0.02);  // the avalanche has begun to segregate the mixture
   }
+  // thinc_bvd keeps the avalanche's large-grain skin that superbee's faces
+  // smear on this 3.1 mm grid (measured S(2 s) 0.166 against 0.090; on the
+  // benchmark's own grids the field error falls too, docs/transport.md).
+  EXPECT_GT(S_of[1], 1.4 * S_of[0]);
 }
 
 // The split air expulsion (Strang: half a step of air, the rest, half a step)

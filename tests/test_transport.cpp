@@ -894,3 +894,36 @@ TEST(Transport, SuperbeeKeepsFrontsSharperThanKoren) {
   EXPECT_LT(e3, 6e-5);
   EXPECT_GT(e2 / e3, 3.5);
 }
+
+// numerics.transport_limiter = "thinc_bvd": superbee, with the concentrations
+// taking a THINC tanh profile cell by cell where that jumps less at the faces
+// (BVD). The square's fronts get sharper than superbee's; on the closed
+// column's smooth logistic profile BVD keeps the polynomial, so second order
+// stays. (On its own, THINC gives the column first order: error ratio 2.04,
+// 5.0e-3 at 100 cells.)
+TEST(Transport, ThincBvdSharpensFrontsAndKeepsSecondOrder) {
+  const Carried sb = carry_along_channel("second_order", square, "superbee");
+  const Carried tb = carry_along_channel("second_order", square, "thinc_bvd");
+  const Fronts fs = fronts(sb), ft = fronts(tb);
+  std::printf("square, superbee: widths %.2f / %.2f cells; thinc_bvd: %.2f / %.2f, moved %.3f; "
+              "min %.3g max 1 - %.3g; mass drift %.2g\n",
+              fs.lead, fs.trail, ft.lead, ft.trail, ft.moved, tb.lo, 1 - tb.hi, tb.drift);
+  const Carried gt =
+      carry_along_channel("second_order", [](double x) { return gaussian(x, 40); }, "thinc_bvd");
+  std::printf("gaussian: max error thinc_bvd %.4f\n", gaussian_error(gt));
+  const double H = 0.02, f = 5e-3, D = 2e-5, T = 15;
+  const double e2 = column_error(50, H, f, D, T, "second_order", "thinc_bvd");
+  const double e3 = column_error(100, H, f, D, T, "second_order", "thinc_bvd");
+  std::printf("column thinc_bvd: error ratio %.2f\n", e2 / e3);
+  // Measured: widths 3.57 against superbee's 3.90 cells; Gaussian 0.146
+  // (superbee 0.145); column 1.7e-4, 4.3e-5 at 50, 100 cells, ratio 4.04.
+  EXPECT_LT(ft.lead, 0.95 * fs.lead);
+  EXPECT_LT(ft.trail, 0.95 * fs.trail);
+  EXPECT_NEAR(ft.moved, 64, 0.5);
+  EXPECT_GE(tb.lo, -1e-14);
+  EXPECT_LE(tb.hi, 1 + 1e-14);
+  EXPECT_NEAR(tb.drift, 0, 1e-13);
+  EXPECT_LT(gaussian_error(gt), 0.16);
+  EXPECT_LT(e3, 6e-5);
+  EXPECT_GT(e2 / e3, 3.5);
+}

@@ -19,7 +19,10 @@ enum class ProblemKind { Drum, ShearCell, Kinematic };
 // states, per-concentration limiting and SSP-RK2 substeps, or the first-order
 // scheme of drumseg <= 0.9 (cell-centre swaps, one limiter for all phases, Euler).
 enum class TransportScheme { SecondOrder, FirstOrder };
-enum class SlopeLimiter { Koren, MonotonizedCentral, VanLeer, Superbee };
+// ThincBvd: superbee, except for the concentrations inside the grains, which
+// take per cell and direction superbee's face values or those of a THINC (tanh)
+// profile, whichever jumps less against the neighbours' (BVD).
+enum class SlopeLimiter { Koren, MonotonizedCentral, VanLeer, Superbee, ThincBvd };
 // Substeps of the second-order transport: SSP-RK(2,2) (Heun) or SSP-RK(3,2)
 // (three Euler stages of half the step, SSP coefficient 2).
 enum class TransportIntegrator { SspRk22, SspRk32 };
@@ -122,6 +125,7 @@ struct NumericsConfig {
   ViscousCycle viscous_cycle = ViscousCycle::Auto;  // of the coupled viscous multigrid
   TransportScheme transport_scheme = TransportScheme::SecondOrder;
   SlopeLimiter transport_limiter = SlopeLimiter::Superbee;
+  double thinc_beta = 3.5;  // steepness of thinc_bvd's tanh profile across a cell
   TransportIntegrator transport_integrator = TransportIntegrator::SspRk22;
   bool transport_skip_grain_free = true;  // no transport work two cells from any grains
   AirExpulsion air_expulsion = AirExpulsion::Split;

@@ -519,11 +519,19 @@ std::vector<KeySpec> build() {
       {{"koren", SlopeLimiter::Koren},
        {"mc", SlopeLimiter::MonotonizedCentral},
        {"van_leer", SlopeLimiter::VanLeer},
-       {"superbee", SlopeLimiter::Superbee}},
+       {"superbee", SlopeLimiter::Superbee},
+       {"thinc_bvd", SlopeLimiter::ThincBvd}},
       "face states of the second-order transport: linear with the compressive superbee slope "
       "(sharpest fronts), Koren's limited third-order upwind-biased reconstruction (more "
-      "accurate on smooth profiles), or linear with monotonized central or van Leer "
-      "slopes"));
+      "accurate on smooth profiles), linear with monotonized central or van Leer slopes, or "
+      "thinc_bvd: superbee, with the concentrations inside the grains taking, cell by cell, "
+      "superbee's face values or those of a THINC tanh profile (numerics.thinc_beta), "
+      "whichever jumps less against the neighbours' (BVD): sub-cell fronts stay sharp, smooth "
+      "profiles keep second order"));
+  k.push_back(real(
+      "numerics.thinc_beta", [](auto& c) -> auto& { return c.numerics.thinc_beta; }, kPositive,
+      "steepness of the THINC profile of numerics.transport_limiter = \"thinc_bvd\" (the "
+      "tanh's slope across one cell; larger is sharper)"));
   k.push_back(choice<TransportIntegrator>(
       "numerics.transport_integrator",
       [](auto& c) -> auto& { return c.numerics.transport_integrator; },
