@@ -861,38 +861,60 @@ TEST(Transport, SplitAirExpulsionConservesNextToSmallCellGroups) {
   EXPECT_LT(dev, 1e-13);
 }
 
+namespace {
+
+// One limiter on the channel's square and Gaussian and, with `column`, on
+// the closed column at 50 and 100 cells (its L∞ errors e2, e3).
+struct LimiterTrial {
+  Carried square;
+  Fronts fronts;
+  double gaussian = 0, e2 = 0, e3 = 0;
+};
+LimiterTrial limiter_trial(const char* limiter, bool column) {
+  LimiterTrial t;
+  t.square = carry_along_channel("second_order", square, limiter);
+  t.fronts = fronts(t.square);
+  t.gaussian = gaussian_error(
+      carry_along_channel("second_order", [](double x) { return gaussian(x, 40); }, limiter));
+  if (column) {
+    const double H = 0.02, f = 5e-3, D = 2e-5, T = 15;
+    t.e2 = column_error(50, H, f, D, T, "second_order", limiter);
+    t.e3 = column_error(100, H, f, D, T, "second_order", limiter);
+  }
+  std::printf("%s: square widths %.2f / %.2f cells, moved %.3f, min %.3g max 1 - %.3g, mass drift "
+              "%.2g; gaussian max error %.4f",
+              limiter, t.fronts.lead, t.fronts.trail, t.fronts.moved, t.square.lo, 1 - t.square.hi,
+              t.square.drift, t.gaussian);
+  if (column) std::printf("; column error ratio %.2f", t.e2 / t.e3);
+  std::printf("\n");
+  return t;
+}
+
+void expect_bounded_and_conservative(const LimiterTrial& t) {
+  EXPECT_NEAR(t.fronts.moved, 64, 0.5);
+  EXPECT_GE(t.square.lo, -1e-14);
+  EXPECT_LE(t.square.hi, 1 + 1e-14);
+  EXPECT_NEAR(t.square.drift, 0, 1e-13);
+}
+
+}  // namespace
+
 TEST(Transport, SuperbeeKeepsFrontsSharperThanKoren) {
   // numerics.transport_limiter = "superbee", the most compressive TVD slope:
   // the square's fronts against Koren's, with bounds and conservation; what
   // it costs on smooth profiles (the Gaussian squared) and on the closed
-  // column's logistic profile.
-  const Carried k = carry_along_channel("second_order", square);
-  const Carried sb = carry_along_channel("second_order", square, "superbee");
-  const Fronts fk = fronts(k), fs = fronts(sb);
-  std::printf("square, koren: widths %.2f / %.2f cells; superbee: %.2f / %.2f, moved %.3f; "
-              "min %.3g max 1 - %.3g; mass drift %.2g\n",
-              fk.lead, fk.trail, fs.lead, fs.trail, fs.moved, sb.lo, 1 - sb.hi, sb.drift);
-  const Carried gk = carry_along_channel("second_order", [](double x) { return gaussian(x, 40); });
-  const Carried gs =
-      carry_along_channel("second_order", [](double x) { return gaussian(x, 40); }, "superbee");
-  std::printf("gaussian: max error koren %.4f, superbee %.4f\n", gaussian_error(gk), gaussian_error(gs));
-  const double H = 0.02, f = 5e-3, D = 2e-5, T = 15;
-  // §6.9 with the default limiter: second order from 50 to 100 cells.
-  const double e2 = column_error(50, H, f, D, T, "second_order", "superbee");
-  const double e3 = column_error(100, H, f, D, T, "second_order", "superbee");
-  std::printf("column superbee: error ratio %.2f\n", e2 / e3);
+  // column's logistic profile (§6.9 with the default limiter: second order
+  // from 50 to 100 cells).
+  const LimiterTrial k = limiter_trial("koren", false), sb = limiter_trial("superbee", true);
   // Measured: widths 3.90 against 6.15 cells; Gaussian 0.145 against 0.089;
   // column 1.7e-4, 4.3e-5 at 50, 100 cells (Koren 3.4e-4, 8.7e-5), ratio 4.03.
-  EXPECT_LT(fs.lead, 0.7 * fk.lead);
-  EXPECT_LT(fs.trail, 0.7 * fk.trail);
-  EXPECT_NEAR(fs.moved, 64, 0.5);
-  EXPECT_GE(sb.lo, -1e-14);
-  EXPECT_LE(sb.hi, 1 + 1e-14);
-  EXPECT_NEAR(sb.drift, 0, 1e-13);
-  EXPECT_GT(gaussian_error(gs), gaussian_error(gk));  // it squares smooth profiles
-  EXPECT_LT(gaussian_error(gs), 0.2);
-  EXPECT_LT(e3, 6e-5);
-  EXPECT_GT(e2 / e3, 3.5);
+  EXPECT_LT(sb.fronts.lead, 0.7 * k.fronts.lead);
+  EXPECT_LT(sb.fronts.trail, 0.7 * k.fronts.trail);
+  expect_bounded_and_conservative(sb);
+  EXPECT_GT(sb.gaussian, k.gaussian);  // it squares smooth profiles
+  EXPECT_LT(sb.gaussian, 0.2);
+  EXPECT_LT(sb.e3, 6e-5);
+  EXPECT_GT(sb.e2 / sb.e3, 3.5);
 }
 
 // numerics.transport_limiter = "thinc_bvd": superbee, with the concentrations
@@ -902,28 +924,13 @@ TEST(Transport, SuperbeeKeepsFrontsSharperThanKoren) {
 // stays. (On its own, THINC gives the column first order: error ratio 2.04,
 // 5.0e-3 at 100 cells.)
 TEST(Transport, ThincBvdSharpensFrontsAndKeepsSecondOrder) {
-  const Carried sb = carry_along_channel("second_order", square, "superbee");
-  const Carried tb = carry_along_channel("second_order", square, "thinc_bvd");
-  const Fronts fs = fronts(sb), ft = fronts(tb);
-  std::printf("square, superbee: widths %.2f / %.2f cells; thinc_bvd: %.2f / %.2f, moved %.3f; "
-              "min %.3g max 1 - %.3g; mass drift %.2g\n",
-              fs.lead, fs.trail, ft.lead, ft.trail, ft.moved, tb.lo, 1 - tb.hi, tb.drift);
-  const Carried gt =
-      carry_along_channel("second_order", [](double x) { return gaussian(x, 40); }, "thinc_bvd");
-  std::printf("gaussian: max error thinc_bvd %.4f\n", gaussian_error(gt));
-  const double H = 0.02, f = 5e-3, D = 2e-5, T = 15;
-  const double e2 = column_error(50, H, f, D, T, "second_order", "thinc_bvd");
-  const double e3 = column_error(100, H, f, D, T, "second_order", "thinc_bvd");
-  std::printf("column thinc_bvd: error ratio %.2f\n", e2 / e3);
+  const LimiterTrial sb = limiter_trial("superbee", false), tb = limiter_trial("thinc_bvd", true);
   // Measured: widths 3.57 against superbee's 3.90 cells; Gaussian 0.146
   // (superbee 0.145); column 1.7e-4, 4.3e-5 at 50, 100 cells, ratio 4.04.
-  EXPECT_LT(ft.lead, 0.95 * fs.lead);
-  EXPECT_LT(ft.trail, 0.95 * fs.trail);
-  EXPECT_NEAR(ft.moved, 64, 0.5);
-  EXPECT_GE(tb.lo, -1e-14);
-  EXPECT_LE(tb.hi, 1 + 1e-14);
-  EXPECT_NEAR(tb.drift, 0, 1e-13);
-  EXPECT_LT(gaussian_error(gt), 0.16);
-  EXPECT_LT(e3, 6e-5);
-  EXPECT_GT(e2 / e3, 3.5);
+  EXPECT_LT(tb.fronts.lead, 0.95 * sb.fronts.lead);
+  EXPECT_LT(tb.fronts.trail, 0.95 * sb.fronts.trail);
+  expect_bounded_and_conservative(tb);
+  EXPECT_LT(tb.gaussian, 0.16);
+  EXPECT_LT(tb.e3, 6e-5);
+  EXPECT_GT(tb.e2 / tb.e3, 3.5);
 }
