@@ -363,7 +363,14 @@ void PhaseTransport::reconstruct_n(const Fields& f) {
         if (!(kappa(j, i) > 0)) return;
         // Neighbours across open faces: W, E, S, N.
         const int nj[4] = {j, j, j - 1, j + 1}, ni[4] = {i - 1, i + 1, i, i};
-        const bool open[4] = {ax(j, i) > 0, ax(j, i + 1) > 0, az(j, i) > 0, az(j + 1, i) > 0};
+        auto open_face = [&](int jj, int ii, int s) {  // face s (W, E, S, N) of cell (jj, ii)
+          return s == 0   ? ax(jj, ii) > 0
+                 : s == 1 ? ax(jj, ii + 1) > 0
+                 : s == 2 ? az(jj, ii) > 0
+                          : az(jj + 1, ii) > 0;
+        };
+        const bool open[4] = {open_face(j, i, 0), open_face(j, i, 1), open_face(j, i, 2),
+                              open_face(j, i, 3)};
         auto grains = [&](int jj, int ii) {
           Real g = 0;
           for (int k = 0; k < n; ++k) g += phi(k, jj, ii);
@@ -405,33 +412,33 @@ void PhaseTransport::reconstruct_n(const Fields& f) {
         for (int k = 1; k < n; ++k)
           if (c0[k] > c0[big]) big = k;
         // thinc_bvd: the face values of species k (concentration c, differences
-        // back and ahead to the neighbours) as superbee makes them (p) and as
-        // THINC does (t; p where THINC does not apply), kept in [0, 2c] and
-        // [2c − 1, 1].
-        auto candidates = [&](Real c, Real back, Real ahead, Real* p, Real* t) {
-          face_offsets(lim, back, ahead, p[0], p[1]);
+        // back and ahead to the neighbours, superbee's offsets po from them) as
+        // superbee makes them (p) and as THINC does (t; p where THINC does not
+        // apply), kept in [0, 2c] and [2c − 1, 1].
+        auto candidates = [&](Real c, Real back, Real ahead, const Real* po, Real* p, Real* t) {
           thinc_offsets(thinc, back, ahead, t[0], t[1]);
           if (t[0] == 0 && t[1] == 0) {
-            t[0] = p[0], t[1] = p[1];
+            t[0] = po[0], t[1] = po[1];
           } else {
             const Real m = c < 1 - c ? c : 1 - c;
             for (int e = 0; e < 2; ++e) t[e] = t[e] > m ? m : (t[e] < -m ? -m : t[e]);
           }
-          for (int e = 0; e < 2; ++e) p[e] += c, t[e] += c;
+          for (int e = 0; e < 2; ++e) p[e] = po[e] + c, t[e] += c;
+        };
+        // The same for a neighbour, whose superbee offsets are made here.
+        auto neighbour_candidates = [&](Real c, Real back, Real ahead, Real* p, Real* t) {
+          Real po[2];
+          face_offsets(lim, back, ahead, po[0], po[1]);
+          candidates(c, back, ahead, po, p, t);
         };
         // The difference of species k from neighbour s (0..3) of this cell to
         // that neighbour's own neighbour further along, where it holds grains
         // across an open face (0 else), as that neighbour's reconstruction takes it.
         auto far_difference = [&](int s, int k) {
           const int jj = nj[s], ii = ni[s];
-          const int fj = s == 2 ? jj - 1 : (s == 3 ? jj + 1 : jj);
-          const int fi = s == 0 ? ii - 1 : (s == 1 ? ii + 1 : ii);
-          const bool open_far = s == 0   ? ax(jj, ii) > 0
-                                : s == 1 ? ax(jj, ii + 1) > 0
-                                : s == 2 ? az(jj, ii) > 0
-                                         : az(jj + 1, ii) > 0;
+          const int fj = 2 * jj - j, fi = 2 * ii - i;  // one cell further the same way
           Real cc[8];
-          if (!open_far || !(conc(fj, fi, cc) > kConcGrains)) return Real(0);
+          if (!open_face(jj, ii, s) || !(conc(fj, fi, cc) > kConcGrains)) return Real(0);
           return s == 0 || s == 2 ? cn[s][k] - cc[k] : cc[k] - cn[s][k];
         };
         for (int d = 0; d < 2; ++d) {
@@ -449,15 +456,18 @@ void PhaseTransport::reconstruct_n(const Fields& f) {
               // candidates of the same kind.
               const Real c = c0[k];
               Real p[2], t[2], px[2], tx[2];
-              candidates(c, back, ahead, p, t);
+              candidates(c, back, ahead, off, p, t);
               Real tbv_p = 0, tbv_t = 0;
-              if (ok[2 * d]) {  // the neighbour behind: its face towards this cell
-                candidates(cn[2 * d][k], far_difference(2 * d, k), back, px, tx);
+              // Where both candidates are the same (no front here), so is the choice.
+              const bool differ = t[0] != p[0] || t[1] != p[1];
+              if (differ && ok[2 * d]) {  // the neighbour behind: its face towards this cell
+                neighbour_candidates(cn[2 * d][k], far_difference(2 * d, k), back, px, tx);
                 tbv_p += std::fabs(px[1] - p[0]);
                 tbv_t += std::fabs(tx[1] - t[0]);
               }
-              if (ok[2 * d + 1]) {  // the neighbour ahead
-                candidates(cn[2 * d + 1][k], ahead, far_difference(2 * d + 1, k), px, tx);
+              if (differ && ok[2 * d + 1]) {  // the neighbour ahead
+                neighbour_candidates(cn[2 * d + 1][k], ahead, far_difference(2 * d + 1, k), px,
+                                     tx);
                 tbv_p += std::fabs(p[1] - px[0]);
                 tbv_t += std::fabs(t[1] - tx[0]);
               }
