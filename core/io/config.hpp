@@ -124,7 +124,7 @@ struct NumericsConfig {
   double viscous_interface_contrast = 100;  // η ratio of neighbouring cells that makes a band
   ViscousCycle viscous_cycle = ViscousCycle::Auto;  // of the coupled viscous multigrid
   TransportScheme transport_scheme = TransportScheme::SecondOrder;
-  SlopeLimiter transport_limiter = SlopeLimiter::Superbee;
+  SlopeLimiter transport_limiter = SlopeLimiter::ThincBvd;
   double thinc_beta = 3.5;  // steepness of thinc_bvd's tanh profile across a cell
   TransportIntegrator transport_integrator = TransportIntegrator::SspRk22;
   bool transport_skip_grain_free = true;  // no transport work two cells from any grains
