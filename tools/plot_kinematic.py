@@ -6,8 +6,10 @@
 Reads RUNS_DIR/<scheme>_n<cells>/{timeseries.csv,steps.csv,summary.json} (a
 run still going shows as far as it got) and writes OUT_DIR/S_kinematic.csv
 (one row per run: S at 4, 8, ..., 24 s, cost) and OUT_DIR/S_kinematic.png
-(S(t) per grid: second order solid, with the superbee limiter dotted, first
-order dashed). Needs Debian's
+(S(t) per grid: Koren's limiter solid, superbee dotted, thinc_bvd dash-dotted,
+first order dashed). A row of the OUT_DIR/S_kinematic.csv already there whose
+run is not under RUNS_DIR (run folders are not kept in git) stays in the
+table and is drawn from its 4 s samples, with markers. Needs Debian's
 python3-matplotlib.
 """
 import csv
@@ -25,7 +27,8 @@ TIMES = [4, 8, 12, 16, 20, 24]
 # Run-folder prefix: (order in the table, line style, legend name).
 SCHEMES = {"second_order": (0, "-", "second order (Koren)"),
            "superbee": (1, ":", "second order, superbee"),
-           "first_order": (2, "--", "first order")}
+           "thinc_bvd": (2, "-.", "second order, thinc_bvd"),
+           "first_order": (3, "--", "first order")}
 
 
 def read_csv(path):
@@ -45,7 +48,7 @@ def at(ts, S, t):
 
 def main(runs, out):
     found = []
-    for name in sorted(os.listdir(runs)):
+    for name in sorted(os.listdir(runs)) if os.path.isdir(runs) else []:
         m = re.fullmatch(r"(" + "|".join(SCHEMES) + r")_n(\d+)", name)
         d = os.path.join(runs, name)
         if not m or not os.path.exists(os.path.join(d, "timeseries.csv")):
@@ -63,7 +66,21 @@ def main(runs, out):
         found.append(dict(scheme=m.group(1), cells=int(m.group(2)), dx=summary.get("dx_m"),
                           t=ts, S=S, status=summary.get("status", "?"),
                           steps=len(sub), substeps=sum(sub), wall=summary.get("wall_s")))
-    if not found:
+    # Rows of the table already there whose runs are gone: kept, drawn from the samples.
+    table = os.path.join(out, "S_kinematic.csv")
+    have = {(r["scheme"], r["cells"]) for r in found}
+    kept = []
+    if os.path.exists(table):
+        with open(table) as f:
+            for row in csv.DictReader(f):
+                key = (row["scheme"], int(row["cells_across"]))
+                if row["scheme"] not in SCHEMES or key in have:
+                    continue
+                pts = [(t, float(row[f"S_{t}s"])) for t in TIMES if row.get(f"S_{t}s")]
+                kept.append(dict(scheme=key[0], cells=key[1], row=row,
+                                 dx=float(row["dx_mm"]) * 1e-3 if row["dx_mm"] else None,
+                                 t=[0.0] + [t for t, _ in pts], S=[0.0] + [v for _, v in pts]))
+    if not found and not kept:
         sys.exit(f"plot_kinematic.py: no runs under {runs}")
     os.makedirs(out, exist_ok=True)
     with open(os.path.join(out, "S_kinematic.csv"), "w", newline="") as f:
@@ -71,26 +88,39 @@ def main(runs, out):
         w.writerow(["scheme", "cells_across", "dx_mm", "status", "t_end_s"]
                    + [f"S_{t}s" for t in TIMES]
                    + ["steps", "substeps_per_step", "wall_s"])
-        for r in sorted(found, key=lambda r: (SCHEMES[r["scheme"]][0], r["cells"])):
+        for r in sorted(found + kept, key=lambda r: (SCHEMES[r["scheme"]][0], r["cells"])):
+            if "row" in r:
+                w.writerow([r["row"][k] for k in r["row"]])
+                continue
             vals = [at(r["t"], r["S"], t) for t in TIMES]
             w.writerow([r["scheme"], r["cells"], f"{1e3 * r['dx']:.3g}" if r["dx"] else "",
                         r["status"], f"{r['t'][-1]:.4g}"]
                        + ["" if v is None else f"{v:.5f}" for v in vals]
                        + [r["steps"], f"{r['substeps'] / max(r['steps'], 1):.2f}",
                           "" if r["wall"] is None else f"{r['wall']:.0f}"])
-    fig, ax = plt.subplots(figsize=(7, 4.5))
+    # Two panels: the sharp limiters (the default and superbee), then Koren's
+    # and the first-order scheme; one colour per grid in both.
+    panels = [("thinc_bvd", "superbee"), ("second_order", "first_order")]
+    titles = ["second order: thinc_bvd (the default) and superbee",
+              "second order with Koren's limiter, and first order"]
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4.8), sharey=True)
     colours = {}
     palette = ["#d7191c", "#2b5ac8", "#1a9641", "#f08c00", "#7b3294"]
-    for r in sorted(found, key=lambda r: r["cells"]):
+    for r in sorted(found + kept, key=lambda r: (r["cells"], SCHEMES[r["scheme"]][0])):
         c = colours.setdefault(r["cells"], palette[len(colours) % len(palette)])
         dx = f"{1e3 * r['dx']:.3g} mm" if r["dx"] else f"{r['cells']} cells"
         _, style, name = SCHEMES[r["scheme"]]
-        ax.plot(r["t"], r["S"], color=c, ls=style, label=f"{dx}, {name}")
-    ax.set_xlabel("t (s)")
-    ax.set_ylabel("S")
-    ax.set_title("Prescribed-flow drum: segregation intensity S(t)")
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=8)
+        ax = axes[0 if r["scheme"] in panels[0] else 1]
+        ax.plot(r["t"], r["S"], color=c, ls=style, marker="o" if "row" in r else None,
+                ms=3, label=f"{dx}, {name}")
+    for ax, title in zip(axes, titles):
+        ax.set_xlabel("t (s)")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7)
+        ax.set_title(title, fontsize=9)
+    axes[0].set_ylabel("S")
+    fig.suptitle("Prescribed-flow drum: segregation intensity S(t)"
+                 " (markers: 4 s samples of runs no longer on disk)", fontsize=10)
     fig.tight_layout()
     fig.savefig(os.path.join(out, "S_kinematic.png"), dpi=110)
     print(f"wrote {out}/S_kinematic.csv, {out}/S_kinematic.png")
