@@ -2,8 +2,8 @@
 # The flowing state of the drum benchmark (`drumseg bench --state`): the 70 %
 # 50:50 triangle at Δx = 1 mm (257 cells across) run from rest to t = 5 s,
 # the avalanche onset, where the viscous solve is hardest. Writes
-# OUT/checkpoint.h5 (≈ 2 MB; OUT defaults to runs/bench_state_1mm). About
-# 30-50 min on two cores.
+# OUT/checkpoint.h5 (≈ 1.3 MB; OUT defaults to runs/bench_state_1mm). About
+# 2 min on two cores (measured at dc68d17).
 #
 #   tools/make_bench_state.sh [OUT] [DRUMSEG]     (DRUMSEG: default build/drumseg)
 set -euo pipefail
