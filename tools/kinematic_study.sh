@@ -31,8 +31,7 @@ for n in $GRIDS; do
       "$BIN" run --restart "$dir"
     else
       case $s in
-        thinc_bvd) scheme=(--set numerics.transport_scheme='"second_order"' --set numerics.transport_limiter='"thinc_bvd"') ;;
-        superbee) scheme=(--set numerics.transport_scheme='"second_order"' --set numerics.transport_limiter='"superbee"') ;;
+        thinc_bvd | superbee) scheme=(--set numerics.transport_scheme='"second_order"' --set numerics.transport_limiter="\"$s\"") ;;
         second_order) scheme=(--set numerics.transport_scheme='"second_order"' --set numerics.transport_limiter='"koren"') ;;
         *) scheme=(--set numerics.transport_scheme="\"$s\"") ;;
       esac

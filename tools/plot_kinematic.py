@@ -24,11 +24,17 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
 TIMES = [4, 8, 12, 16, 20, 24]
-# Run-folder prefix: (order in the table, line style, legend name).
-SCHEMES = {"second_order": (0, "-", "second order (Koren)"),
-           "superbee": (1, ":", "second order, superbee"),
-           "thinc_bvd": (2, "-.", "second order, thinc_bvd"),
-           "first_order": (3, "--", "first order")}
+# Run-folder prefix: (order in the table, line style, legend name, figure panel).
+SCHEMES = {"second_order": (0, "-", "second order (Koren)", 1),
+           "superbee": (1, ":", "second order, superbee", 0),
+           "thinc_bvd": (2, "-.", "second order, thinc_bvd", 0),
+           "first_order": (3, "--", "first order", 1)}
+# The panels' titles: the sharp limiters (the default and superbee), then
+# Koren's and the first-order scheme; one colour per grid in both.
+PANELS = ["second order: thinc_bvd (the default) and superbee",
+          "second order with Koren's limiter, and first order"]
+HEADER = (["scheme", "cells_across", "dx_mm", "status", "t_end_s"] + [f"S_{t}s" for t in TIMES]
+          + ["steps", "substeps_per_step", "wall_s"])
 
 
 def read_csv(path):
@@ -85,12 +91,10 @@ def main(runs, out):
     os.makedirs(out, exist_ok=True)
     with open(os.path.join(out, "S_kinematic.csv"), "w", newline="") as f:
         w = csv.writer(f)
-        w.writerow(["scheme", "cells_across", "dx_mm", "status", "t_end_s"]
-                   + [f"S_{t}s" for t in TIMES]
-                   + ["steps", "substeps_per_step", "wall_s"])
+        w.writerow(HEADER)
         for r in sorted(found + kept, key=lambda r: (SCHEMES[r["scheme"]][0], r["cells"])):
             if "row" in r:
-                w.writerow([r["row"][k] for k in r["row"]])
+                w.writerow([r["row"].get(k, "") for k in HEADER])
                 continue
             vals = [at(r["t"], r["S"], t) for t in TIMES]
             w.writerow([r["scheme"], r["cells"], f"{1e3 * r['dx']:.3g}" if r["dx"] else "",
@@ -98,22 +102,17 @@ def main(runs, out):
                        + ["" if v is None else f"{v:.5f}" for v in vals]
                        + [r["steps"], f"{r['substeps'] / max(r['steps'], 1):.2f}",
                           "" if r["wall"] is None else f"{r['wall']:.0f}"])
-    # Two panels: the sharp limiters (the default and superbee), then Koren's
-    # and the first-order scheme; one colour per grid in both.
-    panels = [("thinc_bvd", "superbee"), ("second_order", "first_order")]
-    titles = ["second order: thinc_bvd (the default) and superbee",
-              "second order with Koren's limiter, and first order"]
     fig, axes = plt.subplots(1, 2, figsize=(11, 4.8), sharey=True)
     colours = {}
     palette = ["#d7191c", "#2b5ac8", "#1a9641", "#f08c00", "#7b3294"]
     for r in sorted(found + kept, key=lambda r: (r["cells"], SCHEMES[r["scheme"]][0])):
         c = colours.setdefault(r["cells"], palette[len(colours) % len(palette)])
         dx = f"{1e3 * r['dx']:.3g} mm" if r["dx"] else f"{r['cells']} cells"
-        _, style, name = SCHEMES[r["scheme"]]
-        ax = axes[0 if r["scheme"] in panels[0] else 1]
+        _, style, name, panel = SCHEMES[r["scheme"]]
+        ax = axes[panel]
         ax.plot(r["t"], r["S"], color=c, ls=style, marker="o" if "row" in r else None,
                 ms=3, label=f"{dx}, {name}")
-    for ax, title in zip(axes, titles):
+    for ax, title in zip(axes, PANELS):
         ax.set_xlabel("t (s)")
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7)
