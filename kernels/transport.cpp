@@ -337,6 +337,13 @@ KOKKOS_INLINE_FUNCTION void thinc_offsets(const Thinc& th, Real a, Real b, Real&
 }
 
 constexpr double kConcGrains = 1e-6;  // φ^g below which a cell's c does not shape slopes
+// thinc_bvd: the jump |back| + |ahead| of a concentration between a cell's two
+// neighbours below which the cell is no front and keeps superbee's face values
+// (they differ from THINC's by less than the jump). In the drum runs most
+// cells of the bed hold variations of 1e-10 to 1e-6 that the segregation and
+// diffusion leave in a mixed bed; the choice there cost a quarter of the
+// transport's time and changed nothing a concentration of 1e-6 can show.
+constexpr double kThincMinJump = 1e-6;
 
 }  // namespace
 
@@ -450,10 +457,10 @@ void PhaseTransport::reconstruct_n(const Fields& f) {
             const Real ahead = ok[2 * d + 1] ? cn[2 * d + 1][k] - c0[k] : Real(0);
             Real off[2];
             face_offsets(lim, back, ahead, off[0], off[1]);
-            if (bvd) {
+            if (bvd && !(std::fabs(back) + std::fabs(ahead) < Real(kThincMinJump))) {
               // Boundary variation diminishing (Sun, Inaba & Xiao 2016): the
               // candidate whose face values jump less against the neighbours'
-              // candidates of the same kind.
+              // candidates of the same kind (no front, kThincMinJump: superbee's).
               const Real c = c0[k];
               Real p[2], t[2], px[2], tx[2];
               candidates(c, back, ahead, off, p, t);

@@ -934,3 +934,31 @@ TEST(Transport, ThincBvdSharpensFrontsAndKeepsSecondOrder) {
   EXPECT_LT(tb.e3, 6e-5);
   EXPECT_GT(tb.e2 / tb.e3, 3.5);
 }
+
+// thinc_bvd takes a cell for a front only where its neighbours' concentrations
+// differ by 1e-6 or more (kThincMinJump in transport.cpp): below that it keeps
+// superbee's face values without the BVD choice. The choice is scale-free
+// (THINC's profile depends on where the cell's value lies between its
+// neighbours', not on their difference, and the bounds [0, 2c] scale with
+// it), so without the threshold the channel's square of height 4e-7 would be
+// carried as the one of height 1e-3 is, apart from superbee's by the same
+// share of its height.
+TEST(Transport, ThincBvdLeavesJumpsBelowItsThresholdToSuperbee) {
+  double apart[2] = {0, 0};
+  const double heights[2] = {4e-7, 1e-3};
+  for (int h = 0; h < 2; ++h) {
+    const double height = heights[h];
+    auto step = [height](double x) { return height * square(x); };
+    const Carried sb = carry_along_channel("second_order", step, "superbee");
+    const Carried tb = carry_along_channel("second_order", step, "thinc_bvd");
+    ASSERT_EQ(sb.c.size(), tb.c.size());
+    for (size_t m = 0; m < sb.c.size(); ++m)
+      apart[h] = std::max(apart[h], std::fabs(tb.c[m] - sb.c[m]) / height);
+    std::printf("square of height %.0e: thinc_bvd against superbee, largest difference %.3g of "
+                "the height\n",
+                height, apart[h]);
+  }
+  // Measured: 0 and 0.069 (with no threshold: 0.051 and 0.069).
+  EXPECT_EQ(apart[0], 0.0);
+  EXPECT_GT(apart[1], 0.02);
+}
