@@ -336,6 +336,30 @@ KOKKOS_INLINE_FUNCTION void thinc_offsets(const Thinc& th, Real a, Real b, Real&
   hi = d * Real(0.5) * (1 + (tb + A) / (1 + A * tb)) - a;
 }
 
+// thinc_bvd: the face values of one concentration c (differences back and
+// ahead to the neighbours, superbee's offsets po from them) as superbee makes
+// them (p) and as THINC does (t; p where THINC does not apply), kept in
+// [0, 2c] and [2c − 1, 1]. Forced inline, as is the next: made a call, as
+// GCC did once the kernel grew, it took 8 % more of the kernel's time.
+KOKKOS_FORCEINLINE_FUNCTION void bvd_candidates(const Thinc& th, Real c, Real back, Real ahead,
+                                                const Real* po, Real* p, Real* t) {
+  thinc_offsets(th, back, ahead, t[0], t[1]);
+  if (t[0] == 0 && t[1] == 0) {
+    t[0] = po[0], t[1] = po[1];
+  } else {
+    const Real m = c < 1 - c ? c : 1 - c;
+    for (int e = 0; e < 2; ++e) t[e] = t[e] > m ? m : (t[e] < -m ? -m : t[e]);
+  }
+  for (int e = 0; e < 2; ++e) p[e] = po[e] + c, t[e] += c;
+}
+// The same for a neighbour, whose superbee offsets are made here.
+KOKKOS_FORCEINLINE_FUNCTION void neighbour_candidates(const Thinc& th, SlopeLimiter lim, Real c,
+                                                      Real back, Real ahead, Real* p, Real* t) {
+  Real po[2];
+  face_offsets(lim, back, ahead, po[0], po[1]);
+  bvd_candidates(th, c, back, ahead, po, p, t);
+}
+
 constexpr double kConcGrains = 1e-6;  // φ^g below which a cell's c does not shape slopes
 // thinc_bvd: the jump |back| + |ahead| of a concentration between a cell's two
 // neighbours below which the cell is no front and keeps superbee's face values
@@ -418,26 +442,6 @@ void PhaseTransport::reconstruct_n(const Fields& f) {
         int big = 0;
         for (int k = 1; k < n; ++k)
           if (c0[k] > c0[big]) big = k;
-        // thinc_bvd: the face values of species k (concentration c, differences
-        // back and ahead to the neighbours, superbee's offsets po from them) as
-        // superbee makes them (p) and as THINC does (t; p where THINC does not
-        // apply), kept in [0, 2c] and [2c − 1, 1].
-        auto candidates = [&](Real c, Real back, Real ahead, const Real* po, Real* p, Real* t) {
-          thinc_offsets(thinc, back, ahead, t[0], t[1]);
-          if (t[0] == 0 && t[1] == 0) {
-            t[0] = po[0], t[1] = po[1];
-          } else {
-            const Real m = c < 1 - c ? c : 1 - c;
-            for (int e = 0; e < 2; ++e) t[e] = t[e] > m ? m : (t[e] < -m ? -m : t[e]);
-          }
-          for (int e = 0; e < 2; ++e) p[e] = po[e] + c, t[e] += c;
-        };
-        // The same for a neighbour, whose superbee offsets are made here.
-        auto neighbour_candidates = [&](Real c, Real back, Real ahead, Real* p, Real* t) {
-          Real po[2];
-          face_offsets(lim, back, ahead, po[0], po[1]);
-          candidates(c, back, ahead, po, p, t);
-        };
         // The difference of species k from neighbour s (0..3) of this cell to
         // that neighbour's own neighbour further along, where it holds grains
         // across an open face (0 else), as that neighbour's reconstruction takes it.
@@ -463,20 +467,22 @@ void PhaseTransport::reconstruct_n(const Fields& f) {
               // candidates of the same kind (no front, kThincMinJump: superbee's).
               const Real c = c0[k];
               Real p[2], t[2], px[2], tx[2];
-              candidates(c, back, ahead, off, p, t);
+              bvd_candidates(thinc, c, back, ahead, off, p, t);
               Real tbv_p = 0, tbv_t = 0;
               // Where both candidates are the same (no front here), so is the choice.
-              const bool differ = t[0] != p[0] || t[1] != p[1];
-              if (differ && ok[2 * d]) {  // the neighbour behind: its face towards this cell
-                neighbour_candidates(cn[2 * d][k], far_difference(2 * d, k), back, px, tx);
-                tbv_p += std::fabs(px[1] - p[0]);
-                tbv_t += std::fabs(tx[1] - t[0]);
-              }
-              if (differ && ok[2 * d + 1]) {  // the neighbour ahead
-                neighbour_candidates(cn[2 * d + 1][k], ahead, far_difference(2 * d + 1, k), px,
-                                     tx);
-                tbv_p += std::fabs(p[1] - px[0]);
-                tbv_t += std::fabs(t[1] - tx[0]);
+              if (t[0] != p[0] || t[1] != p[1]) {
+                if (ok[2 * d]) {  // the neighbour behind: its face towards this cell
+                  neighbour_candidates(thinc, lim, cn[2 * d][k], far_difference(2 * d, k), back,
+                                       px, tx);
+                  tbv_p += std::fabs(px[1] - p[0]);
+                  tbv_t += std::fabs(tx[1] - t[0]);
+                }
+                if (ok[2 * d + 1]) {  // the neighbour ahead
+                  neighbour_candidates(thinc, lim, cn[2 * d + 1][k], ahead,
+                                       far_difference(2 * d + 1, k), px, tx);
+                  tbv_p += std::fabs(p[1] - px[0]);
+                  tbv_t += std::fabs(t[1] - tx[0]);
+                }
               }
               if (tbv_t < tbv_p) off[0] = t[0] - c, off[1] = t[1] - c;
             }
