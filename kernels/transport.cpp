@@ -71,6 +71,10 @@ PhaseTransport::PhaseTransport(const Problem& p)
       split_air_(p.config.numerics.air_expulsion == AirExpulsion::Split) {
   phases_ = law_.species + 1;
   skip_grain_free_ = p.config.numerics.transport_skip_grain_free;
+  trace_fraction_ = scheme_ == TransportScheme::SecondOrder &&
+                            integrator_ == TransportIntegrator::SspRk22
+                        ? p.config.numerics.transport_trace_fraction
+                        : 0;
   omega_ = p.config.omega();
   core_threshold_ = p.config.output.core_inertial_number;
   const IndexRange r = grid_.range;
@@ -93,6 +97,16 @@ PhaseTransport::PhaseTransport(const Problem& p)
     F.bwd_z = CellMajorArray("phase_flux_bwd_z", phases_, cz + 1, cx);
     F.marker_x = RealArray2D("marker_flux_x", cz, cx + 1);
     F.marker_z = RealArray2D("marker_flux_z", cz + 1, cx);
+    if (trace_fraction_ > 0) {
+      F.swap_fwd_x = CellMajorArray("swap_flux_fwd_x", phases_, cz, cx + 1);
+      F.swap_bwd_x = CellMajorArray("swap_flux_bwd_x", phases_, cz, cx + 1);
+      F.swap_fwd_z = CellMajorArray("swap_flux_fwd_z", phases_, cz + 1, cx);
+      F.swap_bwd_z = CellMajorArray("swap_flux_bwd_z", phases_, cz + 1, cx);
+    }
+  }
+  if (trace_fraction_ > 0) {
+    swap_loss_ = CellMajorArray("phase_swap_loss", phases_, cz, cx);
+    swap_limited_ = DevArray2D<int>("swap_limited", cz, cx);
   }
   if (stages >= 2) {
     phi0_ = RealArray3D("phase_fraction_stage0", phases_, cz, cx);
@@ -618,6 +632,7 @@ void PhaseTransport::face_fluxes_n(const Fields& f, double gx, double gz, const 
   const int nphase_all = phases_;
   const bool states = scheme_ == TransportScheme::SecondOrder;
   const bool with_air = !split_air_;
+  const bool traces = trace_fraction_ > 0;
   const Real h = grid_.dx, ggx = gx, ggz = gz;
   const auto live = live_;
   par_for_spans(
@@ -629,7 +644,9 @@ void PhaseTransport::face_fluxes_n(const Fields& f, double gx, double gz, const 
         // open length a h, volume flux U, ĝ·n = gn; into (jo, io) of out.
         auto one = [&](int ja, int ia, int jb, int ib, int sa, int sb, Real a, Real U, Real gn,
                        const CellMajorArray& fwd, const CellMajorArray& bwd, const RealArray2D& mk,
-                       int jo, int io) {
+                       int jo, int io, const CellMajorArray& sfwd, const CellMajorArray& sbwd) {
+          if (traces)
+            for (int k = 0; k < nphase; ++k) sfwd(k, jo, io) = 0, sbwd(k, jo, io) = 0;
           if (!(a > 0)) {
             for (int k = 0; k < nphase; ++k) fwd(k, jo, io) = 0, bwd(k, jo, io) = 0;
             mk(jo, io) = 0;
@@ -655,14 +672,27 @@ void PhaseTransport::face_fluxes_n(const Fields& f, double gx, double gz, const 
           }
           mk(jo, io) = U * (U > 0 ? face(4 * nphase + sa, ja, ia) : face(4 * nphase + sb, jb, ib));
           for (int q = 0; q < s.pairs<NS>(); ++q) fq[q] = Real(0.5) * (pf(q, ja, ia) + pf(q, jb, ib));
-          swap_fluxes<NS>(s, ca, cb, sa_, sb_, fq, Real(0.5) * (diff(ja, ia) + diff(jb, ib)), gn, a * h,
-                      F, B, with_air);
-          for (int k = 0; k < nphase; ++k) fwd(k, jo, io) = F[k], bwd(k, jo, io) = B[k];
+          const Real dmean = Real(0.5) * (diff(ja, ia) + diff(jb, ib));
+          if (!traces) {
+            swap_fluxes<NS>(s, ca, cb, sa_, sb_, fq, dmean, gn, a * h, F, B, with_air);
+            for (int k = 0; k < nphase; ++k) fwd(k, jo, io) = F[k], bwd(k, jo, io) = B[k];
+            return;
+          }
+          // With a trace fraction the swaps are kept apart too (limit_swaps).
+          Real SF[kMaxPhases], SB[kMaxPhases];
+          for (int k = 0; k < nphase; ++k) SF[k] = 0, SB[k] = 0;
+          swap_fluxes<NS>(s, ca, cb, sa_, sb_, fq, dmean, gn, a * h, SF, SB, with_air);
+          for (int k = 0; k < nphase; ++k) {
+            fwd(k, jo, io) = F[k] + SF[k], bwd(k, jo, io) = B[k] + SB[k];
+            sfwd(k, jo, io) = SF[k], sbwd(k, jo, io) = SB[k];
+          }
         };
         if (j <= r.je)
-          one(j, i - 1, j, i, 1, 0, ax(j, i), ux(j, i), ggx, out.fwd_x, out.bwd_x, out.marker_x, j, i);
+          one(j, i - 1, j, i, 1, 0, ax(j, i), ux(j, i), ggx, out.fwd_x, out.bwd_x, out.marker_x, j, i,
+              out.swap_fwd_x, out.swap_bwd_x);
         if (i <= r.ie)
-          one(j - 1, i, j, i, 3, 2, az(j, i), uz(j, i), ggz, out.fwd_z, out.bwd_z, out.marker_z, j, i);
+          one(j - 1, i, j, i, 3, 2, az(j, i), uz(j, i), ggz, out.fwd_z, out.bwd_z, out.marker_z, j, i,
+              out.swap_fwd_z, out.swap_bwd_z);
       });
 }
 
@@ -676,6 +706,7 @@ void PhaseTransport::face_fluxes(const Fields& f, double gx, double gz, const Fa
 // 1e-20 not set the step: they may dip to −ε).
 double PhaseTransport::max_substep(const RealArray3D& phi, const RealArray3D* phi1,
                                    const FaceFluxes& fl, double w1) {
+  if (trace_fraction_ > 0) return max_substep_traces(phi, phi1, fl, w1);
   const IndexRange r = grid_.range;
   const auto kappa = cut_.volume_fraction;
   const auto fx = fl.fwd_x, bx = fl.bwd_x, fz = fl.fwd_z, bz = fl.bwd_z;
@@ -721,6 +752,134 @@ double PhaseTransport::max_substep(const RealArray3D& phi, const RealArray3D* ph
       },
       m, 1e300);
   return m;
+}
+
+// max_substep with numerics.transport_trace_fraction τ > 0: a phase whose
+// content (φ, or the stage's φ + w φ¹, per unit of 1 + w) is below τ bounds the
+// substep with its advection alone; its swaps are limited by limit_swaps instead.
+// loss_ and swap_loss_ keep every phase's losses, all and by swaps.
+double PhaseTransport::max_substep_traces(const RealArray3D& phi, const RealArray3D* phi1,
+                                          const FaceFluxes& fl, double w1) {
+  const IndexRange r = grid_.range;
+  const auto kappa = cut_.volume_fraction;
+  const auto fx = fl.fwd_x, bx = fl.bwd_x, fz = fl.fwd_z, bz = fl.bwd_z;
+  const auto sfx = fl.swap_fwd_x, sbx = fl.swap_bwd_x, sfz = fl.swap_fwd_z, sbz = fl.swap_bwd_z;
+  const auto loss = loss_, sloss = swap_loss_;
+  const int nphase = phases_;
+  const auto live = live_;
+  const int bit = stage_bit(&fl);
+  par_for_spans_where(
+      "transport_losses", cells_, KOKKOS_LAMBDA(int j, int i) { return (live(j, i) & bit) != 0; },
+      KOKKOS_LAMBDA(int j, int i) {
+        const bool in = kappa(j, i) > 0;
+        for (int k = 0; k < nphase; ++k) {
+          loss(k, j, i) = in ? fx(k, j, i + 1) + bx(k, j, i) + fz(k, j + 1, i) + bz(k, j, i) : Real(0);
+          sloss(k, j, i) =
+              in ? sfx(k, j, i + 1) + sbx(k, j, i) + sfz(k, j + 1, i) + sbz(k, j, i) : Real(0);
+        }
+      });
+  const auto gs = group_start_, gc = group_cells_;
+  const int cx = r.cells_x();
+  par_for_1d(
+      "transport_group_losses", 0, groups_ - 1, KOKKOS_LAMBDA(int g) {
+        for (int k = 0; k < nphase; ++k) {
+          Real sum = 0, ssum = 0;
+          for (int m = gs(g); m < gs(g + 1); ++m) {
+            sum += loss(k, gc(m) / cx, gc(m) % cx);
+            ssum += sloss(k, gc(m) / cx, gc(m) % cx);
+          }
+          for (int m = gs(g); m < gs(g + 1); ++m)
+            loss(k, gc(m) / cx, gc(m) % cx) = sum, sloss(k, gc(m) / cx, gc(m) % cx) = ssum;
+        }
+      });
+  const auto keff = kappa_eff_;
+  const auto p1 = phi1 ? *phi1 : phi;
+  const bool two = phi1 != nullptr;
+  const Real area = grid_.dx * grid_.dx, w = w1;
+  const Real trace = trace_fraction_ * (two ? 1 + w1 : 1);
+  double m = 1e300;
+  par_min_2d(
+      "transport_max_substep", r.js, r.je, r.is, r.ie,
+      KOKKOS_LAMBDA(int j, int i, double& acc) {
+        if (!(kappa(j, i) > 0) || !(live(j, i) & bit)) return;
+        for (int k = 0; k < nphase; ++k) {
+          Real c = phi(k, j, i) > 0 ? phi(k, j, i) : Real(0);
+          if (two) c += w * (p1(k, j, i) > 0 ? p1(k, j, i) : Real(0));
+          const Real l = c < trace ? loss(k, j, i) - sloss(k, j, i) : loss(k, j, i);
+          if (!(l > 0)) continue;
+          const double v = (c + kTrace) * keff(j, i) * area / l;
+          acc = v < acc ? v : acc;
+        }
+      },
+      m, 1e300);
+  return m;
+}
+
+// The swaps' factor θ per cell and phase: 1, or where the phase is a trace
+// (below τ) and its swaps would take it below a tenth of its content in hs,
+// (0.9 content κh²/hs − its other losses) / its swap losses. Each face's swaps
+// take the smallest θ of the phases that leave either cell through them: a
+// swap moves equal volumes both ways, so Σφ = 1 and conservation hold, and no
+// phase of a cell loses more than before (a bound, with the advective one).
+// A trace's content then ends a stage at 0.1 of its start or above.
+void PhaseTransport::limit_swaps(const RealArray3D& phi, const RealArray3D* phi1, double hs,
+                                 const FaceFluxes& fl) {
+  const IndexRange r = grid_.range;
+  const auto kappa = cut_.volume_fraction;
+  const auto loss = loss_, theta = swap_loss_;
+  const auto keff = kappa_eff_;
+  const auto p1 = phi1 ? *phi1 : phi;
+  const bool two = phi1 != nullptr;
+  const Real trace = trace_fraction_ * (two ? 2 : 1);
+  const Real area = grid_.dx * grid_.dx, H = hs;
+  const int nphase = phases_;
+  const auto live = live_;
+  const int bit = stage_bit(&fl);
+  const auto limited = swap_limited_;
+  par_for_spans(
+      "transport_swap_factors", cells_, KOKKOS_LAMBDA(int j, int i) {
+        const bool here = kappa(j, i) > 0 && (live(j, i) & bit);
+        int any = 0;
+        for (int k = 0; k < nphase; ++k) {
+          Real th = 1;
+          const Real sl = theta(k, j, i);
+          if (here && sl > 0) {
+            Real c = phi(k, j, i) > 0 ? phi(k, j, i) : Real(0);
+            if (two) c += p1(k, j, i) > 0 ? p1(k, j, i) : Real(0);
+            if (c < trace) {
+              const Real allow =
+                  Real(kTransportCfl) * (c + kTrace) * keff(j, i) * area / H - (loss(k, j, i) - sl);
+              th = allow >= sl ? Real(1) : (allow > 0 ? allow / sl : Real(0));
+            }
+          }
+          theta(k, j, i) = th;
+          any |= th < 1;
+        }
+        limited(j, i) = any;
+      });
+  auto limit = [&](const CellMajorArray& fwd, const CellMajorArray& bwd, const CellMajorArray& sf,
+                   const CellMajorArray& sb, const RealArray2D& ap, int dj, int di, int je, int ie,
+                   const char* name) {
+    par_for_2d(
+        name, r.js, je, r.is, ie, KOKKOS_LAMBDA(int j, int i) {
+          const int ja = j - dj, ia = i - di;  // A; B is (j, i)
+          if (!(ap(j, i) > 0) || !(limited(ja, ia) | limited(j, i))) return;
+          Real t = 1;
+          for (int k = 0; k < nphase; ++k) {
+            if (sf(k, j, i) > 0 && theta(k, ja, ia) < t) t = theta(k, ja, ia);
+            if (sb(k, j, i) > 0 && theta(k, j, i) < t) t = theta(k, j, i);
+          }
+          if (!(t < 1)) return;
+          for (int k = 0; k < nphase; ++k) {
+            fwd(k, j, i) -= (1 - t) * sf(k, j, i);
+            bwd(k, j, i) -= (1 - t) * sb(k, j, i);
+          }
+        });
+  };
+  limit(fl.fwd_x, fl.bwd_x, fl.swap_fwd_x, fl.swap_bwd_x, cut_.flow_aperture_x, 0, 1, r.je,
+        r.ie + 1, "transport_limit_swaps_x");
+  limit(fl.fwd_z, fl.bwd_z, fl.swap_fwd_z, fl.swap_bwd_z, cut_.flow_aperture_z, 1, 0, r.je + 1,
+        r.ie, "transport_limit_swaps_z");
 }
 
 // φ = φ⁰ − Δt/(κh²) Σ_faces (net flux out), the net flux that of `a`, or the
@@ -1170,6 +1329,10 @@ void PhaseTransport::advance_coupled(Fields& f, const RealArray2D& strain, doubl
     copy_view(marker0_, f.core_marker);
     evaluate(f, strain, gx, gz, stage_[0], 0);
     double hs = equal_steps(kTransportCfl * max_substep(phi0_, nullptr, stage_[0]));
+    // With a trace fraction, each stage's swaps are limited for hs. A stage-0
+    // limit made for a longer hs (a rejected second stage) stays within the
+    // bound of a shorter one.
+    if (trace_fraction_ > 0) limit_swaps(phi0_, nullptr, hs, stage_[0]);
     for (;;) {
       update(phi0_, marker0_, f, hs, stage_[0], nullptr);  // φ¹
       Real gx1, gz1;
@@ -1180,6 +1343,7 @@ void PhaseTransport::advance_coupled(Fields& f, const RealArray2D& strain, doubl
       ++rep.rejected;
       hs = std::min(0.5 * hs, kTransportCfl * bound);
     }
+    if (trace_fraction_ > 0) limit_swaps(phi0_, &f.phase_fraction, hs, stage_[1]);
     update(phi0_, marker0_, f, hs, stage_[0], &stage_[1]);
     done += hs;
     ++rep.substeps;

@@ -111,6 +111,9 @@ class PhaseTransport {
   struct FaceFluxes {
     CellMajorArray fwd_x, bwd_x, fwd_z, bwd_z;
     RealArray2D marker_x, marker_z;
+    // Their swaps alone (segregation, diffusion, coupled air expulsion), where
+    // numerics.transport_trace_fraction > 0 (else empty).
+    CellMajorArray swap_fwd_x, swap_bwd_x, swap_fwd_z, swap_bwd_z;
   };
 
   // Public only because CUDA forbids extended (KOKKOS_LAMBDA) lambdas in
@@ -120,9 +123,17 @@ class PhaseTransport {
   void reconstruct(const Fields& f);
   void reconstruct_first_order(const Fields& f);
   void face_fluxes(const Fields& f, double gx, double gz, const FaceFluxes& out);
-  // w1: the weight of phi1 in the content (phi + w1 phi1).
+  // w1: the weight of phi1 in the content (phi + w1 phi1). With a trace
+  // fraction, the swaps of the phases below it do not count (limit_swaps).
   double max_substep(const RealArray3D& phi, const RealArray3D* phi1, const FaceFluxes& fl,
                      double w1 = 1);
+  double max_substep_traces(const RealArray3D& phi, const RealArray3D* phi1, const FaceFluxes& fl,
+                            double w1);
+  // Scale down the swaps of fl where, in a substep hs, they would take more of
+  // a trace phase out of a cell than 0.9 of its content (the losses of fl from
+  // max_substep of the same content, called just before).
+  void limit_swaps(const RealArray3D& phi, const RealArray3D* phi1, double hs,
+                   const FaceFluxes& fl);
   // The net flux of a, the mean of a and b, or the mean of a, b and c.
   void update(const RealArray3D& phi0, const RealArray2D& marker0, Fields& f, double dt,
               const FaceFluxes& a, const FaceFluxes* b, const FaceFluxes* c = nullptr);
@@ -243,6 +254,9 @@ class PhaseTransport {
   RealArray2D kappa_eff_;           // κ of a cell's group (its own κ when not merged)
   DevArray2D<int> grouped_;         // 1 for the cells of a group
   CellMajorArray loss_;             // per phase and cell: outflow per unit time, m²/s
+  CellMajorArray swap_loss_;        // its swaps' part, then their factor θ (trace fraction)
+  DevArray2D<int> swap_limited_;    // 1 where a phase's θ < 1
+  double trace_fraction_ = 0;       // numerics.transport_trace_fraction
   Kokkos::View<int*, MemSpace> line_face_;  // i of the widest open z-face of line j, −1 none
   Kokkos::View<int*, MemSpace> group_start_, group_cells_;  // CSR: group g's cells (j·cx + i)
   int groups_ = 0, merged_ = 0;

@@ -85,6 +85,11 @@ TEST(Config, BadInputIsRejectedNamingTheKey) {
        "drum.vertices",
        "convex"},
       {"[frobnicate]\nx = 1\n", {}, "frobnicate.x", "unknown key"},
+      {"", {"numerics.transport_trace_fraction=1"}, "numerics.transport_trace_fraction", "[0, 1)"},
+      {"",
+       {"numerics.transport_trace_fraction=0.01", "numerics.transport_integrator=\"ssprk32\""},
+       "numerics.transport_trace_fraction",
+       "ssprk22"},
   };
   for (const auto& b : cases) {
     try {

@@ -861,6 +861,73 @@ TEST(Transport, SplitAirExpulsionConservesNextToSmallCellGroups) {
   EXPECT_LT(dev, 1e-13);
 }
 
+// numerics.transport_trace_fraction: a phase below the fraction no longer sets
+// the substep; its swaps are scaled down where they would take more of it out
+// of a cell than it holds. A stirred drum whose small grains are a trace
+// (0.4 % of the grains) segregating at 2 m/s, as in the free surface's skin of
+// the drum runs: without it the trace's segregation sets the substeps, with
+// it the advection does, and the bounds and conservation hold as before.
+// Both move the small grains down by about as much.
+TEST(Transport, TraceFractionLimitsTheSwapsOfTracesInsteadOfTheSubstep) {
+  struct Outcome {
+    int substeps = 0;
+    double drift = 0, lo = 0, hi = 0, dev = 0, sink = 0;
+  };
+  auto run = [](const char* fraction) {
+    Problem p = stirred_drum("traces", 5, "split",
+                             std::string("numerics.transport_trace_fraction=") + fraction);
+    const auto& r = p.grid.range;
+    auto phi = Kokkos::create_mirror_view_and_copy(HostSpace(), p.fields.phase_fraction);
+    auto kappa = Kokkos::create_mirror_view_and_copy(HostSpace(), p.cut.volume_fraction);
+    for (int j = 0; j < r.cells_z(); ++j)
+      for (int i = 0; i < r.cells_x(); ++i) {
+        const double g = phi(0, j, i) + phi(1, j, i);
+        phi(0, j, i) = 0.004 * g, phi(1, j, i) = g - phi(0, j, i);
+      }
+    Kokkos::deep_copy(p.fields.phase_fraction, phi);
+    auto height = [&]() {  // the small grains' mean height
+      Kokkos::deep_copy(phi, p.fields.phase_fraction);
+      double m = 0, mz = 0;
+      for (int j = r.js; j <= r.je; ++j)
+        for (int i = r.is; i <= r.ie; ++i) {
+          const double v = kappa(j, i) * phi(0, j, i);
+          m += v, mz += v * p.grid.z_centre(j);
+        }
+      return mz / m;
+    };
+    PhaseTransport tr(p);
+    tr.set_constant_rates(2.0, 0);
+    const PhaseCheck c0 = check_phases(p);
+    const double z0 = height();
+    Outcome o;
+    o.lo = 1, o.hi = 0;
+    for (int step = 0; step < 5; ++step) {
+      o.substeps += tr.advance(p.fields, step * 2e-3, 2e-3).substeps;
+      const PhaseCheck c = check_phases(p);
+      for (size_t k = 0; k < c.mass.size(); ++k)
+        o.drift = std::max(o.drift, std::fabs(c.mass[k] / c0.mass[k] - 1));
+      o.lo = std::min(o.lo, c.min_phi), o.hi = std::max(o.hi, c.max_phi);
+      o.dev = std::max(o.dev, c.max_sum_error);
+    }
+    o.sink = z0 - height();
+    std::printf("trace fraction %s: %d substeps in 5 steps, small grains %.3g mm lower; mass "
+                "drift %.3g, phi in [%.3g, 1 + %.3g], max |sum - 1| %.3g\n",
+                fraction, o.substeps, 1e3 * o.sink, o.drift, o.lo, o.hi - 1, o.dev);
+    return o;
+  };
+  const Outcome off = run("0"), on = run("0.01");
+  // Measured: 15 against 5 substeps; 17.2 and 15.6 mm.
+  EXPECT_LE(2 * on.substeps, off.substeps);
+  for (const Outcome* o : {&off, &on}) {
+    EXPECT_LT(o->drift, 1e-13);
+    EXPECT_GE(o->lo, -1e-13);
+    EXPECT_LE(o->hi, 1 + 1e-13);
+    EXPECT_LT(o->dev, 1e-13);
+  }
+  EXPECT_GT(on.sink, 0.8 * off.sink);
+  EXPECT_LT(on.sink, 1.25 * off.sink);
+}
+
 namespace {
 
 // One limiter on the channel's square and Gaussian and, with `column`, on

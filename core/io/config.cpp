@@ -186,6 +186,12 @@ void cross_validate(Config& c, const std::set<std::string>& given) {
   for (size_t i = 0; i < n; ++i)
     for (size_t j = i + 1; j < n; ++j)
       if (m.names[i] == m.names[j]) fail(c, "mixture.names", "duplicate name '" + m.names[i] + "'");
+  if (c.numerics.transport_trace_fraction > 0 &&
+      (c.numerics.transport_scheme != TransportScheme::SecondOrder ||
+       c.numerics.transport_integrator != TransportIntegrator::SspRk22))
+    fail(c, "numerics.transport_trace_fraction",
+         "numerics.transport_trace_fraction > 0 needs numerics.transport_scheme = "
+         "\"second_order\" and numerics.transport_integrator = \"ssprk22\"");
   if (!(c.rheology.mu_d > c.rheology.mu_s))
     fail(c, "rheology.mu_d",
          "rheology.mu_d = " + std::to_string(c.rheology.mu_d) +

@@ -128,6 +128,7 @@ struct NumericsConfig {
   double thinc_beta = 3.5;  // steepness of thinc_bvd's tanh profile across a cell
   TransportIntegrator transport_integrator = TransportIntegrator::SspRk22;
   bool transport_skip_grain_free = true;  // no transport work two cells from any grains
+  double transport_trace_fraction = 0;  // phases below it: swaps limited, not the substep
   AirExpulsion air_expulsion = AirExpulsion::Split;
   Precision preconditioner_precision = Precision::Double;  // of the multigrid V-cycles
 };

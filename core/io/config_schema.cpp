@@ -63,6 +63,7 @@ const Range kNonNegative{0, kInf, false, false};
 const Range kOpenUnit{0, 1, true, true};
 const Range kUnit{0, 1, false, false};
 const Range kHalfOpenUnit{0, 1, true, false};  // (0, 1]
+const Range kUnitBelowOne{0, 1, false, true};   // [0, 1)
 const Range kAboveOne{1, kInf, true, false};     // (1, inf]
 
 bool always(const Config&) {
@@ -544,6 +545,15 @@ std::vector<KeySpec> build() {
       [](auto& c) -> auto& { return c.numerics.transport_skip_grain_free; },
       "leave the transport's work undone in cells more than two cells from any grains (above "
       "1e-14), where it changes nothing but grain traces: their fractions stay as they are"));
+  k.push_back(real(
+      "numerics.transport_trace_fraction",
+      [](auto& c) -> auto& { return c.numerics.transport_trace_fraction; }, kUnitBelowOne,
+      "a phase below this fraction of a cell no longer sets the transport's substep: where "
+      "its segregation and diffusion swaps would take more of it out of the cell than the "
+      "cell holds, they are scaled down instead (traces of small grains in the free "
+      "surface's large-grain skin, which segregate at metres per second, otherwise set the "
+      "substep: docs/transport.md, \"What sets the transport's substeps\"); 0: off, every "
+      "phase sets it"));
   k.push_back(choice<Precision>(
       "numerics.preconditioner_precision",
       [](auto& c) -> auto& { return c.numerics.preconditioner_precision; },
