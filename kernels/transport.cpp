@@ -379,7 +379,7 @@ constexpr double kConcGrains = 1e-6;  // φ^g below which a cell's c does not sh
 // neighbours below which the cell is no front and keeps superbee's face values
 // (they differ from THINC's by less than the jump). In the drum runs most
 // cells of the bed hold variations of 1e-10 to 1e-6 that the segregation and
-// diffusion leave in a mixed bed; the choice there cost a quarter of the
+// diffusion leave in a mixed bed; the choice there cost a fifth of the
 // transport's time and changed nothing a concentration of 1e-6 can show.
 constexpr double kThincMinJump = 1e-6;
 
