@@ -706,60 +706,6 @@ void PhaseTransport::face_fluxes(const Fields& f, double gx, double gz, const Fa
 // 1e-20 not set the step: they may dip to −ε).
 double PhaseTransport::max_substep(const RealArray3D& phi, const RealArray3D* phi1,
                                    const FaceFluxes& fl, double w1) {
-  if (trace_fraction_ > 0) return max_substep_traces(phi, phi1, fl, w1);
-  const IndexRange r = grid_.range;
-  const auto kappa = cut_.volume_fraction;
-  const auto fx = fl.fwd_x, bx = fl.bwd_x, fz = fl.fwd_z, bz = fl.bwd_z;
-  const auto loss = loss_;
-  const int nphase = phases_;
-  const auto live = live_;
-  const int bit = stage_bit(&fl);
-  par_for_spans_where(
-      "transport_losses", cells_, KOKKOS_LAMBDA(int j, int i) { return (live(j, i) & bit) != 0; },
-      KOKKOS_LAMBDA(int j, int i) {
-        const bool in = kappa(j, i) > 0;
-        for (int k = 0; k < nphase; ++k)
-          loss(k, j, i) = in ? fx(k, j, i + 1) + bx(k, j, i) + fz(k, j + 1, i) + bz(k, j, i) : Real(0);
-      });
-  // A group loses what its cells lose (internal faces included: a bound).
-  const auto gs = group_start_, gc = group_cells_;
-  const int cx = r.cells_x();
-  par_for_1d(
-      "transport_group_losses", 0, groups_ - 1, KOKKOS_LAMBDA(int g) {
-        for (int k = 0; k < nphase; ++k) {
-          Real sum = 0;
-          for (int m = gs(g); m < gs(g + 1); ++m) sum += loss(k, gc(m) / cx, gc(m) % cx);
-          for (int m = gs(g); m < gs(g + 1); ++m) loss(k, gc(m) / cx, gc(m) % cx) = sum;
-        }
-      });
-  const auto keff = kappa_eff_;
-  const auto p1 = phi1 ? *phi1 : phi;
-  const bool two = phi1 != nullptr;
-  const Real area = grid_.dx * grid_.dx, w = w1;
-  double m = 1e300;
-  par_min_2d(
-      "transport_max_substep", r.js, r.je, r.is, r.ie,
-      KOKKOS_LAMBDA(int j, int i, double& acc) {
-        if (!(kappa(j, i) > 0) || !(live(j, i) & bit)) return;
-        for (int k = 0; k < nphase; ++k) {
-          const Real l = loss(k, j, i);
-          if (!(l > 0)) continue;
-          Real c = phi(k, j, i) > 0 ? phi(k, j, i) : Real(0);
-          if (two) c += w * (p1(k, j, i) > 0 ? p1(k, j, i) : Real(0));
-          const double v = (c + kTrace) * keff(j, i) * area / l;
-          acc = v < acc ? v : acc;
-        }
-      },
-      m, 1e300);
-  return m;
-}
-
-// max_substep with numerics.transport_trace_fraction τ > 0: a phase whose
-// content (φ, or the stage's φ + w φ¹, per unit of 1 + w) is below τ bounds the
-// substep with its advection alone; its swaps are limited by limit_swaps instead.
-// loss_ and swap_loss_ keep every phase's losses, all and by swaps.
-double PhaseTransport::max_substep_traces(const RealArray3D& phi, const RealArray3D* phi1,
-                                          const FaceFluxes& fl, double w1) {
   const IndexRange r = grid_.range;
   const auto kappa = cut_.volume_fraction;
   const auto fx = fl.fwd_x, bx = fl.bwd_x, fz = fl.fwd_z, bz = fl.bwd_z;
@@ -768,16 +714,22 @@ double PhaseTransport::max_substep_traces(const RealArray3D& phi, const RealArra
   const int nphase = phases_;
   const auto live = live_;
   const int bit = stage_bit(&fl);
+  // With numerics.transport_trace_fraction τ > 0, a phase whose content (per
+  // unit of 1 + w1 in the second stage) is below τ bounds the substep with its
+  // other losses alone; limit_swaps scales its swaps. swap_loss_ keeps them.
+  const bool traces = trace_fraction_ > 0;
   par_for_spans_where(
       "transport_losses", cells_, KOKKOS_LAMBDA(int j, int i) { return (live(j, i) & bit) != 0; },
       KOKKOS_LAMBDA(int j, int i) {
         const bool in = kappa(j, i) > 0;
         for (int k = 0; k < nphase; ++k) {
           loss(k, j, i) = in ? fx(k, j, i + 1) + bx(k, j, i) + fz(k, j + 1, i) + bz(k, j, i) : Real(0);
-          sloss(k, j, i) =
-              in ? sfx(k, j, i + 1) + sbx(k, j, i) + sfz(k, j + 1, i) + sbz(k, j, i) : Real(0);
+          if (traces)
+            sloss(k, j, i) =
+                in ? sfx(k, j, i + 1) + sbx(k, j, i) + sfz(k, j + 1, i) + sbz(k, j, i) : Real(0);
         }
       });
+  // A group loses what its cells lose (internal faces included: a bound).
   const auto gs = group_start_, gc = group_cells_;
   const int cx = r.cells_x();
   par_for_1d(
@@ -786,10 +738,12 @@ double PhaseTransport::max_substep_traces(const RealArray3D& phi, const RealArra
           Real sum = 0, ssum = 0;
           for (int m = gs(g); m < gs(g + 1); ++m) {
             sum += loss(k, gc(m) / cx, gc(m) % cx);
-            ssum += sloss(k, gc(m) / cx, gc(m) % cx);
+            if (traces) ssum += sloss(k, gc(m) / cx, gc(m) % cx);
           }
-          for (int m = gs(g); m < gs(g + 1); ++m)
-            loss(k, gc(m) / cx, gc(m) % cx) = sum, sloss(k, gc(m) / cx, gc(m) % cx) = ssum;
+          for (int m = gs(g); m < gs(g + 1); ++m) {
+            loss(k, gc(m) / cx, gc(m) % cx) = sum;
+            if (traces) sloss(k, gc(m) / cx, gc(m) % cx) = ssum;
+          }
         }
       });
   const auto keff = kappa_eff_;
@@ -805,7 +759,7 @@ double PhaseTransport::max_substep_traces(const RealArray3D& phi, const RealArra
         for (int k = 0; k < nphase; ++k) {
           Real c = phi(k, j, i) > 0 ? phi(k, j, i) : Real(0);
           if (two) c += w * (p1(k, j, i) > 0 ? p1(k, j, i) : Real(0));
-          const Real l = c < trace ? loss(k, j, i) - sloss(k, j, i) : loss(k, j, i);
+          const Real l = traces && c < trace ? loss(k, j, i) - sloss(k, j, i) : loss(k, j, i);
           if (!(l > 0)) continue;
           const double v = (c + kTrace) * keff(j, i) * area / l;
           acc = v < acc ? v : acc;

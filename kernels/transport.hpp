@@ -127,8 +127,6 @@ class PhaseTransport {
   // fraction, the swaps of the phases below it do not count (limit_swaps).
   double max_substep(const RealArray3D& phi, const RealArray3D* phi1, const FaceFluxes& fl,
                      double w1 = 1);
-  double max_substep_traces(const RealArray3D& phi, const RealArray3D* phi1, const FaceFluxes& fl,
-                            double w1);
   // Scale down the swaps of fl where, in a substep hs, they would take more of
   // a trace phase out of a cell than 0.9 of its content (the losses of fl from
   // max_substep of the same content, called just before).
