@@ -374,6 +374,15 @@ KOKKOS_FORCEINLINE_FUNCTION void neighbour_candidates(const Thinc& th, SlopeLimi
   bvd_candidates(th, c, back, ahead, po, p, t);
 }
 
+// The content a stage's positivity bound protects: φ's positive part, plus w
+// times φ¹'s in the second stage (two).
+KOKKOS_INLINE_FUNCTION Real stage_content(const RealArray3D& phi, const RealArray3D& p1, bool two,
+                                          Real w, int k, int j, int i) {
+  Real c = phi(k, j, i) > 0 ? phi(k, j, i) : Real(0);
+  if (two) c += w * (p1(k, j, i) > 0 ? p1(k, j, i) : Real(0));
+  return c;
+}
+
 constexpr double kConcGrains = 1e-6;  // φ^g below which a cell's c does not shape slopes
 // thinc_bvd: the jump |back| + |ahead| of a concentration between a cell's two
 // neighbours below which the cell is no front and keeps superbee's face values
@@ -645,14 +654,18 @@ void PhaseTransport::face_fluxes_n(const Fields& f, double gx, double gz, const 
         auto one = [&](int ja, int ia, int jb, int ib, int sa, int sb, Real a, Real U, Real gn,
                        const CellMajorArray& fwd, const CellMajorArray& bwd, const RealArray2D& mk,
                        int jo, int io, const CellMajorArray& sfwd, const CellMajorArray& sbwd) {
-          if (traces)
-            for (int k = 0; k < nphase; ++k) sfwd(k, jo, io) = 0, sbwd(k, jo, io) = 0;
+          auto no_swaps = [&]() {
+            if (traces)
+              for (int k = 0; k < nphase; ++k) sfwd(k, jo, io) = 0, sbwd(k, jo, io) = 0;
+          };
           if (!(a > 0)) {
             for (int k = 0; k < nphase; ++k) fwd(k, jo, io) = 0, bwd(k, jo, io) = 0;
             mk(jo, io) = 0;
+            no_swaps();
             return;
           }
           if (!((live(ja, ia) | live(jb, ib)) & 1)) {  // no grains within reach: air alone
+            no_swaps();
             for (int k = 0; k < nphase - 1; ++k) fwd(k, jo, io) = 0, bwd(k, jo, io) = 0;
             fwd(nphase - 1, jo, io) = U > 0 ? U : Real(0);
             bwd(nphase - 1, jo, io) = U > 0 ? Real(0) : -U;
@@ -750,15 +763,14 @@ double PhaseTransport::max_substep(const RealArray3D& phi, const RealArray3D* ph
   const auto p1 = phi1 ? *phi1 : phi;
   const bool two = phi1 != nullptr;
   const Real area = grid_.dx * grid_.dx, w = w1;
-  const Real trace = trace_fraction_ * (two ? 1 + w1 : 1);
+  const Real trace = trace_threshold(two, w1);
   double m = 1e300;
   par_min_2d(
       "transport_max_substep", r.js, r.je, r.is, r.ie,
       KOKKOS_LAMBDA(int j, int i, double& acc) {
         if (!(kappa(j, i) > 0) || !(live(j, i) & bit)) return;
         for (int k = 0; k < nphase; ++k) {
-          Real c = phi(k, j, i) > 0 ? phi(k, j, i) : Real(0);
-          if (two) c += w * (p1(k, j, i) > 0 ? p1(k, j, i) : Real(0));
+          const Real c = stage_content(phi, p1, two, w, k, j, i);
           const Real l = traces && c < trace ? loss(k, j, i) - sloss(k, j, i) : loss(k, j, i);
           if (!(l > 0)) continue;
           const double v = (c + kTrace) * keff(j, i) * area / l;
@@ -784,7 +796,8 @@ void PhaseTransport::limit_swaps(const RealArray3D& phi, const RealArray3D* phi1
   const auto keff = kappa_eff_;
   const auto p1 = phi1 ? *phi1 : phi;
   const bool two = phi1 != nullptr;
-  const Real trace = trace_fraction_ * (two ? 2 : 1);
+  const Real w = 1;  // SSP-RK(2,2): the second stage's content is φ⁰ + φ¹
+  const Real trace = trace_threshold(two, w);
   const Real area = grid_.dx * grid_.dx, H = hs;
   const int nphase = phases_;
   const auto live = live_;
@@ -798,8 +811,7 @@ void PhaseTransport::limit_swaps(const RealArray3D& phi, const RealArray3D* phi1
           Real th = 1;
           const Real sl = theta(k, j, i);
           if (here && sl > 0) {
-            Real c = phi(k, j, i) > 0 ? phi(k, j, i) : Real(0);
-            if (two) c += p1(k, j, i) > 0 ? p1(k, j, i) : Real(0);
+            const Real c = stage_content(phi, p1, two, w, k, j, i);
             if (c < trace) {
               const Real allow =
                   Real(kTransportCfl) * (c + kTrace) * keff(j, i) * area / H - (loss(k, j, i) - sl);

@@ -255,6 +255,8 @@ class PhaseTransport {
   CellMajorArray swap_loss_;        // its swaps' part, then their factor θ (trace fraction)
   DevArray2D<int> swap_limited_;    // 1 where a phase's θ < 1
   double trace_fraction_ = 0;       // numerics.transport_trace_fraction
+  // The content below which a phase is a trace (per unit of the stage's 1 + w1).
+  double trace_threshold(bool two, double w1) const { return trace_fraction_ * (two ? 1 + w1 : 1); }
   Kokkos::View<int*, MemSpace> line_face_;  // i of the widest open z-face of line j, −1 none
   Kokkos::View<int*, MemSpace> group_start_, group_cells_;  // CSR: group g's cells (j·cx + i)
   int groups_ = 0, merged_ = 0;
