@@ -67,6 +67,7 @@ PhaseTransport::PhaseTransport(const Problem& p)
       scheme_(p.config.numerics.transport_scheme),
       limiter_(p.config.numerics.transport_limiter),
       thinc_beta_(p.config.numerics.thinc_beta),
+      thinc_still_cells_(p.config.numerics.thinc_still_cells),
       integrator_(p.config.numerics.transport_integrator),
       split_air_(p.config.numerics.air_expulsion == AirExpulsion::Split) {
   phases_ = law_.species + 1;
@@ -403,6 +404,13 @@ void PhaseTransport::reconstruct_n(const Fields& f) {
   const auto kappa = cut_.volume_fraction;
   const auto ax = cut_.flow_aperture_x, az = cut_.flow_aperture_z;
   const auto face = face_;
+  const auto ux = ux_, uz = uz_;
+  const auto pf = pair_f_;
+  const auto diff = diff_;
+  const Real inv_h = 1 / grid_.dx;
+  // numerics.thinc_still_cells per revolution of the drum, as a speed (0 without rotation).
+  const Real still = thinc_still_cells_ * grid_.dx * std::fabs(omega_) / (2 * M_PI);
+  const int npair = law_.pairs();
   const int nphase_all = phases_;
   const SlopeLimiter lim = limiter_;
   const bool bvd = limiter_ == SlopeLimiter::ThincBvd;
@@ -461,6 +469,30 @@ void PhaseTransport::reconstruct_n(const Fields& f) {
           return g;
         };
         const bool own_ok = conc(j, i, c0) > kConcGrains;
+        // thinc_bvd: a still cell keeps superbee's face values. Every speed
+        // that carries a concentration through its faces is below `still`: the
+        // faces' a u, and f and 𝒟/Δx of the cell and of its open neighbours
+        // (a face takes the two cells' mean). Found where a choice needs it.
+        int still_here = still > 0 ? -1 : 0;  // −1: not yet known
+        auto is_still = [&]() {
+          if (still_here < 0) {
+            auto fastest = [&](int jj, int ii) {  // f of every pair and 𝒟/Δx
+              Real v = diff(jj, ii);
+              for (int q = 0; q < npair; ++q) v = pf(q, jj, ii) > v ? pf(q, jj, ii) : v;
+              return v;
+            };
+            Real v = fastest(j, i);
+            const Real us[4] = {ux(j, i), ux(j, i + 1), uz(j, i), uz(j + 1, i)};
+            for (int s = 0; s < 4; ++s) {
+              if (!open[s]) continue;
+              const Real a = std::fabs(us[s]) * inv_h, b = fastest(nj[s], ni[s]);
+              v = a > v ? a : v;
+              v = b > v ? b : v;
+            }
+            still_here = v < still ? 1 : 0;
+          }
+          return still_here == 1;
+        };
         for (int s = 0; s < 4; ++s) ok[s] = own_ok && open[s] && conc(nj[s], ni[s], cn[s]) > kConcGrains;
         int big = 0;
         for (int k = 1; k < n; ++k)
@@ -484,7 +516,7 @@ void PhaseTransport::reconstruct_n(const Fields& f) {
             const Real ahead = ok[2 * d + 1] ? cn[2 * d + 1][k] - c0[k] : Real(0);
             Real off[2];
             face_offsets(lim, back, ahead, off[0], off[1]);
-            if (bvd && !(std::fabs(back) + std::fabs(ahead) < Real(kThincMinJump))) {
+            if (bvd && !(std::fabs(back) + std::fabs(ahead) < Real(kThincMinJump)) && !is_still()) {
               // Boundary variation diminishing (Sun, Inaba & Xiao 2016): the
               // candidate whose face values jump less against the neighbours'
               // candidates of the same kind (no front, kThincMinJump: superbee's).

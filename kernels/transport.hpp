@@ -210,6 +210,7 @@ class PhaseTransport {
   TransportScheme scheme_ = TransportScheme::SecondOrder;
   SlopeLimiter limiter_ = SlopeLimiter::Koren;
   double thinc_beta_ = 3.5;  // numerics.thinc_beta (limiter_ ThincBvd)
+  double thinc_still_cells_ = 1;  // numerics.thinc_still_cells (limiter_ ThincBvd)
   TransportIntegrator integrator_ = TransportIntegrator::SspRk22;
   bool split_air_ = false;
   int phases_ = 0;  // n + 1

@@ -147,7 +147,8 @@ TEST(Config, DifferencesNameExactlyTheChangedKeys) {
   EXPECT_TRUE(notes.predates_linking && notes.predates_check_tolerance);
   EXPECT_TRUE(notes.predates_air_expulsion && notes.predates_solver_levers);
   EXPECT_TRUE(notes.predates_deflation && notes.predates_interface_solve);
-  EXPECT_TRUE(notes.predates_viscous_cycle);
+  EXPECT_TRUE(notes.predates_viscous_cycle && notes.predates_thinc_still);
+  EXPECT_EQ(old.numerics.thinc_still_cells, 0);
   EXPECT_EQ(old.numerics.viscous_deflation, 0);
   EXPECT_EQ(old.numerics.viscous_interface_solve, InterfaceSolve::Off);
   EXPECT_EQ(old.numerics.viscous_cycle, ViscousCycle::V);
@@ -170,7 +171,8 @@ TEST(Config, DifferencesNameExactlyTheChangedKeys) {
   EXPECT_FALSE(notes.predates_linking || notes.predates_check_tolerance ||
                notes.predates_air_expulsion || notes.predates_solver_levers ||
                notes.predates_deflation || notes.predates_interface_solve ||
-               notes.predates_viscous_cycle);
+               notes.predates_viscous_cycle || notes.predates_thinc_still);
+  EXPECT_EQ(current.numerics.thinc_still_cells, 1);
   EXPECT_EQ(current.numerics.viscous_initial_guess, ViscousGuess::Previous);
   EXPECT_EQ(current.numerics.viscous_interface_solve, InterfaceSolve::Auto);
   EXPECT_EQ(current.numerics.viscous_cycle, ViscousCycle::Auto);

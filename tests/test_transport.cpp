@@ -348,10 +348,13 @@ struct Carried {
 };
 template <class Profile>
 Carried carry_along_channel(const std::string& scheme, Profile profile,
-                            const std::string& limiter = "koren") {
+                            const std::string& limiter = "koren",
+                            const std::vector<std::string>& extra = {}) {
   const double dx = kChannelDx, L = kChannelL, U = 1;
-  Problem p = channel_problem("channel", {"numerics.transport_scheme=\"" + scheme + "\"",
-                                          "numerics.transport_limiter=\"" + limiter + "\""});
+  std::vector<std::string> o{"numerics.transport_scheme=\"" + scheme + "\"",
+                             "numerics.transport_limiter=\"" + limiter + "\""};
+  o.insert(o.end(), extra.begin(), extra.end());
+  Problem p = channel_problem("channel", o);
   const auto& r = p.grid.range;
   auto phi = Kokkos::create_mirror_view_and_copy(HostSpace(), p.fields.phase_fraction);
   auto kappa = Kokkos::create_mirror_view_and_copy(HostSpace(), p.cut.volume_fraction);
@@ -1028,4 +1031,33 @@ TEST(Transport, ThincBvdLeavesJumpsBelowItsThresholdToSuperbee) {
   // Measured: 0 and 0.069 (with no threshold: 0.051 and 0.069).
   EXPECT_EQ(apart[0], 0.0);
   EXPECT_GT(apart[1], 0.02);
+}
+
+// numerics.thinc_still_cells: in a drum turning once a second, the channel's
+// 1 mm cells moving at U = 1 m/s are still below 1000 cells per revolution.
+// Above the channel's speed every cell keeps superbee's face values; below it,
+// or without rotation, every cell makes thinc_bvd's choice, bit for bit.
+TEST(Transport, ThincBvdLeavesStillCellsToSuperbee) {
+  auto with = [&](const char* limiter, double still, const char* rpm) {
+    std::vector<std::string> o{std::string("drum.rotation_rpm=") + rpm,
+                               "numerics.thinc_still_cells=" + std::to_string(still)};
+    return carry_along_channel("second_order", square, limiter, o).c;
+  };
+  const auto sb = with("superbee", 0, "60"), tb = with("thinc_bvd", 0, "60");
+  const auto still = with("thinc_bvd", 2000, "60"), moving = with("thinc_bvd", 500, "60");
+  const auto resting = with("thinc_bvd", 2000, "0");
+  double tb_sb = 0, still_sb = 0, moving_tb = 0, resting_tb = 0;
+  for (size_t m = 0; m < sb.size(); ++m) {
+    tb_sb = std::max(tb_sb, std::fabs(tb[m] - sb[m]));
+    still_sb = std::max(still_sb, std::fabs(still[m] - sb[m]));
+    moving_tb = std::max(moving_tb, std::fabs(moving[m] - tb[m]));
+    resting_tb = std::max(resting_tb, std::fabs(resting[m] - tb[m]));
+  }
+  std::printf("thinc_bvd against superbee %.3g; still cells against superbee %.3g, moving cells "
+              "against thinc_bvd %.3g, no rotation against thinc_bvd %.3g\n",
+              tb_sb, still_sb, moving_tb, resting_tb);
+  EXPECT_GT(tb_sb, 0.02);  // measured 0.0615
+  EXPECT_EQ(still_sb, 0.0);
+  EXPECT_EQ(moving_tb, 0.0);
+  EXPECT_EQ(resting_tb, 0.0);
 }

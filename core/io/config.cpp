@@ -370,6 +370,9 @@ Config run_config_from_text(const std::string& text, const std::string& source,
   n.predates_viscous_cycle =
       !text_sets_key(text, "numerics.viscous_cycle") && !overridden("numerics.viscous_cycle");
   if (n.predates_viscous_cycle) cfg.numerics.viscous_cycle = ViscousCycle::V;
+  n.predates_thinc_still = !text_sets_key(text, "numerics.thinc_still_cells") &&
+                           !overridden("numerics.thinc_still_cells");
+  if (n.predates_thinc_still) cfg.numerics.thinc_still_cells = 0;
   if (!text_sets_key(text, "numerics.pressure_tolerance") && !overridden("numerics.pressure_tolerance"))
     cfg.numerics.pressure_tolerance = 1e-12;
   if (notes) *notes = n;

@@ -126,6 +126,7 @@ struct NumericsConfig {
   TransportScheme transport_scheme = TransportScheme::SecondOrder;
   SlopeLimiter transport_limiter = SlopeLimiter::ThincBvd;
   double thinc_beta = 3.5;  // steepness of thinc_bvd's tanh profile across a cell
+  double thinc_still_cells = 1;  // thinc_bvd: slower cells (cells per revolution) keep superbee
   TransportIntegrator transport_integrator = TransportIntegrator::SspRk22;
   bool transport_skip_grain_free = true;  // no transport work two cells from any grains
   double transport_trace_fraction = 0;  // phases below it: swaps limited, not the substep
@@ -210,7 +211,8 @@ bool text_sets_key(const std::string& text, const std::string& key);
 // numerics.pressure_tolerance, at 1e-12); without
 // numerics.viscous_deflation with the plain viscous CG; without
 // numerics.viscous_interface_solve without it; without numerics.viscous_cycle
-// with V-cycles; without
+// with V-cycles; without numerics.thinc_still_cells with every cell choosing
+// (0); without
 // run.check_tolerance it ran under the fixed 1e-10 of those versions (unless
 // an override gives it: then the override's value). `notes`, when given, lists
 // what applied.
@@ -222,6 +224,7 @@ struct RunConfigNotes {
   bool predates_deflation = false;         // ran the viscous CG without deflation
   bool predates_interface_solve = false;   // ran the V-cycle without the interface solve
   bool predates_viscous_cycle = false;     // ran V-cycles in the coupled viscous multigrid
+  bool predates_thinc_still = false;       // ran thinc_bvd's choice in every cell
 };
 Config run_config_from_text(const std::string& text, const std::string& source,
                             const std::vector<std::string>& overrides = {},

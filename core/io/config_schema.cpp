@@ -533,6 +533,14 @@ std::vector<KeySpec> build() {
       "numerics.thinc_beta", [](auto& c) -> auto& { return c.numerics.thinc_beta; }, kPositive,
       "steepness of the THINC profile of numerics.transport_limiter = \"thinc_bvd\" (the "
       "tanh's slope across one cell; larger is sharper)"));
+  k.push_back(real(
+      "numerics.thinc_still_cells",
+      [](auto& c) -> auto& { return c.numerics.thinc_still_cells; }, kNonNegative,
+      "numerics.transport_limiter = \"thinc_bvd\": a cell whose face velocities, segregation "
+      "and diffusion velocities all stay below this many cells per revolution of the drum "
+      "keeps superbee's face values without the choice (the bed turning with the drum, whose "
+      "fronts move less than a cell in a revolution; half the reconstruction's time in a "
+      "segregated drum); 0: every cell chooses"));
   k.push_back(choice<TransportIntegrator>(
       "numerics.transport_integrator",
       [](auto& c) -> auto& { return c.numerics.transport_integrator; },
