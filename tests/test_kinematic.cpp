@@ -14,6 +14,7 @@
 #include "kinematic.hpp"
 #include "setup.hpp"
 #include "transport.hpp"
+#include "worst_checks.hpp"
 
 using namespace drumseg;
 
@@ -153,8 +154,8 @@ TEST(Kinematic, TransportConservesStaysBoundedAndSegregates) {
                                        "segregation.air_velocity=0.5"});
     PhaseTransport tr(p);
     KinematicFlow flow(p);
-    const PhaseCheck c0 = check_phases(p);
-    double t = 0, drift = 0, lo = 0, hi = 1, dev = 0;
+    WorstChecks w(check_phases(p));
+    double t = 0;
     int steps = 0, substeps = 0;
     std::string limit;
     while (t < 2 - 1e-12) {
@@ -162,11 +163,9 @@ TEST(Kinematic, TransportConservesStaysBoundedAndSegregates) {
       flow.set_flow(t + 0.5 * dt, tr);
       substeps += tr.advance_with_fluxes(p.fields, flow.strain(), t, dt).substeps;
       t += dt, ++steps;
-      const PhaseCheck c = check_phases(p);
-      for (size_t k = 0; k < c.mass.size(); ++k)
-        drift = std::max(drift, std::fabs(c.mass[k] / c0.mass[k] - 1));
-      lo = std::min(lo, c.min_phi), hi = std::max(hi, c.max_phi), dev = std::max(dev, c.max_sum_error);
+      w.add(check_phases(p));
     }
+    const double lo = w.lo, hi = w.hi, dev = w.dev, drift = w.drift;
     auto phi = Kokkos::create_mirror_view_and_copy(HostSpace(), p.fields.phase_fraction);
     auto kappa = Kokkos::create_mirror_view_and_copy(HostSpace(), p.cut.volume_fraction);
     const double S = segregation_intensity(p, phi, kappa, 0);
@@ -201,25 +200,21 @@ TEST(Kinematic, SplitAirExpulsionConvergesToTheCoupledTransport) {
     Problem p = kinematic_problem(48, {std::string("numerics.air_expulsion=\"") + air + "\""});
     PhaseTransport tr(p);
     KinematicFlow flow(p);
-    const PhaseCheck c0 = check_phases(p);
+    WorstChecks w(check_phases(p));
     const double end = 0.24;
     const int steps = int(std::lround(end / dt));
     substeps = 0;
-    double drift = 0, lo = 0, hi = 1, dev = 0;
     for (int s = 0; s < steps; ++s) {
       const double t = s * dt;
       flow.set_flow(t + 0.5 * dt, tr);
       substeps += tr.advance_with_fluxes(p.fields, flow.strain(), t, dt).substeps;
-      const PhaseCheck c = check_phases(p);
-      for (size_t k = 0; k < c.mass.size(); ++k)
-        drift = std::max(drift, std::fabs(c.mass[k] / c0.mass[k] - 1));
-      lo = std::min(lo, c.min_phi), hi = std::max(hi, c.max_phi), dev = std::max(dev, c.max_sum_error);
+      w.add(check_phases(p));
     }
     // Either way every step conserves and stays bounded.
-    EXPECT_GE(lo, -1e-13) << air;
-    EXPECT_LE(hi, 1 + 1e-13) << air;
-    EXPECT_LT(dev, 1e-13) << air;
-    EXPECT_LT(drift, 1e-13) << air;
+    EXPECT_GE(w.lo, -1e-13) << air;
+    EXPECT_LE(w.hi, 1 + 1e-13) << air;
+    EXPECT_LT(w.dev, 1e-13) << air;
+    EXPECT_LT(w.drift, 1e-13) << air;
     return Kokkos::create_mirror_view_and_copy(HostSpace(), p.fields.phase_fraction);
   };
   Problem p = kinematic_problem(48);

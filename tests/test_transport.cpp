@@ -19,6 +19,7 @@
 #include "setup.hpp"
 #include "synthetic_fields.hpp"
 #include "transport.hpp"
+#include "worst_checks.hpp"
 
 using namespace drumseg;
 
@@ -849,19 +850,15 @@ TEST(Transport, SplitAirExpulsionConservesNextToSmallCellGroups) {
   ASSERT_GT(seeded, 0);
   Kokkos::deep_copy(p.fields.phase_fraction, phi);
   PhaseTransport tr(p);
-  const PhaseCheck c0 = check_phases(p);
-  double drift = 0, lo = 0, dev = 0;
+  WorstChecks w(check_phases(p));
   for (int step = 0; step < 5; ++step) {
     tr.advance(p.fields, step * 2e-3, 2e-3);
-    const PhaseCheck c = check_phases(p);
-    for (size_t k = 0; k < c.mass.size(); ++k)
-      drift = std::max(drift, std::fabs(c.mass[k] / c0.mass[k] - 1));
-    lo = std::min(lo, c.min_phi), dev = std::max(dev, c.max_sum_error);
+    w.add(check_phases(p));
   }
-  std::printf("  5 steps: mass drift %.3g, min phi %.3g, max |sum - 1| %.3g\n", drift, lo, dev);
-  EXPECT_LT(drift, 1e-13);
-  EXPECT_GE(lo, -1e-13);
-  EXPECT_LT(dev, 1e-13);
+  std::printf("  5 steps: mass drift %.3g, min phi %.3g, max |sum - 1| %.3g\n", w.drift, w.lo, w.dev);
+  EXPECT_LT(w.drift, 1e-13);
+  EXPECT_GE(w.lo, -1e-13);
+  EXPECT_LT(w.dev, 1e-13);
 }
 
 // numerics.transport_trace_fraction: a phase below the fraction no longer sets
@@ -875,7 +872,7 @@ TEST(Transport, TraceFractionLimitsTheSwapsOfTracesInsteadOfTheSubstep) {
   struct Outcome {
     int substeps = 0;
     double drift = 0, lo = 0, hi = 0, dev = 0, sink = 0;
-  };
+  };  // the worst checks over the steps, how far the small grains sank
   auto run = [](const char* fraction) {
     Problem p = stirred_drum("traces", 5, "split",
                              std::string("numerics.transport_trace_fraction=") + fraction);
@@ -900,18 +897,14 @@ TEST(Transport, TraceFractionLimitsTheSwapsOfTracesInsteadOfTheSubstep) {
     };
     PhaseTransport tr(p);
     tr.set_constant_rates(2.0, 0);
-    const PhaseCheck c0 = check_phases(p);
+    WorstChecks w(check_phases(p));
     const double z0 = height();
     Outcome o;
-    o.lo = 1, o.hi = 0;
     for (int step = 0; step < 5; ++step) {
       o.substeps += tr.advance(p.fields, step * 2e-3, 2e-3).substeps;
-      const PhaseCheck c = check_phases(p);
-      for (size_t k = 0; k < c.mass.size(); ++k)
-        o.drift = std::max(o.drift, std::fabs(c.mass[k] / c0.mass[k] - 1));
-      o.lo = std::min(o.lo, c.min_phi), o.hi = std::max(o.hi, c.max_phi);
-      o.dev = std::max(o.dev, c.max_sum_error);
+      w.add(check_phases(p));
     }
+    o.drift = w.drift, o.lo = w.lo, o.hi = w.hi, o.dev = w.dev;
     o.sink = z0 - height();
     std::printf("trace fraction %s: %d substeps in 5 steps, small grains %.3g mm lower; mass "
                 "drift %.3g, phi in [%.3g, 1 + %.3g], max |sum - 1| %.3g\n",
