@@ -472,7 +472,9 @@ void PhaseTransport::reconstruct_n(const Fields& f) {
         // thinc_bvd: a still cell keeps superbee's face values. Every speed
         // that carries a concentration through its faces is below `still`: the
         // faces' a u, and f and 𝒟/Δx of the cell and of its open neighbours
-        // (a face takes the two cells' mean). Found where a choice needs it.
+        // (a face takes the two cells' mean) that this evaluation works in
+        // (the others' rates are those of an earlier one, and none of their
+        // faces carries grains). Found where a choice needs it.
         int still_here = still > 0 ? -1 : 0;  // −1: not yet known
         auto is_still = [&]() {
           if (still_here < 0) {
@@ -485,7 +487,8 @@ void PhaseTransport::reconstruct_n(const Fields& f) {
             const Real us[4] = {ux(j, i), ux(j, i + 1), uz(j, i), uz(j + 1, i)};
             for (int s = 0; s < 4; ++s) {
               if (!open[s]) continue;
-              const Real a = std::fabs(us[s]) * inv_h, b = fastest(nj[s], ni[s]);
+              const Real a = std::fabs(us[s]) * inv_h;
+              const Real b = live(nj[s], ni[s]) & bit ? fastest(nj[s], ni[s]) : Real(0);
               v = a > v ? a : v;
               v = b > v ? b : v;
             }
