@@ -165,18 +165,17 @@ TEST(Kinematic, TransportConservesStaysBoundedAndSegregates) {
       t += dt, ++steps;
       w.add(check_phases(p));
     }
-    const double lo = w.lo, hi = w.hi, dev = w.dev, drift = w.drift;
     auto phi = Kokkos::create_mirror_view_and_copy(HostSpace(), p.fields.phase_fraction);
     auto kappa = Kokkos::create_mirror_view_and_copy(HostSpace(), p.cut.volume_fraction);
     const double S = segregation_intensity(p, phi, kappa, 0);
     S_of[run] = S;
     std::printf("kinematic, %s (%s): %d steps (%d substeps) to t = 2 s, S = %.4f; phi in [%.2g, 1 + %.2g], "
                 "max |sum - 1| %.2g, mass drift %.2g\n",
-                scheme, limiter, steps, substeps, S, lo, hi - 1, dev, drift);
-    EXPECT_GE(lo, -1e-13);
-    EXPECT_LE(hi, 1 + 1e-13);
-    EXPECT_LT(dev, 1e-13);
-    EXPECT_LT(drift, 1e-13);
+                scheme, limiter, steps, substeps, S, w.lo, w.hi - 1, w.dev, w.drift);
+    EXPECT_GE(w.lo, -1e-13);
+    EXPECT_LE(w.hi, 1 + 1e-13);
+    EXPECT_LT(w.dev, 1e-13);
+    EXPECT_LT(w.drift, 1e-13);
     EXPECT_GT(S, 0.02);  // the avalanche has begun to segregate the mixture
   }
   // thinc_bvd keeps the avalanche's large-grain skin that superbee's faces

@@ -871,8 +871,9 @@ TEST(Transport, SplitAirExpulsionConservesNextToSmallCellGroups) {
 TEST(Transport, TraceFractionLimitsTheSwapsOfTracesInsteadOfTheSubstep) {
   struct Outcome {
     int substeps = 0;
-    double drift = 0, lo = 0, hi = 0, dev = 0, sink = 0;
-  };  // the worst checks over the steps, how far the small grains sank
+    WorstChecks checks{PhaseCheck{}};
+    double sink = 0;  // how far the small grains' mean height fell
+  };
   auto run = [](const char* fraction) {
     Problem p = stirred_drum("traces", 5, "split",
                              std::string("numerics.transport_trace_fraction=") + fraction);
@@ -897,28 +898,28 @@ TEST(Transport, TraceFractionLimitsTheSwapsOfTracesInsteadOfTheSubstep) {
     };
     PhaseTransport tr(p);
     tr.set_constant_rates(2.0, 0);
-    WorstChecks w(check_phases(p));
-    const double z0 = height();
     Outcome o;
+    o.checks = WorstChecks(check_phases(p));
+    const double z0 = height();
     for (int step = 0; step < 5; ++step) {
       o.substeps += tr.advance(p.fields, step * 2e-3, 2e-3).substeps;
-      w.add(check_phases(p));
+      o.checks.add(check_phases(p));
     }
-    o.drift = w.drift, o.lo = w.lo, o.hi = w.hi, o.dev = w.dev;
     o.sink = z0 - height();
     std::printf("trace fraction %s: %d substeps in 5 steps, small grains %.3g mm lower; mass "
                 "drift %.3g, phi in [%.3g, 1 + %.3g], max |sum - 1| %.3g\n",
-                fraction, o.substeps, 1e3 * o.sink, o.drift, o.lo, o.hi - 1, o.dev);
+                fraction, o.substeps, 1e3 * o.sink, o.checks.drift, o.checks.lo, o.checks.hi - 1,
+                o.checks.dev);
     return o;
   };
   const Outcome off = run("0"), on = run("0.01");
   // Measured: 15 against 5 substeps; 17.2 and 15.6 mm.
   EXPECT_LE(2 * on.substeps, off.substeps);
   for (const Outcome* o : {&off, &on}) {
-    EXPECT_LT(o->drift, 1e-13);
-    EXPECT_GE(o->lo, -1e-13);
-    EXPECT_LE(o->hi, 1 + 1e-13);
-    EXPECT_LT(o->dev, 1e-13);
+    EXPECT_LT(o->checks.drift, 1e-13);
+    EXPECT_GE(o->checks.lo, -1e-13);
+    EXPECT_LE(o->checks.hi, 1 + 1e-13);
+    EXPECT_LT(o->checks.dev, 1e-13);
   }
   EXPECT_GT(on.sink, 0.8 * off.sink);
   EXPECT_LT(on.sink, 1.25 * off.sink);
