@@ -581,6 +581,11 @@ Config restart_config(const RunOptions& opt, const std::string& checkpoint) {
     std::printf("restart: %s predates numerics.thinc_still_cells; continuing with thinc_bvd's "
                 "choice in every cell, as it was run\n",
                 checkpoint.c_str());
+  if (notes.predates_streamline_order &&
+      cfg.numerics.transport_scheme == TransportScheme::SecondOrder)
+    std::printf("restart: %s predates numerics.transport_streamline_order; continuing with "
+                "the reconstruction's face states alone, as it was run\n",
+                checkpoint.c_str());
   if (notes.predates_check_tolerance)
     std::printf("restart: %s predates run.check_tolerance; continuing with the checks at "
                 "1e-10, as it was run (--set run.check_tolerance=1e-12 for the new default)\n",

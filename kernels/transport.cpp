@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <utility>
 
 #include "cell_groups.hpp"
 #include "forces.hpp"
@@ -72,6 +73,8 @@ PhaseTransport::PhaseTransport(const Problem& p)
       split_air_(p.config.numerics.air_expulsion == AirExpulsion::Split) {
   phases_ = law_.species + 1;
   skip_grain_free_ = p.config.numerics.transport_skip_grain_free;
+  streamline_order_ = scheme_ == TransportScheme::SecondOrder &&
+                      p.config.numerics.transport_streamline_order;
   trace_fraction_ = scheme_ == TransportScheme::SecondOrder &&
                             integrator_ == TransportIntegrator::SspRk22
                         ? p.config.numerics.transport_trace_fraction
@@ -87,6 +90,7 @@ PhaseTransport::PhaseTransport(const Problem& p)
   diff_ = RealArray2D("diffusion_rate", cz, cx);
   inertial_ = RealArray2D("inertial_number", cz, cx);
   face_ = CellMajorArray("face_states", 4 * (phases_ + 1), cz, cx);
+  if (streamline_order_) face_out_ = CellMajorArray("face_states_out", 4 * (phases_ + 1), cz, cx);
   const int stages = scheme_ != TransportScheme::SecondOrder           ? 1
                      : integrator_ == TransportIntegrator::SspRk32 ? 3
                                                                    : 2;
@@ -579,6 +583,130 @@ void PhaseTransport::reconstruct_n(const Fields& f) {
 
 void PhaseTransport::reconstruct(const Fields& f) {
   with_phases([&](auto np) { reconstruct_n<decltype(np)::value>(f); });
+  if (streamline_order_) streamline_faces(f);
+}
+
+// numerics.transport_streamline_order (docs/transport.md, "Streamline
+// order"). In a cell whose boundary has two inflow faces next to each other
+// and two outflow faces, the stream function runs along the boundary from the
+// corner P where an inflow face meets an outflow face: up the outflow arc
+// (counter-clockwise) and, by the same amounts, up the inflow arc (clockwise).
+// A streamline enters and leaves at the same value, so each outflow face
+// takes the inflow over its own range of values. The concentrations entering
+// through an inflow face are the upwind neighbour's face states there. Each
+// outflow face adds to its reconstructed concentration c_f the difference
+// between the grain-weighted mean of what enters over its range and that of
+// all that enters, kept within the cell's, c_f's and the inflow's values and
+// in [2c − 1, 2c] (as the limiters keep c_f). In a steady flow along which c
+// is constant, each outflow face then carries what its streamlines bring to
+// it; the cell's own reconstruction would give both faces its one profile,
+// mixing the flow across itself (the false diffusion of face-by-face
+// upwinding where the flow crosses the grid). Other cells, the grain total,
+// the air and the core marker keep the reconstruction's face states.
+template <int NP>
+void PhaseTransport::streamline_faces_n(const Fields& f) {
+  Kokkos::deep_copy(face_out_.v, face_.v);
+  const auto phi = f.phase_fraction;
+  const auto kappa = cut_.volume_fraction;
+  const auto in = face_, out = face_out_;
+  const auto ux = ux_, uz = uz_;
+  const auto live = live_;
+  const int bit = live_bits_;
+  const int nphase_all = phases_;
+  par_for_spans_where(
+      "transport_streamline_order", cells_,
+      KOKKOS_LAMBDA(int j, int i) { return (live(j, i) & bit) != 0; },
+      KOKKOS_LAMBDA(int j, int i) {
+        const int n = (NP > 0 ? NP : nphase_all) - 1;
+        if (!(kappa(j, i) > 0)) return;
+        // Faces counter-clockwise: S, E, N, W. Their outward volume fluxes,
+        // their sides in face_, the neighbours across them and their sides
+        // towards this cell.
+        const Real F[4] = {-uz(j, i), ux(j, i + 1), uz(j + 1, i), -ux(j, i)};
+        const int side[4] = {2, 1, 3, 0}, nside[4] = {3, 0, 2, 1};
+        const int nj[4] = {j - 1, j, j + 1, j}, ni[4] = {i, i + 1, i, i - 1};
+        int q0 = -1, changes = 0;  // q0: the inflow face before P
+        for (int q = 0; q < 4; ++q) {
+          if (F[q] == 0) return;
+          const bool a_in = F[q] < 0, b_in = F[(q + 1) % 4] < 0;
+          if (a_in != b_in) ++changes, q0 = a_in ? q : q0;
+        }
+        // Two in, then two out (one in or one out gives every outflow face the same).
+        if (changes != 2 || q0 < 0 || !(F[(q0 + 2) % 4] > 0) || !(F[(q0 + 3) % 4] < 0)) return;
+        const int ins[2] = {q0, (q0 + 3) % 4}, outs[2] = {(q0 + 1) % 4, (q0 + 2) % 4};
+        Real g0 = 0, c0[kMaxPhases];
+        for (int k = 0; k < n; ++k) g0 += phi(k, j, i) > 0 ? phi(k, j, i) : Real(0);
+        if (!(g0 > Real(kConcGrains))) return;
+        for (int k = 0; k < n; ++k) c0[k] = (phi(k, j, i) > 0 ? phi(k, j, i) : Real(0)) / g0;
+        // The inflow: ranges [lo, hi) of the stream function, grain face states.
+        Real lo[2], hi[2], gi[2], ci[2][kMaxPhases], mean[kMaxPhases], wsum = 0;
+        for (int k = 0; k < n; ++k) mean[k] = 0;
+        for (int a = 0; a < 2; ++a) {
+          const int q = ins[a], jj = nj[q], ii = ni[q], s = nside[q];
+          if (!(live(jj, ii) & bit)) return;  // its face states are not this evaluation's
+          lo[a] = a == 0 ? Real(0) : hi[0];
+          hi[a] = lo[a] - F[q];
+          // Grains below kConcGrains shape nothing (as in the reconstruction):
+          // a trace's c, whatever it is, would widen the limits below.
+          Real g = 0;
+          for (int k = 0; k < n; ++k) g += in(4 * k + s, jj, ii);
+          gi[a] = g > Real(kConcGrains) ? g : Real(0);
+          for (int k = 0; k < n; ++k) {
+            ci[a][k] = gi[a] > 0 ? in(4 * k + s, jj, ii) / g : Real(0);
+            mean[k] += (hi[a] - lo[a]) * gi[a] * ci[a][k];
+          }
+          wsum += (hi[a] - lo[a]) * gi[a];
+        }
+        if (!(wsum > 0)) return;
+        for (int k = 0; k < n; ++k) mean[k] /= wsum;
+        int big = 0;
+        for (int k = 1; k < n; ++k)
+          if (c0[k] > c0[big]) big = k;
+        Real olo = 0;
+        for (int b = 0; b < 2; ++b) {
+          const int q = outs[b], s = side[q];
+          const Real ohi = olo + F[q];
+          Real w = 0, mapped[kMaxPhases];
+          for (int k = 0; k < n; ++k) mapped[k] = 0;
+          for (int a = 0; a < 2; ++a) {
+            const Real l = olo > lo[a] ? olo : lo[a], h = ohi < hi[a] ? ohi : hi[a];
+            if (!(h > l)) continue;
+            w += (h - l) * gi[a];
+            for (int k = 0; k < n; ++k) mapped[k] += (h - l) * gi[a] * ci[a][k];
+          }
+          olo = ohi;
+          Real g = 0;
+          for (int k = 0; k < n; ++k) g += in(4 * k + s, j, i);
+          if (!(w > 0) || !(g > Real(kConcGrains))) continue;
+          Real cf[kMaxPhases], others = 0;
+          for (int k = 0; k < n; ++k) {
+            if (k == big) continue;
+            const Real cs = in(4 * k + s, j, i) / g;
+            Real mn = c0[k] < cs ? c0[k] : cs, mx = c0[k] > cs ? c0[k] : cs;
+            for (int a = 0; a < 2; ++a)
+              if (gi[a] > 0) mn = ci[a][k] < mn ? ci[a][k] : mn, mx = ci[a][k] > mx ? ci[a][k] : mx;
+            const Real lo2 = 2 * c0[k] - 1, hi2 = 2 * c0[k];
+            mn = lo2 > mn ? lo2 : mn;
+            mx = hi2 < mx ? hi2 : mx;
+            const Real v = cs + mapped[k] / w - mean[k];
+            cf[k] = v < mn ? mn : (v > mx ? mx : v);
+            others += cf[k];
+          }
+          if (others > 1) continue;  // (only with three or more species)
+          Real sum = 0;
+          for (int k = 0; k < n; ++k) {
+            if (k == big) continue;
+            out(4 * k + s, j, i) = g * cf[k];
+            sum += g * cf[k];
+          }
+          out(4 * big + s, j, i) = g - sum > 0 ? g - sum : Real(0);
+        }
+      });
+  std::swap(face_, face_out_);
+}
+
+void PhaseTransport::streamline_faces(const Fields& f) {
+  with_phases([&](auto np) { streamline_faces_n<decltype(np)::value>(f); });
 }
 
 // The face states of drumseg 0.9's first-order scheme: φ ± s/2 with slopes

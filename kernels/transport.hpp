@@ -26,6 +26,11 @@
 //     f and 𝒟 face means of the two cells; air expulsion the cell values (it
 //     acts only at the free surface, a front of its compressive flux, where
 //     face states would only shorten the substeps it sets);
+//   - numerics.transport_streamline_order (default on): in a cell with two
+//     inflow and two outflow faces, each outflow face's concentrations are
+//     shifted towards the inflow that its streamlines bring (stream-function
+//     order along the cell's boundary), within the values around
+//     (streamline_faces);
 //   - SSP-RK2 (Heun) substeps: φ¹ = φ⁰ + Δt L(φ⁰), φ = φ⁰ + ½Δt (L(φ⁰) + L(φ¹)),
 //     as the conservative update of φ⁰ with the mean of the two stages' face
 //     fluxes.
@@ -101,6 +106,9 @@ class PhaseTransport {
   // max over cells of |Σ_faces U| / max over faces |U| (0 when no flow).
   double relative_divergence() const;
 
+  // The face states of the last reconstruction (tests): face_states()(4 q +
+  // side, j, i), side W, E, S, N; q = phases, then the core marker.
+  const CellMajorArray& face_states() const { return face_; }
   const RealArray2D& flux_x() const { return ux_; }
   const RealArray2D& flux_z() const { return uz_; }
   int merged_cells() const { return merged_; }
@@ -122,6 +130,8 @@ class PhaseTransport {
   void compute_rates(const Fields& f, const RealArray2D& strain);
   void reconstruct(const Fields& f);
   void reconstruct_first_order(const Fields& f);
+  // numerics.transport_streamline_order: after reconstruct (second order).
+  void streamline_faces(const Fields& f);
   void face_fluxes(const Fields& f, double gx, double gz, const FaceFluxes& out);
   // w1: the weight of phi1 in the content (phi + w1 phi1). With a trace
   // fraction, the swaps of the phases below it do not count (limit_swaps).
@@ -165,6 +175,8 @@ class PhaseTransport {
   void compute_rates_n(const Fields& f, const RealArray2D& strain);
   template <int NP>
   void reconstruct_n(const Fields& f);
+  template <int NP>
+  void streamline_faces_n(const Fields& f);
   template <int NP>
   void face_fluxes_n(const Fields& f, double gx, double gz, const FaceFluxes& out);
   template <int NP>
@@ -227,6 +239,8 @@ class PhaseTransport {
   RealArray2D diff_;                // 𝒟/Δx per cell, m/s
   RealArray2D inertial_;            // I per cell
   CellMajorArray face_;             // face states: 4 (q) + side (W, E, S, N); q = phases, marker
+  bool streamline_order_ = false;   // numerics.transport_streamline_order
+  CellMajorArray face_out_;         // its output, then swapped with face_
   FaceFluxes stage_[3];             // the RK stages' face fluxes
   // Where an evaluation works (numerics.transport_skip_grain_free): bit 0 a
   // cell within one cell of grains above kTrace (its faces carry grains),

@@ -90,6 +90,10 @@ TEST(Config, BadInputIsRejectedNamingTheKey) {
        {"numerics.transport_trace_fraction=0.01", "numerics.transport_integrator=\"ssprk32\""},
        "numerics.transport_trace_fraction",
        "ssprk22"},
+      {"",
+       {"numerics.transport_streamline_order=true", "numerics.transport_scheme=\"first_order\""},
+       "numerics.transport_streamline_order",
+       "second_order"},
   };
   for (const auto& b : cases) {
     try {
@@ -148,7 +152,9 @@ TEST(Config, DifferencesNameExactlyTheChangedKeys) {
   EXPECT_TRUE(notes.predates_air_expulsion && notes.predates_solver_levers);
   EXPECT_TRUE(notes.predates_deflation && notes.predates_interface_solve);
   EXPECT_TRUE(notes.predates_viscous_cycle && notes.predates_thinc_still);
+  EXPECT_TRUE(notes.predates_streamline_order);
   EXPECT_EQ(old.numerics.thinc_still_cells, 0);
+  EXPECT_FALSE(old.numerics.transport_streamline_order);
   EXPECT_EQ(old.numerics.viscous_deflation, 0);
   EXPECT_EQ(old.numerics.viscous_interface_solve, InterfaceSolve::Off);
   EXPECT_EQ(old.numerics.viscous_cycle, ViscousCycle::V);
@@ -171,8 +177,10 @@ TEST(Config, DifferencesNameExactlyTheChangedKeys) {
   EXPECT_FALSE(notes.predates_linking || notes.predates_check_tolerance ||
                notes.predates_air_expulsion || notes.predates_solver_levers ||
                notes.predates_deflation || notes.predates_interface_solve ||
-               notes.predates_viscous_cycle || notes.predates_thinc_still);
+               notes.predates_viscous_cycle || notes.predates_thinc_still ||
+               notes.predates_streamline_order);
   EXPECT_EQ(current.numerics.thinc_still_cells, 1);
+  EXPECT_TRUE(current.numerics.transport_streamline_order);
   EXPECT_EQ(current.numerics.viscous_initial_guess, ViscousGuess::Previous);
   EXPECT_EQ(current.numerics.viscous_interface_solve, InterfaceSolve::Auto);
   EXPECT_EQ(current.numerics.viscous_cycle, ViscousCycle::Auto);
@@ -185,4 +193,13 @@ TEST(Config, DifferencesNameExactlyTheChangedKeys) {
   EXPECT_FALSE(text_sets_key("# viscous_link_fraction = 0\n[numerics]\n", "numerics.viscous_link_fraction"));
   EXPECT_TRUE(text_sets_key("[numerics]\nviscous_link_fraction = 0\n", "numerics.viscous_link_fraction"));
   EXPECT_TRUE(changeable_on_restart("run.end_time") && !changeable_on_restart("drum.fill"));
+}
+
+// The first-order scheme has no face states for numerics.transport_streamline_order
+// to order: a configuration that asks for the scheme alone runs it without the
+// option (refused only where the option is given, above).
+TEST(Config, FirstOrderSchemeRunsWithoutTheStreamlineOrder) {
+  const Config c = parse_config_string("", "f", {"numerics.transport_scheme=\"first_order\""});
+  EXPECT_FALSE(c.numerics.transport_streamline_order);
+  EXPECT_TRUE(parse_config_string("", "s", {}).numerics.transport_streamline_order);
 }

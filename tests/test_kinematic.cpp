@@ -145,13 +145,16 @@ TEST(Kinematic, CellsAcrossTheSurfaceAndTheBaseGetTheirGrainsShare) {
 }
 
 TEST(Kinematic, TransportConservesStaysBoundedAndSegregates) {
-  double S_of[3] = {0, 0, 0};
-  for (int run = 0; run < 3; ++run) {
+  double S_of[4] = {0, 0, 0, 0};
+  for (int run = 0; run < 4; ++run) {
     const char* scheme = run == 2 ? "first_order" : "second_order";
-    const char* limiter = run == 1 ? "thinc_bvd" : "superbee";
+    const char* limiter = run == 1 || run == 3 ? "thinc_bvd" : "superbee";
+    const bool streamlines = run == 3;
     Problem p = kinematic_problem(64, {std::string("numerics.transport_scheme=\"") + scheme + "\"",
                                        std::string("numerics.transport_limiter=\"") + limiter + "\"",
-                                       "segregation.air_velocity=0.5"});
+                                       "segregation.air_velocity=0.5",
+                                       std::string("numerics.transport_streamline_order=") +
+                                           (streamlines ? "true" : "false")});
     PhaseTransport tr(p);
     KinematicFlow flow(p);
     WorstChecks w(check_phases(p));
@@ -169,9 +172,10 @@ TEST(Kinematic, TransportConservesStaysBoundedAndSegregates) {
     auto kappa = Kokkos::create_mirror_view_and_copy(HostSpace(), p.cut.volume_fraction);
     const double S = segregation_intensity(p, phi, kappa, 0);
     S_of[run] = S;
-    std::printf("kinematic, %s (%s): %d steps (%d substeps) to t = 2 s, S = %.4f; phi in [%.2g, 1 + %.2g], "
+    std::printf("kinematic, %s (%s%s): %d steps (%d substeps) to t = 2 s, S = %.4f; phi in [%.2g, 1 + %.2g], "
                 "max |sum - 1| %.2g, mass drift %.2g\n",
-                scheme, limiter, steps, substeps, S, w.lo, w.hi - 1, w.dev, w.drift);
+                scheme, limiter, streamlines ? ", streamline order" : "", steps, substeps, S, w.lo,
+                w.hi - 1, w.dev, w.drift);
     EXPECT_GE(w.lo, -1e-13);
     EXPECT_LE(w.hi, 1 + 1e-13);
     EXPECT_LT(w.dev, 1e-13);

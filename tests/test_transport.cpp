@@ -1055,3 +1055,84 @@ TEST(Transport, ThincBvdLeavesStillCellsToSuperbee) {
   EXPECT_EQ(moving_tb, 0.0);
   EXPECT_EQ(resting_tb, 0.0);
 }
+
+// numerics.transport_streamline_order: the channel holds c = 0.2 of species 0
+// above z = 0 and 0.6 below; a uniform flow (u, w) = (U, −U/2) crosses the
+// grid's rows. The cells just below the interface take in 0.6 through the
+// west face and 0.2 through the north face (the neighbours' superbee face
+// states, which are flat here) and let out through the south and east faces.
+// In stream-function order from their south-west corner, the south face
+// carries streamlines from the west face only and the east face half of the
+// west's and all of the north's: mapped 0.6 and 0.4, against 0.4667 for the
+// whole inflow. So the east face takes 0.6 + 0.4 − 0.4667 = 0.5333 and the
+// south face stays at 0.6 (0.7333 is above every value around). The flow
+// turned back (−U, U/2) does the same to the cells just above the interface:
+// west face 0.2 + 0.0667, north face 0.2. Off, every face keeps the cell's c,
+// and so does every face of a cell with one inflow face.
+TEST(Transport, StreamlineOrderSendsTheInflowOnAlongItsStreamlines) {
+  auto faces = [](bool on, double sign, bool one_in = false) {
+    Problem p = channel_problem(
+        "streamline", {"numerics.transport_limiter=\"superbee\"",
+                       "numerics.transport_skip_grain_free=false",
+                       std::string("numerics.transport_streamline_order=") + (on ? "true" : "false")});
+    const auto& r = p.grid.range;
+    auto phi = Kokkos::create_mirror_view_and_copy(HostSpace(), p.fields.phase_fraction);
+    auto kappa = Kokkos::create_mirror_view_and_copy(HostSpace(), p.cut.volume_fraction);
+    for (int j = 0; j < r.cells_z(); ++j)
+      for (int i = 0; i < r.cells_x(); ++i) {
+        const bool in = kappa(j, i) > 0;
+        const double c = p.grid.z_centre(j) > 0 ? 0.2 : 0.6;
+        phi(0, j, i) = in ? c : 0;
+        phi(1, j, i) = in ? 1 - c : 0;
+        phi(2, j, i) = in ? 0 : 1;
+      }
+    Kokkos::deep_copy(p.fields.phase_fraction, phi);
+    PhaseTransport tr(p);
+    const double U = sign * 1.0, h = kChannelDx;
+    auto ax = Kokkos::create_mirror_view_and_copy(HostSpace(), p.cut.flow_aperture_x);
+    auto az = Kokkos::create_mirror_view_and_copy(HostSpace(), p.cut.flow_aperture_z);
+    auto ux = Kokkos::create_mirror_view(tr.flux_x());
+    auto uz = Kokkos::create_mirror_view(tr.flux_z());
+    for (int j = 0; j < r.cells_z(); ++j)
+      for (int i = 0; i <= r.cells_x(); ++i) ux(j, i) = ax(j, i) * U * h;
+    for (int j = 0; j <= r.cells_z(); ++j)
+      for (int i = 0; i < r.cells_x(); ++i) uz(j, i) = -az(j, i) * 0.5 * U * h;
+    // Species 0 at the four faces (W, E, S, N) of the middle column's cell
+    // just below (sign > 0) or just above (sign < 0) the interface.
+    int j = r.js;
+    while (!(p.grid.z_centre(j + 1) > 0)) ++j;
+    if (sign < 0) ++j;
+    const int i = (r.is + r.ie) / 2;
+    if (one_in) uz(j + 1, i) = -uz(j + 1, i);  // its north face lets out: one inflow face
+    Kokkos::deep_copy(tr.flux_x(), ux);
+    Kokkos::deep_copy(tr.flux_z(), uz);
+    tr.reconstruct(p.fields);
+    auto fs = Kokkos::create_mirror_view_and_copy(HostSpace(), tr.face_states().v);
+    std::vector<double> v(4);
+    for (int s = 0; s < 4; ++s) v[s] = kHostKernels ? fs(j, i, s) : fs(s, j, i);
+    return v;
+  };
+  const auto below = faces(true, 1), below_off = faces(false, 1);
+  const auto above = faces(true, -1), above_off = faces(false, -1);
+  const auto one_in = faces(true, 1, true);
+  std::printf("below the interface, W E S N: %.6f %.6f %.6f %.6f (off: %.6f %.6f %.6f %.6f)\n",
+              below[0], below[1], below[2], below[3], below_off[0], below_off[1], below_off[2],
+              below_off[3]);
+  std::printf("above, flow turned back: %.6f %.6f %.6f %.6f (off: %.6f %.6f %.6f %.6f)\n", above[0],
+              above[1], above[2], above[3], above_off[0], above_off[1], above_off[2], above_off[3]);
+  for (int s = 0; s < 4; ++s) {
+    EXPECT_NEAR(below_off[s], 0.6, 1e-15);
+    EXPECT_NEAR(above_off[s], 0.2, 1e-15);
+  }
+  EXPECT_NEAR(below[0], 0.6, 1e-15);  // inflow faces keep theirs
+  EXPECT_NEAR(below[3], 0.6, 1e-15);
+  EXPECT_NEAR(below[1], 0.6 + 0.4 - 0.7 / 1.5, 1e-14);  // east: the north's 0.2 goes on east
+  EXPECT_NEAR(below[2], 0.6, 1e-15);                    // south: clipped at the largest value
+  EXPECT_NEAR(above[1], 0.2, 1e-15);
+  EXPECT_NEAR(above[2], 0.2, 1e-15);
+  EXPECT_NEAR(above[0], 0.2 + 0.4 - 0.5 / 1.5, 1e-14);  // west: the south's 0.6 goes on west
+  EXPECT_NEAR(above[3], 0.2, 1e-15);
+  // One inflow face (west) and three outflow faces: all that leaves came in
+  // through the west face, so no face changes.
+  for (int s = 0; s < 4; ++s) EXPECT_NEAR(one_in[s], 0.6, 1e-15);
+}

@@ -192,6 +192,15 @@ void cross_validate(Config& c, const std::set<std::string>& given) {
     fail(c, "numerics.transport_trace_fraction",
          "numerics.transport_trace_fraction > 0 needs numerics.transport_scheme = "
          "\"second_order\" and numerics.transport_integrator = \"ssprk22\"");
+  // The first-order scheme has no face states to order: the option's default
+  // is off there, and only a value given for it is refused.
+  if (c.numerics.transport_scheme != TransportScheme::SecondOrder && c.numerics.transport_streamline_order) {
+    if (given.count("numerics.transport_streamline_order"))
+      fail(c, "numerics.transport_streamline_order",
+           "numerics.transport_streamline_order = true needs numerics.transport_scheme = "
+           "\"second_order\"");
+    c.numerics.transport_streamline_order = false;
+  }
   if (!(c.rheology.mu_d > c.rheology.mu_s))
     fail(c, "rheology.mu_d",
          "rheology.mu_d = " + std::to_string(c.rheology.mu_d) +
@@ -373,6 +382,9 @@ Config run_config_from_text(const std::string& text, const std::string& source,
   n.predates_thinc_still = !text_sets_key(text, "numerics.thinc_still_cells") &&
                            !overridden("numerics.thinc_still_cells");
   if (n.predates_thinc_still) cfg.numerics.thinc_still_cells = 0;
+  n.predates_streamline_order = !text_sets_key(text, "numerics.transport_streamline_order") &&
+                                !overridden("numerics.transport_streamline_order");
+  if (n.predates_streamline_order) cfg.numerics.transport_streamline_order = false;
   if (!text_sets_key(text, "numerics.pressure_tolerance") && !overridden("numerics.pressure_tolerance"))
     cfg.numerics.pressure_tolerance = 1e-12;
   if (notes) *notes = n;

@@ -130,6 +130,7 @@ struct NumericsConfig {
   TransportIntegrator transport_integrator = TransportIntegrator::SspRk22;
   bool transport_skip_grain_free = true;  // no transport work two cells from any grains
   double transport_trace_fraction = 0;  // phases below it: swaps limited, not the substep
+  bool transport_streamline_order = true;  // outflow faces take the inflow in streamline order
   AirExpulsion air_expulsion = AirExpulsion::Split;
   Precision preconditioner_precision = Precision::Double;  // of the multigrid V-cycles
 };
@@ -225,6 +226,7 @@ struct RunConfigNotes {
   bool predates_interface_solve = false;   // ran the V-cycle without the interface solve
   bool predates_viscous_cycle = false;     // ran V-cycles in the coupled viscous multigrid
   bool predates_thinc_still = false;       // ran thinc_bvd's choice in every cell
+  bool predates_streamline_order = false;  // ran without numerics.transport_streamline_order
 };
 Config run_config_from_text(const std::string& text, const std::string& source,
                             const std::vector<std::string>& overrides = {},

@@ -562,6 +562,14 @@ std::vector<KeySpec> build() {
       "surface's large-grain skin, which segregate at metres per second, otherwise set the "
       "substep: docs/transport.md, \"What sets the transport's substeps\"); 0: off, every "
       "phase sets it"));
+  k.push_back(boolean(
+      "numerics.transport_streamline_order",
+      [](auto& c) -> auto& { return c.numerics.transport_streamline_order; },
+      "second-order transport: where two faces of a cell let grains in and two let them "
+      "out, the concentrations leaving through each outflow face are shifted towards those "
+      "that the streamlines bring to it through the inflow faces (in stream-function order "
+      "along the cell's boundary), within the values around; the cell's own reconstruction "
+      "mixes them (the false diffusion across a flow oblique to the grid)"));
   k.push_back(choice<Precision>(
       "numerics.preconditioner_precision",
       [](auto& c) -> auto& { return c.numerics.preconditioner_precision; },
