@@ -603,9 +603,12 @@ void PhaseTransport::reconstruct(const Fields& f) {
 // mixing the flow across itself (the false diffusion of face-by-face
 // upwinding where the flow crosses the grid). Other cells, the grain total,
 // the air and the core marker keep the reconstruction's face states.
+// The output is a second array (a cell reads its neighbours' face states
+// while they change theirs); each cell that an evaluation works in copies its
+// own states into it first. The others' are never read (face_fluxes reads the
+// states of cells within two cells of grains, which are those).
 template <int NP>
 void PhaseTransport::streamline_faces_n(const Fields& f) {
-  Kokkos::deep_copy(face_out_.v, face_.v);
   const auto phi = f.phase_fraction;
   const auto kappa = cut_.volume_fraction;
   const auto in = face_, out = face_out_;
@@ -618,6 +621,7 @@ void PhaseTransport::streamline_faces_n(const Fields& f) {
       KOKKOS_LAMBDA(int j, int i) { return (live(j, i) & bit) != 0; },
       KOKKOS_LAMBDA(int j, int i) {
         const int n = (NP > 0 ? NP : nphase_all) - 1;
+        for (int q = 0; q < 4 * (n + 2); ++q) out(q, j, i) = in(q, j, i);
         if (!(kappa(j, i) > 0)) return;
         // Faces counter-clockwise: S, E, N, W. Their outward volume fluxes,
         // their sides in face_, the neighbours across them and their sides
