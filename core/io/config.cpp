@@ -194,7 +194,8 @@ void cross_validate(Config& c, const std::set<std::string>& given) {
          "\"second_order\" and numerics.transport_integrator = \"ssprk22\"");
   // The first-order scheme has no face states to order: the option's default
   // is off there, and only a value given for it is refused.
-  if (c.numerics.transport_scheme != TransportScheme::SecondOrder && c.numerics.transport_streamline_order) {
+  if (c.numerics.transport_scheme != TransportScheme::SecondOrder &&
+      c.numerics.transport_streamline_order) {
     if (given.count("numerics.transport_streamline_order"))
       fail(c, "numerics.transport_streamline_order",
            "numerics.transport_streamline_order = true needs numerics.transport_scheme = "
