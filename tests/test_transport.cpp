@@ -64,14 +64,21 @@ Problem channel_problem(const char* name, const std::vector<std::string>& extra 
   return make_problem(parse_config_string("", name, o));
 }
 
-// A uniform volume flux U Δx on every open x-face of the channel.
-void uniform_channel_flux(const Problem& p, PhaseTransport& tr, double U) {
+// A uniform volume flux U Δx on every open x-face of the channel, and W Δx
+// on every open z-face where W is given (not divergence-free at the walls).
+void uniform_channel_flux(const Problem& p, PhaseTransport& tr, double U, double W = 0) {
   const auto& r = p.grid.range;
   auto ax = Kokkos::create_mirror_view_and_copy(HostSpace(), p.cut.flow_aperture_x);
   auto ux = Kokkos::create_mirror_view(tr.flux_x());
   for (int j = 0; j < r.cells_z(); ++j)
     for (int i = 0; i <= r.cells_x(); ++i) ux(j, i) = ax(j, i) * U * kChannelDx;
   Kokkos::deep_copy(tr.flux_x(), ux);
+  if (W == 0) return;
+  auto az = Kokkos::create_mirror_view_and_copy(HostSpace(), p.cut.flow_aperture_z);
+  auto uz = Kokkos::create_mirror_view(tr.flux_z());
+  for (int j = 0; j <= r.cells_z(); ++j)
+    for (int i = 0; i < r.cells_x(); ++i) uz(j, i) = az(j, i) * W * kChannelDx;
+  Kokkos::deep_copy(tr.flux_z(), uz);
 }
 
 // The default 70 % drum at 64 cells across with a divergence-free random
@@ -1088,24 +1095,18 @@ TEST(Transport, StreamlineOrderSendsTheInflowOnAlongItsStreamlines) {
       }
     Kokkos::deep_copy(p.fields.phase_fraction, phi);
     PhaseTransport tr(p);
-    const double U = sign * 1.0, h = kChannelDx;
-    auto ax = Kokkos::create_mirror_view_and_copy(HostSpace(), p.cut.flow_aperture_x);
-    auto az = Kokkos::create_mirror_view_and_copy(HostSpace(), p.cut.flow_aperture_z);
-    auto ux = Kokkos::create_mirror_view(tr.flux_x());
-    auto uz = Kokkos::create_mirror_view(tr.flux_z());
-    for (int j = 0; j < r.cells_z(); ++j)
-      for (int i = 0; i <= r.cells_x(); ++i) ux(j, i) = ax(j, i) * U * h;
-    for (int j = 0; j <= r.cells_z(); ++j)
-      for (int i = 0; i < r.cells_x(); ++i) uz(j, i) = -az(j, i) * 0.5 * U * h;
+    uniform_channel_flux(p, tr, sign, -0.5 * sign);
     // Species 0 at the four faces (W, E, S, N) of the middle column's cell
     // just below (sign > 0) or just above (sign < 0) the interface.
     int j = r.js;
     while (!(p.grid.z_centre(j + 1) > 0)) ++j;
     if (sign < 0) ++j;
     const int i = (r.is + r.ie) / 2;
-    if (one_in) uz(j + 1, i) = -uz(j + 1, i);  // its north face lets out: one inflow face
-    Kokkos::deep_copy(tr.flux_x(), ux);
-    Kokkos::deep_copy(tr.flux_z(), uz);
+    if (one_in) {  // its north face lets out: one inflow face
+      auto uz = Kokkos::create_mirror_view_and_copy(HostSpace(), tr.flux_z());
+      uz(j + 1, i) = -uz(j + 1, i);
+      Kokkos::deep_copy(tr.flux_z(), uz);
+    }
     tr.reconstruct(p.fields);
     auto fs = Kokkos::create_mirror_view_and_copy(HostSpace(), tr.face_states().v);
     std::vector<double> v(4);
