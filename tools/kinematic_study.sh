@@ -1,15 +1,17 @@
 #!/usr/bin/env bash
 # The prescribed-flow drum study (docs/verification.md): S(t) of
 # configs/verify/kinematic_drum.toml over one revolution on several grids,
-# with the second-order transport and its thinc_bvd face states (the default,
-# "thinc_bvd"), the same with the superbee limiter ("superbee") and with
-# Koren's ("second_order"), and the first-order scheme ("first_order"). Each
-# run names its limiter, so a run is the same whatever the default.
+# with the second-order transport, its thinc_bvd face states and the
+# streamline order (the default, "streamline"), the same without the
+# streamline order ("thinc_bvd"), with the superbee limiter ("superbee") and
+# with Koren's ("second_order"), both without it, and the first-order scheme
+# ("first_order"). Each run names its limiter and whether it takes the
+# streamline order, so a run is the same whatever the defaults.
 #
 #   tools/kinematic_study.sh [OUT] [GRIDS] [SCHEMES]
 #     OUT      run folders (default runs/kinematic)
 #     GRIDS    cells across the 0.1 m drum (default "50 100 200 400": Δx = 2, 1, 0.5, 0.25 mm)
-#     SCHEMES  default "thinc_bvd superbee second_order first_order"
+#     SCHEMES  default "streamline thinc_bvd superbee second_order first_order"
 #
 # A finished grid is skipped, an interrupted one continued from its checkpoint.
 # Then docs/kinematic/S_kinematic.csv and docs/kinematic/S_kinematic.png are
@@ -20,7 +22,7 @@ set -euo pipefail
 ROOT=$(cd "$(dirname "$0")/.." && pwd)
 OUT=${1:-runs/kinematic}
 GRIDS=${2:-"50 100 200 400"}
-SCHEMES=${3:-"thinc_bvd superbee second_order first_order"}
+SCHEMES=${3:-"streamline thinc_bvd superbee second_order first_order"}
 BIN=${DRUMSEG:-$ROOT/build/drumseg}
 for n in $GRIDS; do
   for s in $SCHEMES; do
@@ -30,9 +32,12 @@ for n in $GRIDS; do
     if [ -f "$dir/checkpoint.h5" ]; then
       "$BIN" run --restart "$dir"
     else
+      off=(--set numerics.transport_streamline_order=false)
       case $s in
-        thinc_bvd | superbee) scheme=(--set numerics.transport_scheme='"second_order"' --set numerics.transport_limiter="\"$s\"") ;;
-        second_order) scheme=(--set numerics.transport_scheme='"second_order"' --set numerics.transport_limiter='"koren"') ;;
+        streamline) scheme=(--set numerics.transport_scheme='"second_order"' --set numerics.transport_limiter='"thinc_bvd"'
+                            --set numerics.transport_streamline_order=true) ;;
+        thinc_bvd | superbee) scheme=(--set numerics.transport_scheme='"second_order"' --set numerics.transport_limiter="\"$s\"" "${off[@]}") ;;
+        second_order) scheme=(--set numerics.transport_scheme='"second_order"' --set numerics.transport_limiter='"koren"' "${off[@]}") ;;
         *) scheme=(--set numerics.transport_scheme="\"$s\"") ;;
       esac
       "$BIN" run "$ROOT/configs/verify/kinematic_drum.toml" --out "$dir" \
@@ -42,7 +47,7 @@ for n in $GRIDS; do
 done
 mkdir -p "$ROOT/docs/kinematic"
 /usr/bin/python3 "$ROOT/tools/plot_kinematic.py" "$OUT" "$ROOT/docs/kinematic"
-for s in second_order superbee thinc_bvd first_order; do
+for s in second_order superbee thinc_bvd streamline first_order; do
   best=""
   for d in "$OUT"/${s}_n*; do
     grep -q '"status": "finished"' "$d/summary.json" 2>/dev/null || continue
