@@ -77,6 +77,7 @@ add_library(drumseg_core STATIC
   kernels/projection.cpp
   kernels/shear_cell.cpp
   kernels/simulation.cpp
+  kernels/refined_transport.cpp
   kernels/transport.cpp
   kernels/viscosity.cpp
   kernels/viscous_multigrid.cpp

@@ -258,6 +258,11 @@ class TimeLoop {
                            &memory);
       sim_->set_solver_memory(memory);
       sim_->set_reference_mass(c_.mass0);
+      if (sim_->transport_grid_restarted())
+        std::printf("restart: the checkpoint's transport grid is not that of "
+                    "numerics.transport_refinement = %d; its cells start from the flow grid's "
+                    "phases, and the mass drift is measured from t = %.6g s\n",
+                    cfg.numerics.transport_refinement, c_.t);
       if (!c_.name.empty()) name_ = c_.name;  // the name the run started with
       writer_.adopt_existing(c_.snapshot_files);
       frames_.set_count(static_cast<int>(c_.frame_files));
@@ -292,7 +297,7 @@ class TimeLoop {
       }
     } else {
       // The S of the last diagnostics row (frame labels between rows use it).
-      row_ = diagnostics_->compute(p, c_.t, sim_->mass_drift(check_phases(p)));
+      row_ = diagnostics_->compute(p, c_.t, sim_->mass_drift(sim_->check()));
       row_.S = c_.last_S.empty() ? row_.S : c_.last_S[0];
       if (c_.last_S.size() == row_.S_species.size()) row_.S_species = c_.last_S;
     }

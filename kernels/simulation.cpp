@@ -15,13 +15,25 @@ std::string sci(double v) {
 }
 }  // namespace
 
+namespace {
+// The finer transport grid of numerics.transport_refinement > 1, its state
+// restricted to the problem's phases; null otherwise.
+std::unique_ptr<RefinedTransport> make_refined(Problem& p) {
+  if (p.config.numerics.transport_refinement <= 1) return nullptr;
+  auto r = std::make_unique<RefinedTransport>(p);
+  r->restrict_to(p.fields);
+  return r;
+}
+}  // namespace
+
 Simulation::Simulation(Problem& problem)
     : p_(problem),
+      refined_(make_refined(problem)),
       flow_(problem.config.problem == ProblemKind::Kinematic ? nullptr : new FlowSolver(problem)),
       kinematic_(problem.config.problem == ProblemKind::Kinematic ? new KinematicFlow(problem)
                                                                   : nullptr),
       transport_(new PhaseTransport(problem)),
-      initial_(check_phases(problem)),
+      initial_(check_phases(refined_ ? refined_->problem() : problem)),
       mass0_(initial_.mass) {}
 
 double Simulation::stable_dt(std::string& limit) const {
@@ -58,7 +70,9 @@ StepResult Simulation::advance(double t, double dt, const std::string& limit, lo
     res.flow.dt = dt;
     res.flow.max_speed = kinematic_->max_speed();
     StageTimer timer(Stage::Transport);
-    res.transport = transport_->advance_with_fluxes(p_.fields, kinematic_->strain(), t, dt);
+    res.transport =
+        refined_ ? refined_->advance(p_.fields, *transport_, kinematic_->strain(), t, dt)
+                 : transport_->advance_with_fluxes(p_.fields, kinematic_->strain(), t, dt);
   } else {
     flow_->save_state();
     res.flow = flow_->step(t, dt);
@@ -87,11 +101,13 @@ StepResult Simulation::advance(double t, double dt, const std::string& limit, lo
                             ", t = " + sci(t + dt) + " s",
                         StepFailure::Kind::Flow, t + dt, dt);
     StageTimer timer(Stage::Transport);
-    res.transport = transport_->advance(p_.fields, t, dt);
+    res.transport = refined_ ? refined_->advance(p_.fields, *transport_,
+                                                 transport_->set_flow(p_.fields), t, dt)
+                             : transport_->advance(p_.fields, t, dt);
   }
   res.dt = dt;
   StageTimer timer(Stage::Checks);
-  res.check = check_phases(p_);
+  res.check = check();
   res.mass_drift = mass_drift(res.check);
   check_step(res.check, res.mass_drift, p_.config.run.check_tolerance, step, t + dt, dt);
   return res;
@@ -129,8 +145,17 @@ void check_step(const PhaseCheck& c, double drift, double tol, long step, double
   }
 }
 
+PhaseCheck Simulation::check() const {
+  return check_phases(refined_ ? refined_->problem() : p_);
+}
+
 SolverMemory Simulation::solver_memory() const {
   SolverMemory m;
+  if (refined_) {
+    m.refined_ratio = refined_->ratio();
+    m.refined_phase_fraction = refined_->problem().fields.phase_fraction;
+    m.refined_core_marker = refined_->problem().fields.core_marker;
+  }
   if (!flow_) return m;
   if (flow_->previous_viscous_dt() > 0) {
     m.previous_viscous_u = flow_->previous_viscous_x();
@@ -146,6 +171,20 @@ SolverMemory Simulation::solver_memory() const {
 }
 
 void Simulation::set_solver_memory(const SolverMemory& m) {
+  const int had = m.refined_phase_fraction.data() ? m.refined_ratio : 0;
+  if (refined_) {
+    Fields& fine = refined_->problem().fields;
+    if (had == refined_->ratio()) {
+      copy_view(fine.phase_fraction, m.refined_phase_fraction);
+      copy_view(fine.core_marker, m.refined_core_marker);
+    } else {
+      refined_->prolong_from(p_.fields);
+    }
+    refined_->restrict_to(p_.fields);
+  }
+  // The transport grid changed: the masses are measured on another grid.
+  transport_grid_restarted_ = had != (refined_ ? refined_->ratio() : 0);
+  if (transport_grid_restarted_) mass0_ = check().mass;
   if (!flow_) return;
   flow_->viscous().krylov().set_deflation_space(m.deflation_u, m.deflation_w, m.ritz);
   flow_->set_previous_viscous(m.previous_viscous_u, m.previous_viscous_w, m.previous_viscous_dt);

@@ -15,6 +15,7 @@
 #include "diagnostics.hpp"
 #include "flow_step.hpp"
 #include "kinematic.hpp"
+#include "refined_transport.hpp"
 #include "setup.hpp"
 #include "transport.hpp"
 
@@ -97,26 +98,44 @@ class Simulation {
   const RealArray2D& flow_state_x() const;
   const RealArray2D& flow_state_z() const;
 
+  // The checks of the phases now: on the transport's grid (the finer one
+  // with numerics.transport_refinement > 1, where the transport conserves).
+  PhaseCheck check() const;
+
   // The checks of the state the Simulation was made with.
   const PhaseCheck& initial_check() const { return initial_; }
   const std::vector<double>& reference_mass() const { return mass0_; }
-  void set_reference_mass(const std::vector<double>& m) { mass0_ = m; }
+  // (Kept as they are when set_solver_memory changed the transport grid.)
+  void set_reference_mass(const std::vector<double>& m) {
+    if (!transport_grid_restarted_) mass0_ = m;
+  }
   double mass_drift(const PhaseCheck& now) const;
 
-  // The solvers' memory between steps (checkpoint.hpp), and back.
+  // The solvers' memory between steps (checkpoint.hpp), and back. With a
+  // finer transport grid, a memory without its state (or with another
+  // refinement's) starts the fine cells from the flow grid's phases, and the
+  // reference masses become the fine grid's then (set_reference_mass keeps
+  // them; transport_grid_restarted() tells).
   SolverMemory solver_memory() const;
   void set_solver_memory(const SolverMemory& m);
+  bool transport_grid_restarted() const { return transport_grid_restarted_; }
+  // The finer transport grid (null with numerics.transport_refinement = 1).
+  RefinedTransport* refined() { return refined_.get(); }
 
   FlowSolver* flow() { return flow_.get(); }
   PhaseTransport& transport() { return *transport_; }
 
  private:
   Problem& p_;
+  // Before the flow solver: its hydrostatic pressure comes from the phases
+  // that the fine grid's initial state restricts to.
+  std::unique_ptr<RefinedTransport> refined_;
   std::unique_ptr<FlowSolver> flow_;
   std::unique_ptr<KinematicFlow> kinematic_;
   std::unique_ptr<PhaseTransport> transport_;
   PhaseCheck initial_;
   std::vector<double> mass0_;
+  bool transport_grid_restarted_ = false;
 };
 
 // The checks of one step of dt to t (throws StepFailure naming what failed).

@@ -1522,6 +1522,10 @@ void PhaseTransport::advance_rk32(Fields& f, const RealArray2D& strain, double t
 }
 
 TransportReport PhaseTransport::advance(Fields& f, double t, double dt) {
+  return advance_with_fluxes(f, set_flow(f), t, dt);
+}
+
+const RealArray2D& PhaseTransport::set_flow(const Fields& f) {
   set_fluxes(f.velocity_x, f.velocity_z);
   const IndexRange r = grid_.range;
   const auto u = f.velocity_x, w = f.velocity_z;
@@ -1532,7 +1536,7 @@ TransportReport PhaseTransport::advance(Fields& f, double t, double dt) {
       "transport_strain_rate", r.js, r.je, r.is, r.ie, KOKKOS_LAMBDA(int j, int i) {
         strain(j, i) = kappa(j, i) > 0 ? cell_strain_rate(u, w, j, i, inv_h) : Real(0);
       });
-  return advance_with_fluxes(f, strain_, t, dt);
+  return strain_;
 }
 
 }  // namespace drumseg

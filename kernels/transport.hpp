@@ -89,6 +89,10 @@ class PhaseTransport {
   // velocity and the pressure now in f.
   TransportReport advance(Fields& f, double t, double dt);
 
+  // The face volume fluxes (set_fluxes) and ‖D‖ per cell of the velocity in
+  // f, without advancing: what advance() moves the phases with.
+  const RealArray2D& set_flow(const Fields& f);
+
   // The same with the volume fluxes already set (set_fluxes or
   // set_volume_fluxes) and given ‖D‖ per cell; for prescribed flows.
   TransportReport advance_with_fluxes(Fields& f, const RealArray2D& strain, double t, double dt);

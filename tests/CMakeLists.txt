@@ -14,6 +14,7 @@ add_executable(drumseg_tests
   test_transport.cpp
   test_kinematic.cpp
   test_simulation.cpp
+  test_refined_transport.cpp
   test_output.cpp
 )
 target_link_libraries(drumseg_tests PRIVATE drumseg_core drumseg_synthetic GTest::gtest)

@@ -2,7 +2,8 @@
 # Checkpoint/restart: a run to 2T in one go, one to T restarted to 2T, one
 # killed with SIGKILL and one stopped with SIGTERM, both restarted: all four
 # end with the same fields, bit for bit, and the same time series; so do a
-# run with the deflated viscous CG and its restart. Reused
+# run with the deflated viscous CG and its restart, and one with a finer
+# transport grid. Reused
 # output folders: a fresh run over a finished or failed run deletes its
 # files, over an unfinished one it is refused, into a live one always.
 # Usage: restart.sh DRUMSEG SOURCE_DIR WORK_DIR
@@ -229,7 +230,7 @@ wait $live && st=0 || st=$?
 # What a solver carries from step to step is part of the checkpoint: with it
 # a run restarted at T gives the fields of the run in one go, bit for bit
 # (without it restored they differ). memory_restart NAME DATASET SETTINGS…:
-# the checkpoint at T holds DATASET.
+# the checkpoint at T holds DATASET, and the two runs' end it alike.
 memory_restart() {
   local name=$1 dataset=$2; shift 2
   "$drumseg" run "$cfg" --out "$work/${name}_once" "${common[@]}" "$@" --set run.end_time=$T2 > "$work/${name}_once.log"
@@ -237,7 +238,8 @@ memory_restart() {
   h5ls "$work/${name}_split/checkpoint.h5" | grep -q "^$dataset " ||
     { echo "$name: no $dataset in the checkpoint"; exit 1; }
   "$drumseg" run --restart "$work/${name}_split" --set run.end_time=$T2 > "$work/${name}2.log"
-  for d in phase_fraction velocity_x velocity_z pressure viscous_velocity_x viscous_velocity_z; do
+  for d in phase_fraction velocity_x velocity_z pressure core_marker viscous_velocity_x viscous_velocity_z \
+           "$dataset"; do
     h5diff "$work/${name}_once/checkpoint.h5" "$work/${name}_split/checkpoint.h5" "/$d" "/$d" \
       || { echo "$name: /$d differs from the run in one go"; exit 1; }
   done
@@ -249,4 +251,24 @@ memory_restart() {
 memory_restart defl deflation_u --set numerics.viscous_deflation=16 \
   --set numerics.viscous_interface_solve='"off"'
 memory_restart extr previous_viscous_velocity_x --set numerics.viscous_initial_guess='"extrapolated"'
-echo "restart: OK (T = $T s + restart to $T2 s, SIGKILL and SIGTERM restarts, the deflated CG's and the extrapolated guess's too: identical to one run; reused folders)"
+# The finer transport grid's phases (numerics.transport_refinement = 2),
+# which differ from the unrefined run's (so the comparisons can tell).
+memory_restart fine refined_phase_fraction --set numerics.transport_refinement=2
+if h5diff -q "$work/once/checkpoint.h5" "$work/fine_once/checkpoint.h5" /phase_fraction /phase_fraction; then
+  echo "the refined transport's run equals the unrefined one: the check proves nothing"; exit 1
+fi
+# A checkpoint without the fine state (removed here) continues from the flow
+# grid's phases and says so.
+"$drumseg" run "$cfg" --out "$work/fine_lost" "${common[@]}" --set run.end_time=$T \
+  --set numerics.transport_refinement=2 > "$work/fine_lost1.log"
+/usr/bin/python3 - "$work/fine_lost/checkpoint.h5" <<'PY'
+import sys, h5py
+with h5py.File(sys.argv[1], "r+") as f:
+    del f["refined_phase_fraction"], f["refined_core_marker"]
+    del f.attrs["refined_ratio"]
+PY
+"$drumseg" run --restart "$work/fine_lost" --set run.end_time=$T2 > "$work/fine_lost2.log"
+grep -q "transport grid is not that of numerics.transport_refinement = 2; its cells start from the flow grid's phases" \
+  "$work/fine_lost2.log" || { cat "$work/fine_lost2.log"; exit 1; }
+grep -q '"status": "finished"' "$work/fine_lost/summary.json"
+echo "restart: OK (T = $T s + restart to $T2 s, SIGKILL and SIGTERM restarts, the deflated CG's, the extrapolated guess's and the finer transport grid's too: identical to one run; reused folders)"

@@ -5,8 +5,10 @@
 # streamline order (the default, "streamline"), the same without the
 # streamline order ("thinc_bvd"), with the superbee limiter ("superbee") and
 # with Koren's ("second_order"), both without it, and the first-order scheme
-# ("first_order"). Each run names its limiter and whether it takes the
-# streamline order, so a run is the same whatever the defaults.
+# ("first_order"), and the default on a transport grid twice as fine as the
+# flow grid of GRIDS ("refined2", numerics.transport_refinement = 2). Each
+# run names its limiter and whether it takes the streamline order, so a run
+# is the same whatever the defaults.
 #
 #   tools/kinematic_study.sh [OUT] [GRIDS] [SCHEMES]
 #     OUT      run folders (default runs/kinematic)
@@ -34,8 +36,10 @@ for n in $GRIDS; do
     else
       off=(--set numerics.transport_streamline_order=false)
       case $s in
-        streamline) scheme=(--set numerics.transport_scheme='"second_order"' --set numerics.transport_limiter='"thinc_bvd"'
-                            --set numerics.transport_streamline_order=true) ;;
+        streamline | refined2)
+          scheme=(--set numerics.transport_scheme='"second_order"' --set numerics.transport_limiter='"thinc_bvd"'
+                  --set numerics.transport_streamline_order=true)
+          if [ "$s" = refined2 ]; then scheme+=(--set numerics.transport_refinement=2); fi ;;
         thinc_bvd | superbee) scheme=(--set numerics.transport_scheme='"second_order"' --set numerics.transport_limiter="\"$s\"" "${off[@]}") ;;
         second_order) scheme=(--set numerics.transport_scheme='"second_order"' --set numerics.transport_limiter='"koren"' "${off[@]}") ;;
         *) scheme=(--set numerics.transport_scheme="\"$s\"") ;;
@@ -47,7 +51,7 @@ for n in $GRIDS; do
 done
 mkdir -p "$ROOT/docs/kinematic"
 /usr/bin/python3 "$ROOT/tools/plot_kinematic.py" "$OUT" "$ROOT/docs/kinematic"
-for s in second_order superbee thinc_bvd streamline first_order; do
+for s in second_order superbee thinc_bvd streamline first_order refined2; do
   best=""
   for d in "$OUT"/${s}_n*; do
     grep -q '"status": "finished"' "$d/summary.json" 2>/dev/null || continue

@@ -156,6 +156,11 @@ void write_checkpoint(const std::string& path, const Problem& p, const RunCounte
       put(file, "previous_viscous_velocity_x", memory.previous_viscous_u);
       put(file, "previous_viscous_velocity_z", memory.previous_viscous_w);
     }
+    if (memory.refined_ratio > 1 && memory.refined_phase_fraction.data()) {
+      attr_scalar(file, "refined_ratio", static_cast<long long>(memory.refined_ratio));
+      put(file, "refined_phase_fraction", memory.refined_phase_fraction);
+      put(file, "refined_core_marker", memory.refined_core_marker);
+    }
     check(H5Fflush(file, H5F_SCOPE_GLOBAL), "flush " + tmp);
   }
   commit_file(tmp, path);
@@ -217,6 +222,16 @@ RunCounters read_checkpoint(const std::string& path, Problem& p, const RealArray
           RealArray2D("previous_viscous_w", viscous_w.extent(0), viscous_w.extent(1));
       get(file, "previous_viscous_velocity_x", memory->previous_viscous_u);
       get(file, "previous_viscous_velocity_z", memory->previous_viscous_w);
+    }
+    if (H5Aexists(file, "refined_ratio") > 0) {
+      const int r = static_cast<int>(read_attr_llong(file, "refined_ratio"));
+      const IndexRange c = p.grid.range, f(c.nx * r, c.nz * r, c.ng);
+      memory->refined_ratio = r;
+      memory->refined_phase_fraction = RealArray3D(
+          "refined_phase_fraction", p.fields.species + 1, f.cells_z(), f.cells_x());
+      memory->refined_core_marker = RealArray2D("refined_core_marker", f.cells_z(), f.cells_x());
+      get(file, "refined_phase_fraction", memory->refined_phase_fraction);
+      get(file, "refined_core_marker", memory->refined_core_marker);
     }
   }
   return c;

@@ -49,13 +49,18 @@ struct RunCounters {
 // continued run stays bitwise: the viscous CG's deflation space (Pcg), its
 // vectors as (n, rows, columns) per velocity component and their Ritz values;
 // the viscous solution of the step before the last and that step's Δt (the
-// extrapolated initial guess; Δt = 0: none).
+// extrapolated initial guess; Δt = 0: none); the finer transport grid's state.
 struct SolverMemory {
   RealArray3D deflation_u, deflation_w;  // empty: none
   std::vector<double> ritz;
   int vectors() const { return deflation_u.data() ? int(deflation_u.extent(0)) : 0; }
   RealArray2D previous_viscous_u, previous_viscous_w;
   double previous_viscous_dt = 0;
+  // numerics.transport_refinement > 1: the phases and core marker of the
+  // transport grid (refined_transport.hpp) and its refinement (0: none).
+  int refined_ratio = 0;
+  RealArray3D refined_phase_fraction;
+  RealArray2D refined_core_marker;
 };
 
 void write_checkpoint(const std::string& path, const Problem& p, const RunCounters& c,

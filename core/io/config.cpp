@@ -202,6 +202,10 @@ void cross_validate(Config& c, const std::set<std::string>& given) {
            "\"second_order\"");
     c.numerics.transport_streamline_order = false;
   }
+  if (c.numerics.transport_refinement > 1 && c.problem == ProblemKind::ShearCell)
+    fail(c, "numerics.transport_refinement",
+         "numerics.transport_refinement > 1 needs a drum (problem.kind = \"drum\" or "
+         "\"kinematic\"); the shear cell has no phase transport");
   if (!(c.rheology.mu_d > c.rheology.mu_s))
     fail(c, "rheology.mu_d",
          "rheology.mu_d = " + std::to_string(c.rheology.mu_d) +

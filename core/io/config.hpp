@@ -131,6 +131,7 @@ struct NumericsConfig {
   bool transport_skip_grain_free = true;  // no transport work two cells from any grains
   double transport_trace_fraction = 0;  // phases below it: swaps limited, not the substep
   bool transport_streamline_order = true;  // outflow faces take the inflow in streamline order
+  int transport_refinement = 1;  // the transport's cells per flow cell along x and z
   AirExpulsion air_expulsion = AirExpulsion::Split;
   Precision preconditioner_precision = Precision::Double;  // of the multigrid V-cycles
 };

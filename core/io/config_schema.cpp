@@ -570,6 +570,13 @@ std::vector<KeySpec> build() {
       "that the streamlines bring to it through the inflow faces (in stream-function order "
       "along the cell's boundary), within the values around; the cell's own reconstruction "
       "mixes them (the false diffusion across a flow oblique to the grid)"));
+  k.push_back(integer(
+      "numerics.transport_refinement",
+      [](auto& c) -> auto& { return c.numerics.transport_refinement; }, 1, 8,
+      "the phase transport on a grid this many times finer than the flow's along x and z: "
+      "the flow grid's face fluxes, interpolated through their stream function, carry the "
+      "phases on the finer cells, whose grain-volume means are the flow grid's phases "
+      "(docs/transport.md, \"A finer transport grid\"); 1: the transport on the flow grid"));
   k.push_back(choice<Precision>(
       "numerics.preconditioner_precision",
       [](auto& c) -> auto& { return c.numerics.preconditioner_precision; },

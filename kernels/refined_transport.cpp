@@ -1,0 +1,244 @@
+#include "refined_transport.hpp"
+
+#include <cmath>
+
+#include "error.hpp"
+#include "initial_state.hpp"
+#include "parallel.hpp"
+
+namespace drumseg {
+
+Problem make_refined_problem(const Problem& coarse, int r) {
+  if (r < 1) throw RunError("internal: a transport refinement below 1");
+  Problem p;
+  p.config = coarse.config;
+  p.config.numerics.cells_across = coarse.config.numerics.cells_across * r;
+  p.drum = coarse.drum;
+  const IndexRange& cr = coarse.grid.range;
+  p.grid.dx = coarse.grid.dx / r;
+  p.grid.range = IndexRange(cr.nx * r, cr.nz * r, cr.ng);
+  p.grid.x0 = coarse.grid.x0;
+  p.grid.z0 = coarse.grid.z0;
+  p.cut = make_cut_cells(p.grid, p.drum);
+  p.fields = make_fields(p.grid, coarse.fields.species);
+  p.surface_height = coarse.surface_height;
+  set_initial_state(p.fields, p.grid, p.cut, p.drum, p.surface_height,
+                    coarse.config.mixture.fractions);
+  return p;
+}
+
+RefinedTransport::RefinedTransport(const Problem& coarse)
+    : r_(coarse.config.numerics.transport_refinement),
+      coarse_grid_(coarse.grid),
+      coarse_kappa_(coarse.cut.volume_fraction),
+      fine_(make_refined_problem(coarse, r_)),
+      transport_(new PhaseTransport(fine_)) {
+  const IndexRange c = coarse_grid_.range, f = fine_.grid.range;
+  psi_coarse_ = RealArray2D("refined_psi_coarse", c.cells_z() + 1, c.cells_x() + 1);
+  psi_fine_ = RealArray2D("refined_psi_fine", f.cells_z() + 1, f.cells_x() + 1);
+  flux_x_ = RealArray2D("refined_flux_x", f.cells_z(), f.cells_x() + 1);
+  flux_z_ = RealArray2D("refined_flux_z", f.cells_z() + 1, f.cells_x());
+  strain_ = RealArray2D("refined_strain", f.cells_z(), f.cells_x());
+}
+
+void RefinedTransport::interpolate_flow(const PhaseTransport& flow, const RealArray2D& strain,
+                                        const RealArray2D& pressure, const RealArray3D& phases) {
+  const IndexRange c = coarse_grid_.range, f = fine_.grid.range;
+  const int r = r_, ng = c.ng;
+  // 1. ψ at the flow grid's corners: 0 along the closed bottom of the domain,
+  //    then up every column of x-faces (U_x = ψ(j + 1, i) − ψ(j, i)). The
+  //    fluxes are divergence-free to round-off, so the z-faces' fluxes are the
+  //    differences along the rows (U_z = ψ(j, i) − ψ(j, i + 1)) as well.
+  const auto ux = flow.flux_x();
+  const auto psic = psi_coarse_;
+  const int ccz = c.cells_z(), ccx = c.cells_x();
+  par_for_1d(
+      "refined_psi_columns", 0, ccx, KOKKOS_LAMBDA(int i) {
+        Real s = 0;
+        psic(0, i) = 0;
+        for (int j = 0; j < ccz; ++j) {
+          s += ux(j, i);
+          psic(j + 1, i) = s;
+        }
+      });
+  // 2. ψ at the fine corners: cubic Lagrange interpolation in x and z of the
+  //    flow grid's corner values (the fine corner k lies at flow-grid corner
+  //    ng + (k − ng)/r), 0 at every corner of a fine face the flow treats as
+  //    closed, so that closed faces carry nothing and every fine cell's
+  //    fluxes telescope to 0.
+  const auto psif = psi_fine_;
+  const auto ax = fine_.cut.flow_aperture_x, az = fine_.cut.flow_aperture_z;
+  const int fcz = f.cells_z(), fcx = f.cells_x();
+  par_for_2d(
+      "refined_psi_fine", 0, fcz, 0, fcx, KOKKOS_LAMBDA(int j, int i) {
+        const bool closed = (j == 0 || !(ax(j - 1, i) > 0)) || (j == fcz || !(ax(j, i) > 0)) ||
+                            (i == 0 || !(az(j, i - 1) > 0)) || (i == fcx || !(az(j, i) > 0));
+        if (closed) {
+          psif(j, i) = 0;
+          return;
+        }
+        // Nodes b − 1 .. b + 2 and weights along one direction.
+        auto weights = [r, ng](int k, int& b, Real w[4]) {
+          const int d = k - ng;  // ≥ 0: a corner with open faces lies inside
+          b = ng + d / r;
+          const int m = d % r;
+          if (m == 0) {
+            w[0] = 0, w[1] = 1, w[2] = 0, w[3] = 0;
+            return;
+          }
+          const Real t = Real(m) / r;
+          w[0] = -t * (t - 1) * (t - 2) / 6;
+          w[1] = (t + 1) * (t - 1) * (t - 2) / 2;
+          w[2] = -(t + 1) * t * (t - 2) / 2;
+          w[3] = (t + 1) * t * (t - 1) / 6;
+        };
+        int bj, bi;
+        Real wj[4], wi[4];
+        weights(j, bj, wj);
+        weights(i, bi, wi);
+        Real s = 0;
+        for (int a = 0; a < 4; ++a) {
+          if (wj[a] == 0) continue;
+          const int jj = bj - 1 + a;
+          for (int b = 0; b < 4; ++b) {
+            if (wi[b] == 0) continue;
+            const int ii = bi - 1 + b;
+            // Nodes beyond the domain's corners lie outside the drum (ψ = 0).
+            if (jj < 0 || jj > ccz || ii < 0 || ii > ccx) continue;
+            s += wj[a] * wi[b] * psic(jj, ii);
+          }
+        }
+        psif(j, i) = s;
+      });
+  // 3. The fine fluxes: differences of ψ, 0 through closed faces.
+  const auto fx = flux_x_, fz = flux_z_;
+  par_for_2d(
+      "refined_fluxes", 0, fcz, 0, fcx, KOKKOS_LAMBDA(int j, int i) {
+        if (j < fcz) fx(j, i) = ax(j, i) > 0 ? psif(j + 1, i) - psif(j, i) : Real(0);
+        if (i < fcx) fz(j, i) = az(j, i) > 0 ? psif(j, i) - psif(j, i + 1) : Real(0);
+      });
+  transport_->set_volume_fluxes(flux_x_, flux_z_);
+  // 4. ‖D‖ of the fine cells: bilinear in the flow grid's cell values
+  //    (centres at flow-grid index ng + (k − ng + ½)/r − ½), among the flow
+  //    cells inside the drum; where none of the four is, the fine cell's own
+  //    flow cell. p: linear from the nearest packed flow cell (φ^g > 0.9) of
+  //    the 3 × 3 around its own, with that cell's gradient (central
+  //    differences among packed cells, one-sided beside others), and ≥ 0; 0
+  //    with no packed cell there. Bilinear weights would reach over the free
+  //    surface to the air cells' p = 0 and give a fine cell at the surface the
+  //    pressure of a quarter of a flow cell's depth (7 Pa at 2 mm, twice the
+  //    𝒞ρ*|g|d̄ that sets the top layer's segregation velocity).
+  const auto kc = coarse_kappa_, kf = fine_.cut.volume_fraction;
+  const auto sc = strain, pc = pressure;
+  const auto phic = phases;
+  const int air = fine_.fields.species;
+  const auto sf = strain_, pf = fine_.fields.pressure;
+  const IndexRange fr = f;
+  par_for_2d(
+      "refined_strain_pressure", 0, fcz - 1, 0, fcx - 1, KOKKOS_LAMBDA(int j, int i) {
+        if (!(kf(j, i) > 0) || j < fr.js || j > fr.je || i < fr.is || i > fr.ie) {
+          sf(j, i) = 0;
+          pf(j, i) = 0;
+          return;
+        }
+        const Real X = ng + (i - ng + Real(0.5)) / r - Real(0.5);
+        const Real Z = ng + (j - ng + Real(0.5)) / r - Real(0.5);
+        const int bi = int(X), bj = int(Z);  // X, Z > 1
+        const Real ti = X - bi, tj = Z - bj;
+        Real ws = 0, s = 0;
+        for (int a = 0; a < 2; ++a)
+          for (int b = 0; b < 2; ++b) {
+            const int jj = bj + a, ii = bi + b;
+            if (!(kc(jj, ii) > 0)) continue;
+            const Real w = (a ? tj : 1 - tj) * (b ? ti : 1 - ti);
+            ws += w;
+            s += w * sc(jj, ii);
+          }
+        const int oj = ng + (j - ng) / r, oi = ng + (i - ng) / r;
+        sf(j, i) = ws > 0 ? s / ws : sc(oj, oi);
+        auto packed = [&](int jj, int ii) {
+          return kc(jj, ii) > 0 && 1 - phic(air, jj, ii) > Real(0.9);
+        };
+        int aj = -1, ai = -1;
+        Real best = 1e30;
+        for (int dj = -1; dj <= 1; ++dj)
+          for (int di = -1; di <= 1; ++di) {
+            const int jj = oj + dj, ii = oi + di;
+            if (!packed(jj, ii)) continue;
+            const Real d = (jj - Z) * (jj - Z) + (ii - X) * (ii - X);
+            if (d < best) best = d, aj = jj, ai = ii;
+          }
+        if (aj < 0) {
+          pf(j, i) = 0;
+          return;
+        }
+        // The gradient per flow cell along one axis: central among packed
+        // cells, else one-sided, else 0.
+        auto slope = [&](bool lo, bool hi, Real pl, Real p0, Real ph) {
+          return lo && hi ? Real(0.5) * (ph - pl) : hi ? ph - p0 : lo ? p0 - pl : Real(0);
+        };
+        const Real p0 = pc(aj, ai);
+        const Real gi = slope(packed(aj, ai - 1), packed(aj, ai + 1), pc(aj, ai - 1), p0,
+                              pc(aj, ai + 1));
+        const Real gj = slope(packed(aj - 1, ai), packed(aj + 1, ai), pc(aj - 1, ai), p0,
+                              pc(aj + 1, ai));
+        const Real pv = p0 + gi * (X - ai) + gj * (Z - aj);
+        pf(j, i) = pv > 0 ? pv : Real(0);
+      });
+}
+
+TransportReport RefinedTransport::advance(Fields& f, const PhaseTransport& flow,
+                                          const RealArray2D& strain, double t, double dt) {
+  interpolate_flow(flow, strain, f.pressure, f.phase_fraction);
+  const TransportReport rep = transport_->advance_with_fluxes(fine_.fields, strain_, t, dt);
+  restrict_to(f);
+  return rep;
+}
+
+RefinedTransport::Levels RefinedTransport::levels(const Fields& f) const {
+  return {fine_.cut.volume_fraction, fine_.fields.phase_fraction, fine_.fields.core_marker,
+          f.phase_fraction, f.core_marker};
+}
+
+void RefinedTransport::restrict_to(Fields& f) const {
+  const IndexRange c = coarse_grid_.range;
+  const int r = r_, ng = c.ng, nph = f.species + 1;
+  const Levels v = levels(f);
+  const auto kf = v.kf, mf = v.mf, mc = v.mc;
+  const auto phif = v.phif, phic = v.phic;
+  par_for_2d(
+      "refined_restrict", c.js, c.je, c.is, c.ie, KOKKOS_LAMBDA(int j, int i) {
+        const int j0 = ng + (j - ng) * r, i0 = ng + (i - ng) * r;
+        Real w = 0, m = 0;
+        for (int b = 0; b < r; ++b)
+          for (int a = 0; a < r; ++a) {
+            w += kf(j0 + b, i0 + a);
+            m += kf(j0 + b, i0 + a) * mf(j0 + b, i0 + a);
+          }
+        if (!(w > 0)) return;
+        for (int q = 0; q < nph; ++q) {
+          Real s = 0;
+          for (int b = 0; b < r; ++b)
+            for (int a = 0; a < r; ++a) s += kf(j0 + b, i0 + a) * phif(q, j0 + b, i0 + a);
+          phic(q, j, i) = s / w;
+        }
+        mc(j, i) = m / w;
+      });
+}
+
+void RefinedTransport::prolong_from(const Fields& f) {
+  const IndexRange fr = fine_.grid.range;
+  const int r = r_, ng = fr.ng, nph = f.species + 1;
+  const Levels v = levels(f);
+  const auto kf = v.kf, mf = v.mf, mc = v.mc;
+  const auto phif = v.phif, phic = v.phic;
+  par_for_2d(
+      "refined_prolong", fr.js, fr.je, fr.is, fr.ie, KOKKOS_LAMBDA(int j, int i) {
+        if (!(kf(j, i) > 0)) return;
+        const int jj = ng + (j - ng) / r, ii = ng + (i - ng) / r;
+        for (int q = 0; q < nph; ++q) phif(q, j, i) = phic(q, jj, ii);
+        mf(j, i) = mc(jj, ii);
+      });
+}
+
+}  // namespace drumseg
