@@ -13,9 +13,7 @@ std::string sci(double v) {
   std::snprintf(b, sizeof b, "%.6g", v);
   return b;
 }
-}  // namespace
 
-namespace {
 // The finer transport grid of numerics.transport_refinement > 1, its state
 // restricted to the problem's phases; null otherwise.
 std::unique_ptr<RefinedTransport> make_refined(Problem& p) {
