@@ -36,8 +36,7 @@ SCHEMES = {"second_order": (0, "-", "second order (Koren)", 1),
 # The panels' titles: the sharp limiters (the default: thinc_bvd with the
 # streamline order; thinc_bvd alone; superbee), then Koren's and the
 # first-order scheme; one colour per grid in both.
-PANELS = ["second order: thinc_bvd + streamline order (the default; dashed: transport grid 2x), "
-          "thinc_bvd, superbee",
+PANELS = ["thinc_bvd + streamline order (default; dashed: transport grid 2x), thinc_bvd, superbee",
           "second order with Koren's limiter, and first order"]
 HEADER = (["scheme", "cells_across", "dx_mm", "status", "t_end_s"] + [f"S_{t}s" for t in TIMES]
           + ["steps", "substeps_per_step", "wall_s"])
