@@ -6,6 +6,7 @@
 #include "error.hpp"
 #include "flow_step.hpp"
 #include "parallel.hpp"
+#include "stream_function.hpp"
 
 namespace drumseg {
 
@@ -101,9 +102,7 @@ void KinematicFlow::set_flow(double t, PhaseTransport& transport) {
         // ψ = 0 on the wall, and at every corner of a face that the flow
         // treats as closed (its mid-point outside the drum), so that closed
         // faces carry no flux and every cell's fluxes still telescope to 0.
-        const bool closed = (j == 0 || !(ax(j - 1, i) > 0)) || (j == cz || !(ax(j, i) > 0)) ||
-                            (i == 0 || !(az(j, i - 1) > 0)) || (i == cx || !(az(j, i) > 0));
-        if (closed || x * x + z * z >= R * R) {
+        if (corner_on_closed_face(ax, az, j, i, cz, cx) || x * x + z * z >= R * R) {
           psi(j, i) = 0;
           return;
         }

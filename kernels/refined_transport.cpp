@@ -5,6 +5,7 @@
 #include "error.hpp"
 #include "initial_state.hpp"
 #include "parallel.hpp"
+#include "stream_function.hpp"
 
 namespace drumseg {
 
@@ -71,9 +72,7 @@ void RefinedTransport::interpolate_flow(const PhaseTransport& flow, const RealAr
   const int fcz = f.cells_z(), fcx = f.cells_x();
   par_for_2d(
       "refined_psi_fine", 0, fcz, 0, fcx, KOKKOS_LAMBDA(int j, int i) {
-        const bool closed = (j == 0 || !(ax(j - 1, i) > 0)) || (j == fcz || !(ax(j, i) > 0)) ||
-                            (i == 0 || !(az(j, i - 1) > 0)) || (i == fcx || !(az(j, i) > 0));
-        if (closed) {
+        if (corner_on_closed_face(ax, az, j, i, fcz, fcx)) {
           psif(j, i) = 0;
           return;
         }
