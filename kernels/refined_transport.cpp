@@ -132,10 +132,9 @@ void RefinedTransport::interpolate_flow(const PhaseTransport& flow, const RealAr
   const auto phic = phases;
   const int air = fine_.fields.species;
   const auto sf = strain_, pf = fine_.fields.pressure;
-  const IndexRange fr = f;
   par_for_2d(
       "refined_strain_pressure", 0, fcz - 1, 0, fcx - 1, KOKKOS_LAMBDA(int j, int i) {
-        if (!(kf(j, i) > 0) || j < fr.js || j > fr.je || i < fr.is || i > fr.ie) {
+        if (!(kf(j, i) > 0) || j < f.js || j > f.je || i < f.is || i > f.ie) {
           sf(j, i) = 0;
           pf(j, i) = 0;
           return;
@@ -194,17 +193,11 @@ TransportReport RefinedTransport::advance(Fields& f, const PhaseTransport& flow,
   return rep;
 }
 
-RefinedTransport::Levels RefinedTransport::levels(const Fields& f) const {
-  return {fine_.cut.volume_fraction, fine_.fields.phase_fraction, fine_.fields.core_marker,
-          f.phase_fraction, f.core_marker};
-}
-
 void RefinedTransport::restrict_to(Fields& f) const {
   const IndexRange c = coarse_grid_.range;
   const int r = r_, ng = c.ng, nph = f.species + 1;
-  const Levels v = levels(f);
-  const auto kf = v.kf, mf = v.mf, mc = v.mc;
-  const auto phif = v.phif, phic = v.phic;
+  const auto kf = fine_.cut.volume_fraction, mf = fine_.fields.core_marker, mc = f.core_marker;
+  const auto phif = fine_.fields.phase_fraction, phic = f.phase_fraction;
   par_for_2d(
       "refined_restrict", c.js, c.je, c.is, c.ie, KOKKOS_LAMBDA(int j, int i) {
         const int j0 = ng + (j - ng) * r, i0 = ng + (i - ng) * r;
@@ -228,9 +221,8 @@ void RefinedTransport::restrict_to(Fields& f) const {
 void RefinedTransport::prolong_from(const Fields& f) {
   const IndexRange fr = fine_.grid.range;
   const int r = r_, ng = fr.ng, nph = f.species + 1;
-  const Levels v = levels(f);
-  const auto kf = v.kf, mf = v.mf, mc = v.mc;
-  const auto phif = v.phif, phic = v.phic;
+  const auto kf = fine_.cut.volume_fraction, mf = fine_.fields.core_marker, mc = f.core_marker;
+  const auto phif = fine_.fields.phase_fraction, phic = f.phase_fraction;
   par_for_2d(
       "refined_prolong", fr.js, fr.je, fr.is, fr.ie, KOKKOS_LAMBDA(int j, int i) {
         if (!(kf(j, i) > 0)) return;

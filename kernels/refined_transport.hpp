@@ -68,17 +68,6 @@ class RefinedTransport {
                         const RealArray2D& pressure, const RealArray3D& phases);
 
  private:
-  // The views restrict_to and prolong_from work on: the fine grid's κ,
-  // phases and core marker, and f's phases and core marker.
-  struct Levels {
-    RealArray2D kf;
-    RealArray3D phif;
-    RealArray2D mf;
-    RealArray3D phic;
-    RealArray2D mc;
-  };
-  Levels levels(const Fields& f) const;
-
   int r_ = 1;
   Grid coarse_grid_;
   RealArray2D coarse_kappa_;

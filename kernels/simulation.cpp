@@ -31,7 +31,7 @@ Simulation::Simulation(Problem& problem)
       kinematic_(problem.config.problem == ProblemKind::Kinematic ? new KinematicFlow(problem)
                                                                   : nullptr),
       transport_(new PhaseTransport(problem)),
-      initial_(check_phases(refined_ ? refined_->problem() : problem)),
+      initial_(check()),
       mass0_(initial_.mass) {}
 
 double Simulation::stable_dt(std::string& limit) const {
