@@ -160,11 +160,15 @@ std::vector<double> fourier_modes(const Problem& p, const HostPhases& phi, int r
   return amp;
 }
 
-Diagnostics::Diagnostics(const std::string& dir, const Problem& p, bool append)
+Diagnostics::Diagnostics(const std::string& dir, const Problem& p, const Problem& transport,
+                         bool append)
     : species_(p.fields.species),
       kappa_(Kokkos::create_mirror_view_and_copy(HostSpace(), p.cut.volume_fraction)),
       ax_(Kokkos::create_mirror_view_and_copy(HostSpace(), p.cut.flow_aperture_x)),
-      az_(Kokkos::create_mirror_view_and_copy(HostSpace(), p.cut.flow_aperture_z)) {
+      az_(Kokkos::create_mirror_view_and_copy(HostSpace(), p.cut.flow_aperture_z)),
+      transport_kappa_(&transport == &p ? kappa_
+                                        : HostField(Kokkos::create_mirror_view_and_copy(
+                                              HostSpace(), transport.cut.volume_fraction))) {
   const std::string path = dir + "/timeseries.csv";
   file_ = std::fopen(path.c_str(), append ? "a" : "w");
   if (!file_) throw RunError("cannot write " + path);
@@ -194,7 +198,8 @@ void Diagnostics::sync() {
   sync_stream(file_, "timeseries.csv");
 }
 
-DiagnosticsRow Diagnostics::compute(const Problem& p, double t, double mass_drift) const {
+DiagnosticsRow Diagnostics::compute(const Problem& p, const Problem& transport, double t,
+                                    double mass_drift) const {
   DiagnosticsRow row;
   row.t = t;
   row.mass_drift = mass_drift;
@@ -202,18 +207,26 @@ DiagnosticsRow Diagnostics::compute(const Problem& p, double t, double mass_drif
   const Grid& g = p.grid;
   const int cx = r.cells_x(), cz = r.cells_z(), air = p.fields.air();
   auto phi = Kokkos::create_mirror_view_and_copy(HostSpace(), p.fields.phase_fraction);
-  auto marker = Kokkos::create_mirror_view_and_copy(HostSpace(), p.fields.core_marker);
   auto u = Kokkos::create_mirror_view_and_copy(HostSpace(), p.fields.velocity_x);
   auto w = Kokkos::create_mirror_view_and_copy(HostSpace(), p.fields.velocity_z);
   const HostField &kappa = kappa_, &ax = ax_, &az = az_;
 
-  for (int k = 0; k < species_; ++k)
-    row.S_species.push_back(segregation_intensity(p, phi, kappa, k));
-  row.S = row.S_species.empty() ? 0 : row.S_species[0];
-  double core = 0;
-  for (int j = r.js; j <= r.je; ++j)
-    for (int i = r.is; i <= r.ie; ++i) core += kappa(j, i) * marker(j, i);
-  row.core_area = core * g.cell_area();
+  // The composition's measures on the grid that carries it.
+  {
+    const auto& tr = transport.grid.range;
+    const HostPhases tphi = &transport == &p ? HostPhases(phi)
+                                             : HostPhases(Kokkos::create_mirror_view_and_copy(
+                                                   HostSpace(), transport.fields.phase_fraction));
+    auto marker = Kokkos::create_mirror_view_and_copy(HostSpace(), transport.fields.core_marker);
+    const HostField& tk = transport_kappa_;
+    for (int k = 0; k < species_; ++k)
+      row.S_species.push_back(segregation_intensity(transport, tphi, tk, k));
+    row.S = row.S_species.empty() ? 0 : row.S_species[0];
+    double core = 0;
+    for (int j = tr.js; j <= tr.je; ++j)
+      for (int i = tr.is; i <= tr.ie; ++i) core += tk(j, i) * marker(j, i);
+    row.core_area = core * transport.grid.cell_area();
+  }
 
   // Free surface: φ^g = 0.5 crossings between cells joined by an open face, lab frame.
   const double th = p.config.omega() * t, ct = std::cos(th), st = std::sin(th);

@@ -4,7 +4,9 @@
 //   phase inside the drum, min/max of every φ, max |Σφ − 1| and the count of
 //   non-finite values.
 // * Diagnostics: one row of DIR/timeseries.csv per output.diagnostics_interval,
-//   computed on a host copy (scheduled output):
+//   computed on a host copy (scheduled output). S and the core area are those
+//   of the grid the phases are transported on (a finer one than the flow's
+//   with numerics.transport_refinement > 1), the rest the flow grid's:
 //     S               Danckwerts segregation intensity of the smallest species,
 //                     cells weighted by φ^g κ (for n ≥ 3 also S_<name> of each);
 //     core_area_m2    Σ κ ψ ΔxΔz of the core marker ψ (grains whose inertial
@@ -62,13 +64,21 @@ std::vector<double> fourier_modes(const Problem& p, const HostPhases& phi, int r
 class Diagnostics {
  public:
   // Opens DIR/timeseries.csv and writes its header (append: adds to the rows
-  // already there, on restart).
-  Diagnostics(const std::string& dir, const Problem& p, bool append = false);
+  // already there, on restart). `transport`: the problem whose grid carries
+  // the phases (p itself, or the finer transport grid of p).
+  Diagnostics(const std::string& dir, const Problem& p, const Problem& transport,
+              bool append = false);
+  Diagnostics(const std::string& dir, const Problem& p, bool append = false)
+      : Diagnostics(dir, p, p, append) {}
   ~Diagnostics();
   Diagnostics(const Diagnostics&) = delete;
   Diagnostics& operator=(const Diagnostics&) = delete;
 
-  DiagnosticsRow compute(const Problem& p, double t, double mass_drift) const;
+  DiagnosticsRow compute(const Problem& p, const Problem& transport, double t,
+                         double mass_drift) const;
+  DiagnosticsRow compute(const Problem& p, double t, double mass_drift) const {
+    return compute(p, p, t, mass_drift);
+  }
   void write(const DiagnosticsRow& row);
   // Every row written so far on disk (fsync), before a checkpoint is committed.
   void sync();
@@ -77,6 +87,7 @@ class Diagnostics {
   std::FILE* file_ = nullptr;
   int species_ = 0;
   HostField kappa_, ax_, az_;  // the cut cells, fixed for the run: copied once
+  HostField transport_kappa_;  // those of the transport grid
 };
 
 }  // namespace drumseg

@@ -249,7 +249,7 @@ class TimeLoop {
         name_(config_name),
         sim_(std::make_unique<Simulation>(p)),
         writer_(dir, p),
-        frames_(dir, p) {
+        frames_(dir, p, sim_->transport_problem()) {
     const Config& cfg = p.config;
     tty_ = isatty(fileno(stdout));
     if (restart) {
@@ -282,22 +282,23 @@ class TimeLoop {
       std::fprintf(log_.get(),
                    "step,t_s,dt_s,dt_limit,max_speed_mps,viscous_iterations,pressure_iterations,"
                    "transport_substeps\n");
-    diagnostics_ = std::make_unique<Diagnostics>(dir, p, restart);
+    diagnostics_ = std::make_unique<Diagnostics>(dir, p, sim_->transport_problem(), restart);
     sim_->set_flow_time(c_.t);  // a prescribed flow: for the outputs at t
     if (!restart) {
       // t = 0: the first of every scheduled output.
       writer_.write(p, 0.0, 0);
       c_.snapshots = c_.snapshot_files = 1;
-      row_ = diagnostics_->compute(p, 0, 0);
+      row_ = diagnostics_->compute(p, sim_->transport_problem(), 0, 0);
       diagnostics_->write(row_);
       c_.diagnostics = 1;
       if (cfg.output.frame_interval > 0) {
-        frames_.write(p, 0, label());
+        frames_.write(sim_->transport_problem(), 0, label());
         c_.frames = c_.frame_files = 1;
       }
     } else {
       // The S of the last diagnostics row (frame labels between rows use it).
-      row_ = diagnostics_->compute(p, c_.t, sim_->mass_drift(sim_->check()));
+      row_ = diagnostics_->compute(p, sim_->transport_problem(), c_.t,
+                                   sim_->mass_drift(sim_->check()));
       row_.S = c_.last_S.empty() ? row_.S : c_.last_S[0];
       if (c_.last_S.size() == row_.S_species.size()) row_.S_species = c_.last_S;
     }
@@ -484,7 +485,7 @@ class TimeLoop {
     if (o.frame_interval > 0)
       while (due(c_.frames, o.frame_interval)) ++c_.frames, frame = true;
     if (diag || at_end) {
-      row_ = diagnostics_->compute(p_, t, drift_);
+      row_ = diagnostics_->compute(p_, sim_->transport_problem(), t, drift_);
       diagnostics_->write(row_);
       std::fflush(log_.get());  // steps.csv is complete up to every diagnostics row
     }
@@ -493,7 +494,7 @@ class TimeLoop {
       c_.snapshot_files = writer_.count();
     }
     if (o.frame_interval > 0 && (frame || at_end)) {
-      frames_.write(p_, t, label());
+      frames_.write(sim_->transport_problem(), t, label());
       c_.frame_files = frames_.count();
     }
   }

@@ -34,6 +34,10 @@ Simulation::Simulation(Problem& problem)
       initial_(check()),
       mass0_(initial_.mass) {}
 
+const Problem& Simulation::transport_problem() const {
+  return refined_ ? refined_->problem() : p_;
+}
+
 double Simulation::stable_dt(std::string& limit) const {
   return flow_ ? flow_->stable_dt(limit) : kinematic_->stable_dt(limit);
 }

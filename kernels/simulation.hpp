@@ -79,6 +79,9 @@ class Simulation {
   explicit Simulation(Problem& problem);
 
   Problem& problem() { return p_; }
+  // The problem whose grid carries the phases: p itself, or its finer
+  // transport grid (numerics.transport_refinement > 1).
+  const Problem& transport_problem() const;
   bool kinematic() const { return kinematic_ != nullptr; }
 
   // The largest stable Δt at this state and what limits it.

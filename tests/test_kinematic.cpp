@@ -14,6 +14,7 @@
 #include "kinematic.hpp"
 #include "setup.hpp"
 #include "transport.hpp"
+#include "test_problems.hpp"
 #include "worst_checks.hpp"
 
 using namespace drumseg;
@@ -21,11 +22,7 @@ using namespace drumseg;
 namespace {
 
 Problem kinematic_problem(int cells, const std::vector<std::string>& extra = {}) {
-  std::vector<std::string> o{"problem.kind=\"kinematic\"", "drum.shape=\"circle\"", "drum.radius=0.1",
-                             "drum.fill=0.7", "drum.rotation_rpm=-2.5",
-                             "numerics.cells_across=" + std::to_string(cells)};
-  o.insert(o.end(), extra.begin(), extra.end());
-  return make_problem(parse_config_string("", "kinematic", o));
+  return kinematic_drum(cells, 0.1, extra);
 }
 
 }  // namespace

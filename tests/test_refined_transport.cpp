@@ -17,6 +17,7 @@
 #include "setup.hpp"
 #include "simulation.hpp"
 #include "transport.hpp"
+#include "test_problems.hpp"
 #include "worst_checks.hpp"
 
 using namespace drumseg;
@@ -24,12 +25,9 @@ using namespace drumseg;
 namespace {
 
 Problem kinematic_problem(int cells, int refinement, const std::vector<std::string>& extra = {}) {
-  std::vector<std::string> o{"problem.kind=\"kinematic\"", "drum.shape=\"circle\"", "drum.radius=0.05",
-                             "drum.fill=0.7", "drum.rotation_rpm=-2.5",
-                             "numerics.cells_across=" + std::to_string(cells),
-                             "numerics.transport_refinement=" + std::to_string(refinement)};
+  std::vector<std::string> o{"numerics.transport_refinement=" + std::to_string(refinement)};
   o.insert(o.end(), extra.begin(), extra.end());
-  return make_problem(parse_config_string("", "kinematic", o));
+  return kinematic_drum(cells, 0.05, o);
 }
 
 template <class V>
@@ -229,6 +227,22 @@ TEST(RefinedTransport, SimulationConservesRestrictsAndSharpens) {
       }
     EXPECT_GT(cut, 50);
     EXPECT_LT(d, 1e-15);
+    // The run's S and core area are those of the transport grid, which the
+    // flow grid's means blur: S differs from the flow grid's.
+    Diagnostics diag(".", p, fp);  // writes ./timeseries.csv (the test folder)
+    const DiagnosticsRow row = diag.compute(p, fp, t, 0);
+    const double s_fine = segregation_intensity(fp, fphi, fk, 0);
+    auto fm = host(fp.fields.core_marker);
+    double core = 0;
+    for (int j = fp.grid.range.js; j <= fp.grid.range.je; ++j)
+      for (int i = fp.grid.range.is; i <= fp.grid.range.ie; ++i) core += fk(j, i) * fm(j, i);
+    core *= fp.grid.cell_area();
+    std::printf("r = %d: S of the transport grid %.6f, of the flow grid %.6f; core area %.6g m2\n", r,
+                row.S, S[r - 1], row.core_area);
+    EXPECT_EQ(row.S, s_fine);
+    EXPECT_GT(std::fabs(row.S - S[r - 1]), 1e-3);
+    EXPECT_NEAR(row.core_area, core, 1e-15);
+    EXPECT_GT(row.core_area, 0);
   }
   EXPECT_GT(S[1], 1.3 * S[0]);
 }

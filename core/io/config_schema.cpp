@@ -575,8 +575,9 @@ std::vector<KeySpec> build() {
       [](auto& c) -> auto& { return c.numerics.transport_refinement; }, 1, 8,
       "the phase transport on a grid this many times finer than the flow's along x and z: "
       "the flow grid's face fluxes, interpolated through their stream function, carry the "
-      "phases on the finer cells, whose grain-volume means are the flow grid's phases "
-      "(docs/transport.md, \"A finer transport grid\"); 1: the transport on the flow grid"));
+      "phases on the finer cells, whose volume-weighted means are the flow grid's phases; S, "
+      "the core area and the frames are the finer cells' (docs/transport.md, \"A finer "
+      "transport grid\"); 1: the transport on the flow grid"));
   k.push_back(choice<Precision>(
       "numerics.preconditioner_precision",
       [](auto& c) -> auto& { return c.numerics.preconditioner_precision; },

@@ -48,12 +48,12 @@ double circumradius(const DrumShape& d) {
 }  // namespace
 
 Image render_frame(const Problem& p, const HostPhases& phi, const HostField& kappa, double t,
-                   const std::string& label) {
+                   const std::string& label, int cells_across) {
   const int n = p.fields.species;
   const auto& r = p.grid.range;
   const auto& names = p.config.mixture.names;
   const int band = 64, margin = 16;
-  int size = std::clamp(3 * r.nx, 480, 1024);
+  int size = std::clamp(3 * (cells_across > 0 ? cells_across : r.nx), 480, 1024);
   size += size % 2;
   const int width = size, height = size + band;  // both even (ffmpeg's yuv420p)
   Image im(width, height, {235, 235, 235});
@@ -162,18 +162,19 @@ Image render_frame(const Problem& p, const HostPhases& phi, const HostField& kap
   return im;
 }
 
-FrameWriter::FrameWriter(const std::string& dir, const Problem& p)
+FrameWriter::FrameWriter(const std::string& dir, const Problem& p, const Problem& transport)
     : frames_dir_(dir + "/frames"),
-      kappa_(Kokkos::create_mirror_view_and_copy(HostSpace(), p.cut.volume_fraction)) {
+      kappa_(Kokkos::create_mirror_view_and_copy(HostSpace(), transport.cut.volume_fraction)),
+      across_(p.grid.range.nx) {
   fs::create_directories(frames_dir_);
 }
 
-std::string FrameWriter::write(const Problem& p, double t, const std::string& label) {
-  auto phi = Kokkos::create_mirror_view_and_copy(HostSpace(), p.fields.phase_fraction);
+std::string FrameWriter::write(const Problem& transport, double t, const std::string& label) {
+  auto phi = Kokkos::create_mirror_view_and_copy(HostSpace(), transport.fields.phase_fraction);
   char name[32];
   std::snprintf(name, sizeof name, "frame_%05d.png", count_);
   const std::string path = frames_dir_ + "/" + name;
-  render_frame(p, phi, kappa_, t, label).write_png(path);
+  render_frame(transport, phi, kappa_, t, label, across_).write_png(path);
   ++count_;
   return path;
 }
