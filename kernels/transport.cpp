@@ -38,6 +38,14 @@ KOKKOS_INLINE_FUNCTION Real van_leer(Real a, Real b) {
   return a * b > 0 ? 2 * a * b / (a + b) : Real(0);
 }
 
+// The cells an evaluation works in: those whose bit of the live mask is set
+// (mark_live).
+struct LiveAt {
+  DevArray2D<int> live;
+  int bit;
+  KOKKOS_INLINE_FUNCTION bool operator()(int j, int i) const { return (live(j, i) & bit) != 0; }
+};
+
 // Excess air and grain total from their own updates a and g: the smaller is
 // kept, the larger is 1 minus it (see the update in substep()).
 KOKKOS_INLINE_FUNCTION void close_air_and_grains(Real a, Real g, Real& air, Real& grains) {
@@ -275,7 +283,7 @@ void PhaseTransport::compute_rates_n(const Fields& f, const RealArray2D& strain)
   const auto live = live_;
   const int bit = live_bits_;
   par_for_spans_where(
-      "transport_rates", cells_, KOKKOS_LAMBDA(int j, int i) { return (live(j, i) & bit) != 0; },
+      "transport_rates", cells_, LiveAt{live, bit},
       KOKKOS_LAMBDA(int j, int i) {
         const int nphase = NP > 0 ? NP : nphase_all;
         const SegregationLaw& s = s_all;
@@ -423,7 +431,7 @@ void PhaseTransport::reconstruct_n(const Fields& f) {
   const int bit = live_bits_;
   par_for_spans_where(
       "transport_reconstruct", cells_,
-      KOKKOS_LAMBDA(int j, int i) { return (live(j, i) & bit) != 0; },
+      LiveAt{live, bit},
       KOKKOS_LAMBDA(int j, int i) {
         const int nphase = NP > 0 ? NP : nphase_all, n = nphase - 1, air = n;
         if (!(kappa(j, i) > 0)) return;
@@ -618,7 +626,7 @@ void PhaseTransport::streamline_faces_n(const Fields& f) {
   const int nphase_all = phases_;
   par_for_spans_where(
       "transport_streamline_order", cells_,
-      KOKKOS_LAMBDA(int j, int i) { return (live(j, i) & bit) != 0; },
+      LiveAt{live, bit},
       KOKKOS_LAMBDA(int j, int i) {
         const int n = (NP > 0 ? NP : nphase_all) - 1;
         for (int q = 0; q < 4 * (n + 2); ++q) out(q, j, i) = in(q, j, i);
@@ -726,7 +734,7 @@ void PhaseTransport::reconstruct_first_order(const Fields& f) {
   const auto live = live_;
   const int bit = live_bits_;
   par_for_spans_where(
-      "transport_slopes", cells_, KOKKOS_LAMBDA(int j, int i) { return (live(j, i) & bit) != 0; },
+      "transport_slopes", cells_, LiveAt{live, bit},
       KOKKOS_LAMBDA(int j, int i) {
         if (!(kappa(j, i) > 0)) return;
         const bool w_open = ax(j, i) > 0, e_open = ax(j, i + 1) > 0;
@@ -899,7 +907,7 @@ double PhaseTransport::max_substep(const RealArray3D& phi, const RealArray3D* ph
   // other losses alone; limit_swaps scales its swaps. swap_loss_ keeps them.
   const bool traces = trace_fraction_ > 0;
   par_for_spans_where(
-      "transport_losses", cells_, KOKKOS_LAMBDA(int j, int i) { return (live(j, i) & bit) != 0; },
+      "transport_losses", cells_, LiveAt{live, bit},
       KOKKOS_LAMBDA(int j, int i) {
         const bool in = kappa(j, i) > 0;
         for (int k = 0; k < nphase; ++k) {
