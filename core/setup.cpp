@@ -5,10 +5,14 @@
 namespace drumseg {
 
 Problem make_problem(const Config& cfg) {
+  return make_problem(cfg, make_grid(make_drum_shape(cfg.drum), cfg.numerics.cells_across));
+}
+
+Problem make_problem(const Config& cfg, const Grid& grid) {
   Problem p;
   p.config = cfg;
   p.drum = make_drum_shape(cfg.drum);
-  p.grid = make_grid(p.drum, cfg.numerics.cells_across);
+  p.grid = grid;
   p.cut = make_cut_cells(p.grid, p.drum);
   p.fields = make_fields(p.grid, cfg.species());
   p.surface_height = free_surface_height(p.drum, cfg.drum.fill);

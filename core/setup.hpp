@@ -17,5 +17,7 @@ struct Problem {
 };
 
 Problem make_problem(const Config& cfg);
+// The same on a given grid of the configuration's drum.
+Problem make_problem(const Config& cfg, const Grid& grid);
 
 }  // namespace drumseg

@@ -3,7 +3,6 @@
 #include <cmath>
 
 #include "error.hpp"
-#include "initial_state.hpp"
 #include "parallel.hpp"
 #include "stream_function.hpp"
 
@@ -11,21 +10,9 @@ namespace drumseg {
 
 Problem make_refined_problem(const Problem& coarse, int r) {
   if (r < 1) throw RunError("internal: a transport refinement below 1");
-  Problem p;
-  p.config = coarse.config;
-  p.config.numerics.cells_across = coarse.config.numerics.cells_across * r;
-  p.drum = coarse.drum;
-  const IndexRange& cr = coarse.grid.range;
-  p.grid.dx = coarse.grid.dx / r;
-  p.grid.range = IndexRange(cr.nx * r, cr.nz * r, cr.ng);
-  p.grid.x0 = coarse.grid.x0;
-  p.grid.z0 = coarse.grid.z0;
-  p.cut = make_cut_cells(p.grid, p.drum);
-  p.fields = make_fields(p.grid, coarse.fields.species);
-  p.surface_height = coarse.surface_height;
-  set_initial_state(p.fields, p.grid, p.cut, p.drum, p.surface_height,
-                    coarse.config.mixture.fractions);
-  return p;
+  Config cfg = coarse.config;
+  cfg.numerics.cells_across *= r;
+  return make_problem(cfg, refined_grid(coarse.grid, r));
 }
 
 RefinedTransport::RefinedTransport(const Problem& coarse)

@@ -148,7 +148,7 @@ void check_step(const PhaseCheck& c, double drift, double tol, long step, double
 }
 
 PhaseCheck Simulation::check() const {
-  return check_phases(refined_ ? refined_->problem() : p_);
+  return check_phases(transport_problem());
 }
 
 SolverMemory Simulation::solver_memory() const {

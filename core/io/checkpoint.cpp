@@ -225,7 +225,7 @@ RunCounters read_checkpoint(const std::string& path, Problem& p, const RealArray
     }
     if (H5Aexists(file, "refined_ratio") > 0) {
       const int r = static_cast<int>(read_attr_llong(file, "refined_ratio"));
-      const IndexRange c = p.grid.range, f(c.nx * r, c.nz * r, c.ng);
+      const IndexRange f = refined_grid(p.grid, r).range;
       memory->refined_ratio = r;
       memory->refined_phase_fraction = RealArray3D(
           "refined_phase_fraction", p.fields.species + 1, f.cells_z(), f.cells_x());

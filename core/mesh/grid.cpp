@@ -18,4 +18,13 @@ Grid make_grid(const DrumShape& drum, int cells_across, int ghost) {
   return g;
 }
 
+Grid refined_grid(const Grid& g, int r) {
+  Grid f;
+  f.dx = g.dx / r;
+  f.range = IndexRange(g.range.nx * r, g.range.nz * r, g.range.ng);
+  f.x0 = g.x0;
+  f.z0 = g.z0;
+  return f;
+}
+
 }  // namespace drumseg

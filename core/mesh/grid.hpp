@@ -23,4 +23,8 @@ struct Grid {
 // dx = (x extent of the drum) / cells_across; `ghost` ghost cells per side.
 Grid make_grid(const DrumShape& drum, int cells_across, int ghost = 2);
 
+// g with every cell split into r × r: the same extent, origin and ghost
+// layers (numerics.transport_refinement's transport grid).
+Grid refined_grid(const Grid& g, int r);
+
 }  // namespace drumseg
