@@ -592,6 +592,11 @@ Config restart_config(const RunOptions& opt, const std::string& checkpoint) {
     std::printf("restart: %s predates numerics.transport_streamline_order; continuing with "
                 "the reconstruction's face states alone, as it was run\n",
                 checkpoint.c_str());
+  if (notes.predates_refined_stencils && cfg.numerics.transport_refinement > 1)
+    std::printf("restart: %s predates numerics.refined_stencils; continuing with the fine "
+                "grid's stream function interpolated by cubics across the free surface, as it "
+                "was run\n",
+                checkpoint.c_str());
   if (notes.predates_check_tolerance)
     std::printf("restart: %s predates run.check_tolerance; continuing with the checks at "
                 "1e-10, as it was run (--set run.check_tolerance=1e-12 for the new default)\n",

@@ -8,6 +8,61 @@
 
 namespace drumseg {
 
+namespace {
+
+// Which side of the free surface a fine corner lies on: the grains' share of
+// the fine cells around it inside the drum, at least ½ (kSideGrains) or not
+// (kSideAir); a corner with no cell inside the drum goes with either side.
+constexpr int kSideAir = 0, kSideGrains = 1, kSideAny = 2;
+
+// Lagrange interpolation at b + t (0 < t < 1, node b ≤ n − 1) of v(k), k = 0 .. n,
+// from the first stencil of a fixed list whose nodes all lie on `side`
+// (side(k) is target or kSideAny) and within 0 .. n: the central cubic
+// b − 1 .. b + 2, the one-sided cubics, the quadratics and the line over
+// [b, b + 1], then extrapolations from b's side or b + 1's (the surface between
+// them). None fits (a thin sliver of one side): the central cubic, as
+// numerics.refined_stencils = "cubic" has it, nodes beyond 0 .. n at ψ = 0.
+template <class Value, class Side>
+KOKKOS_INLINE_FUNCTION Real interpolate_on_side(const Value& v, const Side& side, int n, int b,
+                                                Real t, int target) {
+  constexpr int kStencils = 12;
+  const int lo_of[kStencils] = {-1, -2, 0, -1, 0, 0, -2, 1, -1, 1, 0, 1};
+  const int hi_of[kStencils] = {2, 1, 3, 1, 2, 1, 0, 3, 0, 2, 0, 1};
+  int lo = b - 1, hi = b + 2;
+  for (int c = 0; c < kStencils; ++c) {
+    const int l = b + lo_of[c], h = b + hi_of[c];
+    if (l < 0 || h > n) continue;
+    bool fits = true;
+    for (int k = l; k <= h && fits; ++k) {
+      const int s = side(k);
+      fits = s == target || s == kSideAny;
+    }
+    if (fits) {
+      lo = l, hi = h;
+      break;
+    }
+  }
+  const Real x = b + t;
+  Real sum = 0;
+  for (int k = lo; k <= hi; ++k) {
+    if (k < 0 || k > n) continue;
+    Real w = 1;
+    for (int m = lo; m <= hi; ++m)
+      if (m != k) w *= (x - m) / Real(k - m);
+    sum += w * v(k);
+  }
+  return sum;
+}
+
+// The fine corner index of flow-grid corner k (r fine cells a flow cell, ng
+// ghost layers on both grids), −1 where it lies off the fine grid's nf + 1.
+KOKKOS_INLINE_FUNCTION int fine_corner(int k, int r, int ng, int nf) {
+  const int q = ng + (k - ng) * r;
+  return q < 0 || q > nf ? -1 : q;
+}
+
+}  // namespace
+
 Problem make_refined_problem(const Problem& coarse, int r) {
   if (r < 1) throw RunError("internal: a transport refinement below 1");
   Config cfg = coarse.config;
@@ -27,6 +82,10 @@ RefinedTransport::RefinedTransport(const Problem& coarse)
   flux_x_ = RealArray2D("refined_flux_x", f.cells_z(), f.cells_x() + 1);
   flux_z_ = RealArray2D("refined_flux_z", f.cells_z() + 1, f.cells_x());
   strain_ = RealArray2D("refined_strain", f.cells_z(), f.cells_x());
+  if (coarse.config.numerics.refined_stencils == RefinedStencils::Surface) {
+    side_ = DevArray2D<int>("refined_corner_side", f.cells_z() + 1, f.cells_x() + 1);
+    psi_rows_ = RealArray2D("refined_psi_rows", c.cells_z() + 1, f.cells_x() + 1);
+  }
 }
 
 void RefinedTransport::interpolate_flow(const PhaseTransport& flow, const RealArray2D& strain,
@@ -57,45 +116,49 @@ void RefinedTransport::interpolate_flow(const PhaseTransport& flow, const RealAr
   const auto psif = psi_fine_;
   const auto ax = fine_.cut.flow_aperture_x, az = fine_.cut.flow_aperture_z;
   const int fcz = f.cells_z(), fcx = f.cells_x();
-  par_for_2d(
-      "refined_psi_fine", 0, fcz, 0, fcx, KOKKOS_LAMBDA(int j, int i) {
-        if (corner_on_closed_face(ax, az, j, i, fcz, fcx)) {
-          psif(j, i) = 0;
-          return;
-        }
-        // Nodes b − 1 .. b + 2 and weights along one direction.
-        auto weights = [r, ng](int k, int& b, Real w[4]) {
-          const int d = k - ng;  // ≥ 0: a corner with open faces lies inside
-          b = ng + d / r;
-          const int m = d % r;
-          if (m == 0) {
-            w[0] = 0, w[1] = 1, w[2] = 0, w[3] = 0;
+  if (side_.extent(0) > 0) {
+    interpolate_psi_by_side();
+  } else {
+    par_for_2d(
+        "refined_psi_fine", 0, fcz, 0, fcx, KOKKOS_LAMBDA(int j, int i) {
+          if (corner_on_closed_face(ax, az, j, i, fcz, fcx)) {
+            psif(j, i) = 0;
             return;
           }
-          const Real t = Real(m) / r;
-          w[0] = -t * (t - 1) * (t - 2) / 6;
-          w[1] = (t + 1) * (t - 1) * (t - 2) / 2;
-          w[2] = -(t + 1) * t * (t - 2) / 2;
-          w[3] = (t + 1) * t * (t - 1) / 6;
-        };
-        int bj, bi;
-        Real wj[4], wi[4];
-        weights(j, bj, wj);
-        weights(i, bi, wi);
-        Real s = 0;
-        for (int a = 0; a < 4; ++a) {
-          if (wj[a] == 0) continue;
-          const int jj = bj - 1 + a;
-          for (int b = 0; b < 4; ++b) {
-            if (wi[b] == 0) continue;
-            const int ii = bi - 1 + b;
-            // Nodes beyond the domain's corners lie outside the drum (ψ = 0).
-            if (jj < 0 || jj > ccz || ii < 0 || ii > ccx) continue;
-            s += wj[a] * wi[b] * psic(jj, ii);
+          // Nodes b − 1 .. b + 2 and weights along one direction.
+          auto weights = [r, ng](int k, int& b, Real w[4]) {
+            const int d = k - ng;  // ≥ 0: a corner with open faces lies inside
+            b = ng + d / r;
+            const int m = d % r;
+            if (m == 0) {
+              w[0] = 0, w[1] = 1, w[2] = 0, w[3] = 0;
+              return;
+            }
+            const Real t = Real(m) / r;
+            w[0] = -t * (t - 1) * (t - 2) / 6;
+            w[1] = (t + 1) * (t - 1) * (t - 2) / 2;
+            w[2] = -(t + 1) * t * (t - 2) / 2;
+            w[3] = (t + 1) * t * (t - 1) / 6;
+          };
+          int bj, bi;
+          Real wj[4], wi[4];
+          weights(j, bj, wj);
+          weights(i, bi, wi);
+          Real s = 0;
+          for (int a = 0; a < 4; ++a) {
+            if (wj[a] == 0) continue;
+            const int jj = bj - 1 + a;
+            for (int b = 0; b < 4; ++b) {
+              if (wi[b] == 0) continue;
+              const int ii = bi - 1 + b;
+              // Nodes beyond the domain's corners lie outside the drum (ψ = 0).
+              if (jj < 0 || jj > ccz || ii < 0 || ii > ccx) continue;
+              s += wj[a] * wi[b] * psic(jj, ii);
+            }
           }
-        }
-        psif(j, i) = s;
-      });
+          psif(j, i) = s;
+        });
+  }
   // 3. The fine fluxes: differences of ψ, 0 through closed faces.
   const auto fx = flux_x_, fz = flux_z_;
   par_for_2d(
@@ -163,12 +226,81 @@ void RefinedTransport::interpolate_flow(const PhaseTransport& flow, const RealAr
           return lo && hi ? Real(0.5) * (ph - pl) : hi ? ph - p0 : lo ? p0 - pl : Real(0);
         };
         const Real p0 = pc(aj, ai);
-        const Real gi = slope(packed(aj, ai - 1), packed(aj, ai + 1), pc(aj, ai - 1), p0,
-                              pc(aj, ai + 1));
-        const Real gj = slope(packed(aj - 1, ai), packed(aj + 1, ai), pc(aj - 1, ai), p0,
-                              pc(aj + 1, ai));
+        const Real gi =
+            slope(packed(aj, ai - 1), packed(aj, ai + 1), pc(aj, ai - 1), p0, pc(aj, ai + 1));
+        const Real gj =
+            slope(packed(aj - 1, ai), packed(aj + 1, ai), pc(aj - 1, ai), p0, pc(aj + 1, ai));
         const Real pv = p0 + gi * (X - ai) + gj * (Z - aj);
         pf(j, i) = pv > 0 ? pv : Real(0);
+      });
+}
+
+void RefinedTransport::interpolate_psi_by_side() {
+  // numerics.refined_stencils = "surface": the stencils of step 2 keep to the
+  // fine corner's side of the free surface (interpolate_on_side), first along
+  // x on every flow-grid row of corners, then along z between those rows. A
+  // flow-grid corner's side is that of the fine corner on it. Across a
+  // surface the velocity jumps (by the avalanche's speed where the air is
+  // at rest); a cubic across it spreads the jump over the stencil's four
+  // flow cells, slowing the top of the layer and moving the air above it.
+  const IndexRange c = coarse_grid_.range, f = fine_.grid.range;
+  const int r = r_, ng = c.ng;
+  const int ccz = c.cells_z(), ccx = c.cells_x(), fcz = f.cells_z(), fcx = f.cells_x();
+  const auto kf = fine_.cut.volume_fraction;
+  const auto phi = fine_.fields.phase_fraction;
+  const int air = fine_.fields.species;
+  const auto side = side_;
+  par_for_2d(
+      "refined_corner_side", 0, fcz, 0, fcx, KOKKOS_LAMBDA(int j, int i) {
+        Real v = 0, g = 0;
+        for (int jj = j - 1; jj <= j; ++jj)
+          for (int ii = i - 1; ii <= i; ++ii) {
+            if (jj < 0 || ii < 0 || jj >= fcz || ii >= fcx || !(kf(jj, ii) > 0)) continue;
+            v += kf(jj, ii);
+            g += kf(jj, ii) * (1 - phi(air, jj, ii));
+          }
+        side(j, i) = !(v > 0) ? kSideAny : 2 * g >= v ? kSideGrains : kSideAir;
+      });
+  const auto psic = psi_coarse_, rows = psi_rows_;
+  par_for_2d(
+      "refined_psi_rows", 0, ccz, 0, fcx, KOKKOS_LAMBDA(int jc, int i) {
+        const int jf = fine_corner(jc, r, ng, fcz), d = i - ng;
+        if (d < 0 || jf < 0) {  // off the fine grid's rows, or left of its first column
+          rows(jc, i) = d >= 0 && d % r == 0 ? psic(jc, ng + d / r) : Real(0);
+          return;
+        }
+        const int b = ng + d / r;
+        if (d % r == 0) {
+          rows(jc, i) = psic(jc, b);
+          return;
+        }
+        auto v = [&](int k) { return psic(jc, k); };
+        auto s = [&](int k) {
+          const int q = fine_corner(k, r, ng, fcx);
+          return q < 0 ? kSideAny : side(jf, q);
+        };
+        rows(jc, i) = interpolate_on_side(v, s, ccx, b, Real(d % r) / r, side(jf, i));
+      });
+  const auto psif = psi_fine_;
+  const auto ax = fine_.cut.flow_aperture_x, az = fine_.cut.flow_aperture_z;
+  par_for_2d(
+      "refined_psi_fine", 0, fcz, 0, fcx, KOKKOS_LAMBDA(int j, int i) {
+        const int d = j - ng;
+        if (corner_on_closed_face(ax, az, j, i, fcz, fcx) || d < 0) {
+          psif(j, i) = 0;
+          return;
+        }
+        const int b = ng + d / r;
+        if (d % r == 0) {
+          psif(j, i) = rows(b, i);
+          return;
+        }
+        auto v = [&](int k) { return rows(k, i); };
+        auto s = [&](int k) {
+          const int q = fine_corner(k, r, ng, fcz);
+          return q < 0 ? kSideAny : side(q, i);
+        };
+        psif(j, i) = interpolate_on_side(v, s, ccz, b, Real(d % r) / r, side(j, i));
       });
 }
 

@@ -13,7 +13,10 @@
 //   as closed, and differenced: the fine fluxes are divergence-free by
 //   construction, the fine faces on a flow-grid face carry its flux where
 //   that face lies inside the drum, and the fine velocity varies inside a
-//   flow cell (the shear of a layer a few flow cells deep).
+//   flow cell (the shear of a layer a few flow cells deep). By default
+//   (numerics.refined_stencils = "surface") each fine corner's stencils take
+//   only flow-grid corners on its own side of the free surface, one-sided or
+//   of lower order next to it, so the velocity's jump there is not spread.
 // * ‖D‖ of a fine cell: bilinear interpolation of the flow grid's cell
 //   values, among the flow cells inside the drum. The pressure: linear from
 //   the nearest packed flow cell with its gradient, ≥ 0 (the free surface is
@@ -66,6 +69,8 @@ class RefinedTransport {
   // lambdas in private member functions).
   void interpolate_flow(const PhaseTransport& flow, const RealArray2D& strain,
                         const RealArray2D& pressure, const RealArray3D& phases);
+  // Step 2 of interpolate_flow with numerics.refined_stencils = "surface".
+  void interpolate_psi_by_side();
 
  private:
   int r_ = 1;
@@ -76,6 +81,8 @@ class RefinedTransport {
   RealArray2D psi_coarse_, psi_fine_;  // at the corners, m²/s
   RealArray2D flux_x_, flux_z_;        // fine face volume fluxes, m²/s
   RealArray2D strain_;                 // fine ‖D‖, 1/s
+  DevArray2D<int> side_;               // "surface": each fine corner's side of the surface
+  RealArray2D psi_rows_;               // "surface": ψ at the flow grid's rows, fine columns
 };
 
 }  // namespace drumseg

@@ -152,7 +152,8 @@ TEST(Config, DifferencesNameExactlyTheChangedKeys) {
   EXPECT_TRUE(notes.predates_air_expulsion && notes.predates_solver_levers);
   EXPECT_TRUE(notes.predates_deflation && notes.predates_interface_solve);
   EXPECT_TRUE(notes.predates_viscous_cycle && notes.predates_thinc_still);
-  EXPECT_TRUE(notes.predates_streamline_order);
+  EXPECT_TRUE(notes.predates_streamline_order && notes.predates_refined_stencils);
+  EXPECT_EQ(old.numerics.refined_stencils, RefinedStencils::Cubic);
   EXPECT_EQ(old.numerics.thinc_still_cells, 0);
   EXPECT_FALSE(old.numerics.transport_streamline_order);
   EXPECT_EQ(old.numerics.viscous_deflation, 0);
@@ -178,7 +179,8 @@ TEST(Config, DifferencesNameExactlyTheChangedKeys) {
                notes.predates_air_expulsion || notes.predates_solver_levers ||
                notes.predates_deflation || notes.predates_interface_solve ||
                notes.predates_viscous_cycle || notes.predates_thinc_still ||
-               notes.predates_streamline_order);
+               notes.predates_streamline_order || notes.predates_refined_stencils);
+  EXPECT_EQ(current.numerics.refined_stencils, RefinedStencils::Surface);
   EXPECT_EQ(current.numerics.thinc_still_cells, 1);
   EXPECT_TRUE(current.numerics.transport_streamline_order);
   EXPECT_EQ(current.numerics.viscous_initial_guess, ViscousGuess::Previous);

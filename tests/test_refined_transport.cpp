@@ -125,6 +125,95 @@ TEST(RefinedTransport, FluxesComeFromTheFlowGridsStreamFunction) {
   }
 }
 
+// A stream function whose slope jumps at a flat free surface z_s (the
+// velocity along x jumps by k there, as where the air is at rest above an
+// avalanche): with numerics.refined_stencils = "surface" every fine x-face
+// whose stencils lie inside the drum carries the exact flux on both sides of
+// the surface (the one-sided cubics and quadratics are exact for the
+// quadratic on either side); the central cubic across the surface is not.
+TEST(RefinedTransport, SurfaceStencilsKeepTheVelocityJumpAtTheFreeSurface) {
+  double err[2] = {0, 0}, umax = 0, jump = 0;
+  for (const char* stencils : {"surface", "cubic"}) {
+    Problem p = kinematic_problem(24, 2, {std::string("numerics.refined_stencils=\"") + stencils + "\""});
+    const int r = 2;
+    const Grid g = p.grid;
+    const IndexRange c = g.range;
+    auto ax = host(p.cut.flow_aperture_x), az = host(p.cut.flow_aperture_z);
+    const int cz = c.cells_z(), cx = c.cells_x();
+    const int jm = (c.js + c.je) / 2;
+    const double zs = g.z_face(jm) + 0.5 * g.dx, k = 0.05;  // the surface on a fine face line
+    auto P = [&](double x, double z) {
+      return 0.3 * x * x + 0.7 * x * z - 0.4 * z * z + (z < zs ? k * (zs - z) : 0.0);
+    };
+    std::vector<double> psi((cz + 1) * (cx + 1), 0.0);
+    std::vector<bool> zero((cz + 1) * (cx + 1), false);
+    for (int j = 0; j <= cz; ++j)
+      for (int i = 0; i <= cx; ++i) {
+        const bool closed = (j == 0 || !(ax(j - 1, i) > 0)) || (j == cz || !(ax(j, i) > 0)) ||
+                            (i == 0 || !(az(j, i - 1) > 0)) || (i == cx || !(az(j, i) > 0));
+        zero[j * (cx + 1) + i] = closed;
+        psi[j * (cx + 1) + i] = closed ? 0.0 : P(g.x_face(i), g.z_face(j));
+      }
+    RealArray2D ux("ux", cz, cx + 1), uz("uz", cz + 1, cx);
+    auto hx = Kokkos::create_mirror_view(ux);
+    auto hz = Kokkos::create_mirror_view(uz);
+    for (int j = 0; j < cz; ++j)
+      for (int i = 0; i <= cx; ++i)
+        hx(j, i) = ax(j, i) > 0 ? psi[(j + 1) * (cx + 1) + i] - psi[j * (cx + 1) + i] : 0.0;
+    for (int j = 0; j <= cz; ++j)
+      for (int i = 0; i < cx; ++i)
+        hz(j, i) = az(j, i) > 0 ? psi[j * (cx + 1) + i] - psi[j * (cx + 1) + i + 1] : 0.0;
+    Kokkos::deep_copy(ux, hx);
+    Kokkos::deep_copy(uz, hz);
+    PhaseTransport flow(p);
+    flow.set_volume_fluxes(ux, uz);
+    RealArray2D strain("strain", cz, cx);
+    RefinedTransport rt(p);
+    // The fine cells: grains below z_s, air above.
+    const Grid fg = rt.problem().grid;
+    const IndexRange f = fg.range;
+    auto fphi = host(rt.problem().fields.phase_fraction);
+    const int air = rt.problem().fields.species;
+    for (int j = 0; j < f.cells_z(); ++j)
+      for (int i = 0; i < f.cells_x(); ++i)
+        for (int q = 0; q <= air; ++q)
+          fphi(q, j, i) = fg.z_centre(j) < zs ? (q == air ? 0.0 : 1.0 / air) : (q == air ? 1.0 : 0.0);
+    Kokkos::deep_copy(rt.problem().fields.phase_fraction, fphi);
+    rt.interpolate_flow(flow, strain, p.fields.pressure, p.fields.phase_fraction);
+    EXPECT_LT(rt.transport().relative_divergence(), 1e-12) << stencils;
+    auto fx = host(rt.transport().flux_x());
+    auto fax = host(rt.problem().cut.flow_aperture_x);
+    // Every flow corner that any stencil of fine corner (jf, if_) may take is open.
+    auto window_open = [&](int jf, int if_) {
+      const int bj = c.ng + (jf - c.ng) / r, bi = c.ng + (if_ - c.ng) / r;
+      for (int jj = bj - 2; jj <= bj + 3; ++jj)
+        for (int ii = bi - 2; ii <= bi + 3; ++ii)
+          if (jj < 0 || jj > cz || ii < 0 || ii > cx || zero[jj * (cx + 1) + ii]) return false;
+      return true;
+    };
+    int faces = 0, near = 0;
+    jump = k * fg.dx;
+    for (int j = 0; j < cz; ++j)
+      for (int i = 0; i <= cx; ++i) umax = std::max(umax, std::fabs(hx(j, i)));
+    double& e = err[stencils[0] == 'c'];
+    for (int jf = f.js; jf <= f.je; ++jf)
+      for (int if_ = f.is; if_ <= f.ie + 1; ++if_) {
+        if (!(fax(jf, if_) > 0) || !window_open(jf, if_) || !window_open(jf + 1, if_)) continue;
+        const double exact = P(fg.x_face(if_), fg.z_face(jf + 1)) - P(fg.x_face(if_), fg.z_face(jf));
+        e = std::max(e, std::fabs(fx(jf, if_) - exact));
+        ++faces;
+        near += std::fabs(fg.z_centre(jf) - zs) < 2 * g.dx;
+      }
+    std::printf("%s: %d fine x-faces (%d within two flow cells of the surface), largest flux error "
+                "%.3g of max |U| %.3g (the jump across a fine face: %.3g)\n",
+                stencils, faces, near, e, umax, jump);
+    EXPECT_GT(faces, 200);
+    EXPECT_GT(near, 40);
+  }
+  EXPECT_LT(err[0], 1e-12 * umax);  // "surface": exact to round-off
+  EXPECT_GT(err[1], 0.01 * jump);   // "cubic": off by a share of the jump
+}
+
 // The fine cells' pressure in the prescribed flow's hydrostatic p = ρg(s − z)
 // (0 above the surface): exact, clipped at 0 above the surface, wherever the
 // flow cells around hold their centre's value.
@@ -178,7 +267,7 @@ TEST(RefinedTransport, PressureIsLinearFromPackedCellsAndZeroAboveTheSurface) {
 // Through Simulation: the checks of the fine grid hold at every step, the
 // flow grid's phases are the grain-volume means of the fine ones, and the
 // mixture segregates further on the fine cells than on the flow grid alone
-// (2.5 mm flow cells: measured S(2 s) 0.137 against 0.091, both on the flow
+// (2.5 mm flow cells: measured S(2 s) 0.136 against 0.091, both on the flow
 // grid).
 TEST(RefinedTransport, SimulationConservesRestrictsAndSharpens) {
   double S[2] = {0, 0};

@@ -6,7 +6,9 @@
 # streamline order ("thinc_bvd"), with the superbee limiter ("superbee") and
 # with Koren's ("second_order"), both without it, and the first-order scheme
 # ("first_order"), and the default on a transport grid twice as fine as the
-# flow grid of GRIDS ("refined2", numerics.transport_refinement = 2). Each
+# flow grid of GRIDS ("refined2", numerics.transport_refinement = 2; with the
+# fine grid's stream function by cubics across the free surface,
+# numerics.refined_stencils = "cubic": "refined2_cubic"). Each
 # run names its limiter and whether it takes the streamline order, so a run
 # is the same whatever the defaults.
 #
@@ -36,10 +38,13 @@ for n in $GRIDS; do
     else
       off=(--set numerics.transport_streamline_order=false)
       case $s in
-        streamline | refined2)
+        streamline | refined2 | refined2_cubic)
           scheme=(--set numerics.transport_scheme='"second_order"' --set numerics.transport_limiter='"thinc_bvd"'
                   --set numerics.transport_streamline_order=true)
-          if [ "$s" = refined2 ]; then scheme+=(--set numerics.transport_refinement=2); fi ;;
+          case $s in
+            refined2) scheme+=(--set numerics.transport_refinement=2 --set numerics.refined_stencils='"surface"') ;;
+            refined2_cubic) scheme+=(--set numerics.transport_refinement=2 --set numerics.refined_stencils='"cubic"') ;;
+          esac ;;
         thinc_bvd | superbee) scheme=(--set numerics.transport_scheme='"second_order"' --set numerics.transport_limiter="\"$s\"" "${off[@]}") ;;
         second_order) scheme=(--set numerics.transport_scheme='"second_order"' --set numerics.transport_limiter='"koren"' "${off[@]}") ;;
         *) scheme=(--set numerics.transport_scheme="\"$s\"") ;;
@@ -51,7 +56,7 @@ for n in $GRIDS; do
 done
 mkdir -p "$ROOT/docs/kinematic"
 /usr/bin/python3 "$ROOT/tools/plot_kinematic.py" "$OUT" "$ROOT/docs/kinematic"
-for s in second_order superbee thinc_bvd streamline first_order refined2; do
+for s in second_order superbee thinc_bvd streamline first_order refined2 refined2_cubic; do
   best=""
   for d in "$OUT"/${s}_n*; do
     grep -q '"status": "finished"' "$d/summary.json" 2>/dev/null || continue

@@ -390,6 +390,9 @@ Config run_config_from_text(const std::string& text, const std::string& source,
   n.predates_streamline_order = !text_sets_key(text, "numerics.transport_streamline_order") &&
                                 !overridden("numerics.transport_streamline_order");
   if (n.predates_streamline_order) cfg.numerics.transport_streamline_order = false;
+  n.predates_refined_stencils = !text_sets_key(text, "numerics.refined_stencils") &&
+                                !overridden("numerics.refined_stencils");
+  if (n.predates_refined_stencils) cfg.numerics.refined_stencils = RefinedStencils::Cubic;
   if (!text_sets_key(text, "numerics.pressure_tolerance") && !overridden("numerics.pressure_tolerance"))
     cfg.numerics.pressure_tolerance = 1e-12;
   if (notes) *notes = n;

@@ -34,6 +34,10 @@ enum class Precision { Double, Float };
 // advection and segregation, or split off (Strang) and substepped by itself
 // under its own a-priori bound.
 enum class AirExpulsion { Coupled, Split };
+// How the finer transport grid (numerics.transport_refinement > 1) takes its
+// stream function from the flow grid's corners: cubic stencils that keep to
+// the fine corner's side of the free surface, or tensor cubic Lagrange across it.
+enum class RefinedStencils { Surface, Cubic };
 enum class DrumKind { Triangle, Polygon, Vertices, Circle };
 enum class RheologyLaw { PartiallyRegularised, Jop };
 enum class ViscousPreconditioner { BlockJacobi, BlockGaussSeidel, CoupledMultigrid };
@@ -132,6 +136,7 @@ struct NumericsConfig {
   double transport_trace_fraction = 0;  // phases below it: swaps limited, not the substep
   bool transport_streamline_order = true;  // outflow faces take the inflow in streamline order
   int transport_refinement = 1;  // the transport's cells per flow cell along x and z
+  RefinedStencils refined_stencils = RefinedStencils::Surface;  // the fine grid's ψ
   AirExpulsion air_expulsion = AirExpulsion::Split;
   Precision preconditioner_precision = Precision::Double;  // of the multigrid V-cycles
 };
@@ -228,6 +233,7 @@ struct RunConfigNotes {
   bool predates_viscous_cycle = false;     // ran V-cycles in the coupled viscous multigrid
   bool predates_thinc_still = false;       // ran thinc_bvd's choice in every cell
   bool predates_streamline_order = false;  // ran without numerics.transport_streamline_order
+  bool predates_refined_stencils = false;  // ran the fine grid's ψ by cubics across the surface
 };
 Config run_config_from_text(const std::string& text, const std::string& source,
                             const std::vector<std::string>& overrides = {},

@@ -578,6 +578,16 @@ std::vector<KeySpec> build() {
       "phases on the finer cells, whose volume-weighted means are the flow grid's phases; S, "
       "the core area and the frames are the finer cells' (docs/transport.md, \"A finer "
       "transport grid\"); 1: the transport on the flow grid"));
+  k.push_back(choice<RefinedStencils>(
+      "numerics.refined_stencils",
+      [](auto& c) -> auto& { return c.numerics.refined_stencils; },
+      {{"surface", RefinedStencils::Surface}, {"cubic", RefinedStencils::Cubic}},
+      "with numerics.transport_refinement > 1, how the fine corners' stream function comes "
+      "from the flow grid's: \"surface\": cubic Lagrange along x, then z, from flow-grid "
+      "corners on the fine corner's own side of the free surface (grains at least half of "
+      "the cells around a corner), one-sided or of lower order next to it, so that the "
+      "velocity's jump at the surface stays at the surface; \"cubic\": the central cubic "
+      "across it"));
   k.push_back(choice<Precision>(
       "numerics.preconditioner_precision",
       [](auto& c) -> auto& { return c.numerics.preconditioner_precision; },
