@@ -10,7 +10,7 @@ run still going shows as far as it got) and writes OUT_DIR/S_kinematic.csv
 transport grid twice as fine (numerics.transport_refinement = 2, "refined2";
 its grid is the flow grid's) dashed, and with its stream function by cubics
 across the free surface (numerics.refined_stencils = "cubic", "refined2_cubic")
-densely dotted, thinc_bvd alone dash-dotted, superbee
+dash-dot-dotted, thinc_bvd alone dash-dotted, superbee
 dotted; Koren's limiter solid, first order dashed). A
 row of the OUT_DIR/S_kinematic.csv already there whose run is not under RUNS_DIR (run folders are not kept in git) stays in the
 table and is drawn from its 4 s samples, with markers. Needs Debian's
@@ -35,11 +35,11 @@ SCHEMES = {"second_order": (0, "-", "second order (Koren)", 1),
            "streamline": (3, "-", "thinc_bvd + streamline order", 0),
            "first_order": (4, "--", "first order", 1),
            "refined2": (5, "--", "thinc_bvd + streamline order, transport grid 2x finer", 0),
-           "refined2_cubic": (6, (0, (1, 1)), "the same, its stream function by cubics across the surface", 0)}
+           "refined2_cubic": (6, (0, (6, 1, 1, 1, 1, 1)), "the same, its stream function by cubics across the surface", 0)}
 # The panels' titles: the sharp limiters (the default: thinc_bvd with the
 # streamline order; thinc_bvd alone; superbee), then Koren's and the
 # first-order scheme; one colour per grid in both.
-PANELS = ["thinc_bvd + streamline order (default; dashed: transport grid 2x; dense dots: its cubic ψ), thinc_bvd, superbee",
+PANELS = ["default (dashed: transport 2x; dash-dot-dot: its cubic ψ), thinc_bvd, superbee",
           "second order with Koren's limiter, and first order"]
 HEADER = (["scheme", "cells_across", "dx_mm", "status", "t_end_s"] + [f"S_{t}s" for t in TIMES]
           + ["steps", "substeps_per_step", "wall_s"])
