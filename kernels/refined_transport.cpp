@@ -15,13 +15,16 @@ namespace {
 // (kSideAir); a corner with no cell inside the drum goes with either side.
 constexpr int kSideAir = 0, kSideGrains = 1, kSideAny = 2;
 
-// Lagrange interpolation at b + t (0 < t < 1, node b ≤ n − 1) of v(k), k = 0 .. n,
-// from the first stencil of a fixed list whose nodes all lie on `side`
-// (side(k) is target or kSideAny) and within 0 .. n: the central cubic
-// b − 1 .. b + 2, the one-sided cubics, the quadratics and the line over
-// [b, b + 1], then extrapolations from b's side or b + 1's (the surface between
-// them). None fits (a thin sliver of one side): the central cubic, as
-// numerics.refined_stencils = "cubic" has it, nodes beyond 0 .. n at ψ = 0.
+// Lagrange interpolation at b + t (0 < t < 1, node b ≤ n − 1) of v(k), k = 0 .. n.
+// A target on the grains' side takes the first stencil of a fixed list whose
+// nodes all lie on its side (side(k) is target or kSideAny) and within
+// 0 .. n: the central cubic b − 1 .. b + 2, the one-sided cubics, the
+// quadratics and the line over [b, b + 1], then extrapolations from b's side
+// or b + 1's (the surface between them). A target in the air, or one that no
+// stencil fits (a thin sliver of grains), takes the central cubic, as
+// numerics.refined_stencils = "cubic" has it, nodes beyond 0 .. n at ψ = 0:
+// the air's velocity matters to the grains only through the grain traces it
+// carries, and one-sided stencils there cost substeps in the coupled drum.
 template <class Value, class Side>
 KOKKOS_INLINE_FUNCTION Real interpolate_on_side(const Value& v, const Side& side, int n, int b,
                                                 Real t, int target) {
@@ -29,7 +32,7 @@ KOKKOS_INLINE_FUNCTION Real interpolate_on_side(const Value& v, const Side& side
   const int lo_of[kStencils] = {-1, -2, 0, -1, 0, 0, -2, 1, -1, 1, 0, 1};
   const int hi_of[kStencils] = {2, 1, 3, 1, 2, 1, 0, 3, 0, 2, 0, 1};
   int lo = b - 1, hi = b + 2;
-  for (int c = 0; c < kStencils; ++c) {
+  for (int c = target == kSideAir ? kStencils : 0; c < kStencils; ++c) {
     const int l = b + lo_of[c], h = b + hi_of[c];
     if (l < 0 || h > n) continue;
     bool fits = true;
@@ -236,13 +239,13 @@ void RefinedTransport::interpolate_flow(const PhaseTransport& flow, const RealAr
 }
 
 void RefinedTransport::interpolate_psi_by_side() {
-  // numerics.refined_stencils = "surface": the stencils of step 2 keep to the
-  // fine corner's side of the free surface (interpolate_on_side), first along
-  // x on every flow-grid row of corners, then along z between those rows. A
-  // flow-grid corner's side is that of the fine corner on it. Across a
-  // surface the velocity jumps (by the avalanche's speed where the air is
-  // at rest); a cubic across it spreads the jump over the stencil's four
-  // flow cells, slowing the top of the layer and moving the air above it.
+  // numerics.refined_stencils = "surface": the stencils of step 2 of a fine
+  // corner among grains keep to the grains' side of the free surface
+  // (interpolate_on_side), first along x on every flow-grid row of corners,
+  // then along z between those rows. A flow-grid corner's side is that of the
+  // fine corner on it. Across a surface the velocity can jump (by the
+  // avalanche's speed where the air is at rest); a cubic across it spreads
+  // the jump over the stencil's four flow cells and slows the layer's top.
   const IndexRange c = coarse_grid_.range, f = fine_.grid.range;
   const int r = r_, ng = c.ng;
   const int ccz = c.cells_z(), ccx = c.cells_x(), fcz = f.cells_z(), fcx = f.cells_x();

@@ -14,9 +14,10 @@
 //   construction, the fine faces on a flow-grid face carry its flux where
 //   that face lies inside the drum, and the fine velocity varies inside a
 //   flow cell (the shear of a layer a few flow cells deep). By default
-//   (numerics.refined_stencils = "surface") each fine corner's stencils take
-//   only flow-grid corners on its own side of the free surface, one-sided or
-//   of lower order next to it, so the velocity's jump there is not spread.
+//   (numerics.refined_stencils = "surface") the stencils of a fine corner
+//   among grains take only flow-grid corners on the grains' side of the free
+//   surface, one-sided or of lower order next to it, so the velocity's jump
+//   there does not slow the layer's top.
 // * ‖D‖ of a fine cell: bilinear interpolation of the flow grid's cell
 //   values, among the flow cells inside the drum. The pressure: linear from
 //   the nearest packed flow cell with its gradient, ≥ 0 (the free surface is

@@ -128,9 +128,10 @@ TEST(RefinedTransport, FluxesComeFromTheFlowGridsStreamFunction) {
 // A stream function whose slope jumps at a flat free surface z_s (the
 // velocity along x jumps by k there, as where the air is at rest above an
 // avalanche): with numerics.refined_stencils = "surface" every fine x-face
-// whose stencils lie inside the drum carries the exact flux on both sides of
-// the surface (the one-sided cubics and quadratics are exact for the
-// quadratic on either side); the central cubic across the surface is not.
+// among the grains whose stencils lie inside the drum carries the exact flux
+// (the one-sided cubics and quadratics are exact for the quadratic below the
+// surface); the central cubic across the surface is not. (Fine corners in
+// the air keep the central cubic with either setting.)
 TEST(RefinedTransport, SurfaceStencilsKeepTheVelocityJumpAtTheFreeSurface) {
   double err[2] = {0, 0}, umax = 0, jump = 0;
   for (const char* stencils : {"surface", "cubic"}) {
@@ -199,12 +200,14 @@ TEST(RefinedTransport, SurfaceStencilsKeepTheVelocityJumpAtTheFreeSurface) {
     for (int jf = f.js; jf <= f.je; ++jf)
       for (int if_ = f.is; if_ <= f.ie + 1; ++if_) {
         if (!(fax(jf, if_) > 0) || !window_open(jf, if_) || !window_open(jf + 1, if_)) continue;
+        if (fg.z_face(jf + 1) > zs + 1e-9 * g.dx) continue;  // a corner in the air
         const double exact = P(fg.x_face(if_), fg.z_face(jf + 1)) - P(fg.x_face(if_), fg.z_face(jf));
         e = std::max(e, std::fabs(fx(jf, if_) - exact));
         ++faces;
-        near += std::fabs(fg.z_centre(jf) - zs) < 2 * g.dx;
+        near += zs - fg.z_centre(jf) < 2 * g.dx;
       }
-    std::printf("%s: %d fine x-faces (%d within two flow cells of the surface), largest flux error "
+    std::printf("%s: %d fine x-faces among the grains (%d within two flow cells of the surface), "
+                "largest flux error "
                 "%.3g of max |U| %.3g (the jump across a fine face: %.3g)\n",
                 stencils, faces, near, e, umax, jump);
     EXPECT_GT(faces, 200);
@@ -267,7 +270,7 @@ TEST(RefinedTransport, PressureIsLinearFromPackedCellsAndZeroAboveTheSurface) {
 // Through Simulation: the checks of the fine grid hold at every step, the
 // flow grid's phases are the grain-volume means of the fine ones, and the
 // mixture segregates further on the fine cells than on the flow grid alone
-// (2.5 mm flow cells: measured S(2 s) 0.136 against 0.091, both on the flow
+// (2.5 mm flow cells: measured S(2 s) 0.130 against 0.091, both on the flow
 // grid).
 TEST(RefinedTransport, SimulationConservesRestrictsAndSharpens) {
   double S[2] = {0, 0};

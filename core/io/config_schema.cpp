@@ -583,11 +583,11 @@ std::vector<KeySpec> build() {
       [](auto& c) -> auto& { return c.numerics.refined_stencils; },
       {{"surface", RefinedStencils::Surface}, {"cubic", RefinedStencils::Cubic}},
       "with numerics.transport_refinement > 1, how the fine corners' stream function comes "
-      "from the flow grid's: \"surface\": cubic Lagrange along x, then z, from flow-grid "
-      "corners on the fine corner's own side of the free surface (grains at least half of "
-      "the cells around a corner), one-sided or of lower order next to it, so that the "
-      "velocity's jump at the surface stays at the surface; \"cubic\": the central cubic "
-      "across it"));
+      "from the flow grid's: \"surface\": cubic Lagrange along x, then z; at a fine corner "
+      "among grains (at least half of the cells around it) only from flow-grid corners "
+      "among grains, one-sided or of lower order next to the free surface, so that the "
+      "velocity's jump at the surface does not slow the layer's top; \"cubic\": the "
+      "central cubic everywhere"));
   k.push_back(choice<Precision>(
       "numerics.preconditioner_precision",
       [](auto& c) -> auto& { return c.numerics.preconditioner_precision; },
