@@ -16,8 +16,8 @@
 #include "refined_transport.hpp"
 #include "setup.hpp"
 #include "simulation.hpp"
-#include "transport.hpp"
 #include "test_problems.hpp"
+#include "transport.hpp"
 #include "worst_checks.hpp"
 
 using namespace drumseg;
@@ -35,6 +35,44 @@ auto host(const V& v) {
   return Kokkos::create_mirror_view_and_copy(HostSpace(), v);
 }
 
+// The face volume fluxes of a stream function psi(x, z) at the corners of
+// p's flow grid, 0 at the corners of its closed faces (which `zero` marks),
+// set on `flow`; hx holds the x-faces' fluxes.
+struct CornerFlow {
+  std::vector<bool> zero;
+  RealArray2D::HostMirror hx;
+};
+template <class Psi>
+CornerFlow set_stream_function(const Problem& p, PhaseTransport& flow, const Psi& psi_at) {
+  const Grid g = p.grid;
+  const IndexRange c = g.range;
+  auto ax = host(p.cut.flow_aperture_x), az = host(p.cut.flow_aperture_z);
+  const int cz = c.cells_z(), cx = c.cells_x();
+  std::vector<double> psi((cz + 1) * (cx + 1), 0.0);
+  CornerFlow out{std::vector<bool>((cz + 1) * (cx + 1), false), {}};
+  for (int j = 0; j <= cz; ++j)
+    for (int i = 0; i <= cx; ++i) {
+      const bool closed = (j == 0 || !(ax(j - 1, i) > 0)) || (j == cz || !(ax(j, i) > 0)) ||
+                          (i == 0 || !(az(j, i - 1) > 0)) || (i == cx || !(az(j, i) > 0));
+      out.zero[j * (cx + 1) + i] = closed;
+      psi[j * (cx + 1) + i] = closed ? 0.0 : psi_at(g.x_face(i), g.z_face(j));
+    }
+  RealArray2D ux("ux", cz, cx + 1), uz("uz", cz + 1, cx);
+  auto hx = Kokkos::create_mirror_view(ux);
+  auto hz = Kokkos::create_mirror_view(uz);
+  for (int j = 0; j < cz; ++j)
+    for (int i = 0; i <= cx; ++i)
+      hx(j, i) = ax(j, i) > 0 ? psi[(j + 1) * (cx + 1) + i] - psi[j * (cx + 1) + i] : 0.0;
+  for (int j = 0; j <= cz; ++j)
+    for (int i = 0; i < cx; ++i)
+      hz(j, i) = az(j, i) > 0 ? psi[j * (cx + 1) + i] - psi[j * (cx + 1) + i + 1] : 0.0;
+  Kokkos::deep_copy(ux, hx);
+  Kokkos::deep_copy(uz, hz);
+  flow.set_volume_fluxes(ux, uz);
+  out.hx = hx;
+  return out;
+}
+
 }  // namespace
 
 // A quadratic stream function on the flow grid (0 at the corners of its
@@ -50,28 +88,10 @@ TEST(RefinedTransport, FluxesComeFromTheFlowGridsStreamFunction) {
     auto ax = host(p.cut.flow_aperture_x), az = host(p.cut.flow_aperture_z);
     const int cz = c.cells_z(), cx = c.cells_x();
     auto Q = [](double x, double z) { return 0.3 * x * x + 0.7 * x * z - 0.4 * z * z + 0.01 * x; };
-    std::vector<double> psi((cz + 1) * (cx + 1), 0.0);
-    std::vector<bool> zero((cz + 1) * (cx + 1), false);
-    for (int j = 0; j <= cz; ++j)
-      for (int i = 0; i <= cx; ++i) {
-        const bool closed = (j == 0 || !(ax(j - 1, i) > 0)) || (j == cz || !(ax(j, i) > 0)) ||
-                            (i == 0 || !(az(j, i - 1) > 0)) || (i == cx || !(az(j, i) > 0));
-        zero[j * (cx + 1) + i] = closed;
-        psi[j * (cx + 1) + i] = closed ? 0.0 : Q(g.x_face(i), g.z_face(j));
-      }
-    RealArray2D ux("ux", cz, cx + 1), uz("uz", cz + 1, cx);
-    auto hx = Kokkos::create_mirror_view(ux);
-    auto hz = Kokkos::create_mirror_view(uz);
-    for (int j = 0; j < cz; ++j)
-      for (int i = 0; i <= cx; ++i)
-        hx(j, i) = ax(j, i) > 0 ? psi[(j + 1) * (cx + 1) + i] - psi[j * (cx + 1) + i] : 0.0;
-    for (int j = 0; j <= cz; ++j)
-      for (int i = 0; i < cx; ++i)
-        hz(j, i) = az(j, i) > 0 ? psi[j * (cx + 1) + i] - psi[j * (cx + 1) + i + 1] : 0.0;
-    Kokkos::deep_copy(ux, hx);
-    Kokkos::deep_copy(uz, hz);
     PhaseTransport flow(p);
-    flow.set_volume_fluxes(ux, uz);
+    const CornerFlow cf = set_stream_function(p, flow, Q);
+    const std::vector<bool>& zero = cf.zero;
+    const auto& hx = cf.hx;
     RealArray2D strain("strain", cz, cx);
     RefinedTransport rt(p);
     rt.interpolate_flow(flow, strain, p.fields.pressure, p.fields.phase_fraction);
@@ -97,7 +117,8 @@ TEST(RefinedTransport, FluxesComeFromTheFlowGridsStreamFunction) {
     for (int jf = f.js; jf <= f.je; ++jf)
       for (int if_ = f.is; if_ <= f.ie + 1; ++if_) {
         if (!(fax(jf, if_) > 0) || !stencil_open(jf, if_) || !stencil_open(jf + 1, if_)) continue;
-        const double exact = Q(fg.x_face(if_), fg.z_face(jf + 1)) - Q(fg.x_face(if_), fg.z_face(jf));
+        const double exact =
+            Q(fg.x_face(if_), fg.z_face(jf + 1)) - Q(fg.x_face(if_), fg.z_face(jf));
         exact_err = std::max(exact_err, std::fabs(fx(jf, if_) - exact));
         ++exact_faces;
       }
@@ -108,16 +129,18 @@ TEST(RefinedTransport, FluxesComeFromTheFlowGridsStreamFunction) {
         bool open = ax(j, i) > 0;
         double s = 0;
         for (int k = 0; k < r && open; ++k) {
-          open = fax(jf0 + k, if0) > 0 && stencil_open(jf0 + k, if0) && stencil_open(jf0 + k + 1, if0);
+          open =
+              fax(jf0 + k, if0) > 0 && stencil_open(jf0 + k, if0) && stencil_open(jf0 + k + 1, if0);
           s += fx(jf0 + k, if0);
         }
         if (!open) continue;
         sum_err = std::max(sum_err, std::fabs(s - hx(j, i)));
         ++sum_faces;
       }
-    std::printf("r = %d: %d fine x-faces against the quadratic (largest error %.2g of max |U| %.2g), "
-                "%d flow faces against their fine faces' sum (%.2g)\n",
-                r, exact_faces, exact_err, umax, sum_faces, sum_err);
+    std::printf(
+        "r = %d: %d fine x-faces against the quadratic (largest error %.2g of max |U| %.2g), "
+        "%d flow faces against their fine faces' sum (%.2g)\n",
+        r, exact_faces, exact_err, umax, sum_faces, sum_err);
     EXPECT_GT(exact_faces, 200);
     EXPECT_GT(sum_faces, 100);
     EXPECT_LT(exact_err, 1e-12 * umax);
@@ -135,7 +158,8 @@ TEST(RefinedTransport, FluxesComeFromTheFlowGridsStreamFunction) {
 TEST(RefinedTransport, SurfaceStencilsKeepTheVelocityJumpAtTheFreeSurface) {
   double err[2] = {0, 0}, umax = 0, jump = 0;
   for (const char* stencils : {"surface", "cubic"}) {
-    Problem p = kinematic_problem(24, 2, {std::string("numerics.refined_stencils=\"") + stencils + "\""});
+    Problem p =
+        kinematic_problem(24, 2, {std::string("numerics.refined_stencils=\"") + stencils + "\""});
     const int r = 2;
     const Grid g = p.grid;
     const IndexRange c = g.range;
@@ -146,28 +170,10 @@ TEST(RefinedTransport, SurfaceStencilsKeepTheVelocityJumpAtTheFreeSurface) {
     auto P = [&](double x, double z) {
       return 0.3 * x * x + 0.7 * x * z - 0.4 * z * z + (z < zs ? k * (zs - z) : 0.0);
     };
-    std::vector<double> psi((cz + 1) * (cx + 1), 0.0);
-    std::vector<bool> zero((cz + 1) * (cx + 1), false);
-    for (int j = 0; j <= cz; ++j)
-      for (int i = 0; i <= cx; ++i) {
-        const bool closed = (j == 0 || !(ax(j - 1, i) > 0)) || (j == cz || !(ax(j, i) > 0)) ||
-                            (i == 0 || !(az(j, i - 1) > 0)) || (i == cx || !(az(j, i) > 0));
-        zero[j * (cx + 1) + i] = closed;
-        psi[j * (cx + 1) + i] = closed ? 0.0 : P(g.x_face(i), g.z_face(j));
-      }
-    RealArray2D ux("ux", cz, cx + 1), uz("uz", cz + 1, cx);
-    auto hx = Kokkos::create_mirror_view(ux);
-    auto hz = Kokkos::create_mirror_view(uz);
-    for (int j = 0; j < cz; ++j)
-      for (int i = 0; i <= cx; ++i)
-        hx(j, i) = ax(j, i) > 0 ? psi[(j + 1) * (cx + 1) + i] - psi[j * (cx + 1) + i] : 0.0;
-    for (int j = 0; j <= cz; ++j)
-      for (int i = 0; i < cx; ++i)
-        hz(j, i) = az(j, i) > 0 ? psi[j * (cx + 1) + i] - psi[j * (cx + 1) + i + 1] : 0.0;
-    Kokkos::deep_copy(ux, hx);
-    Kokkos::deep_copy(uz, hz);
     PhaseTransport flow(p);
-    flow.set_volume_fluxes(ux, uz);
+    const CornerFlow cf = set_stream_function(p, flow, P);
+    const std::vector<bool>& zero = cf.zero;
+    const auto& hx = cf.hx;
     RealArray2D strain("strain", cz, cx);
     RefinedTransport rt(p);
     // The fine cells: grains below z_s, air above.
@@ -178,7 +184,8 @@ TEST(RefinedTransport, SurfaceStencilsKeepTheVelocityJumpAtTheFreeSurface) {
     for (int j = 0; j < f.cells_z(); ++j)
       for (int i = 0; i < f.cells_x(); ++i)
         for (int q = 0; q <= air; ++q)
-          fphi(q, j, i) = fg.z_centre(j) < zs ? (q == air ? 0.0 : 1.0 / air) : (q == air ? 1.0 : 0.0);
+          fphi(q, j, i) =
+              fg.z_centre(j) < zs ? (q == air ? 0.0 : 1.0 / air) : (q == air ? 1.0 : 0.0);
     Kokkos::deep_copy(rt.problem().fields.phase_fraction, fphi);
     rt.interpolate_flow(flow, strain, p.fields.pressure, p.fields.phase_fraction);
     EXPECT_LT(rt.transport().relative_divergence(), 1e-12) << stencils;
@@ -201,15 +208,17 @@ TEST(RefinedTransport, SurfaceStencilsKeepTheVelocityJumpAtTheFreeSurface) {
       for (int if_ = f.is; if_ <= f.ie + 1; ++if_) {
         if (!(fax(jf, if_) > 0) || !window_open(jf, if_) || !window_open(jf + 1, if_)) continue;
         if (fg.z_face(jf + 1) > zs + 1e-9 * g.dx) continue;  // a corner in the air
-        const double exact = P(fg.x_face(if_), fg.z_face(jf + 1)) - P(fg.x_face(if_), fg.z_face(jf));
+        const double exact =
+            P(fg.x_face(if_), fg.z_face(jf + 1)) - P(fg.x_face(if_), fg.z_face(jf));
         e = std::max(e, std::fabs(fx(jf, if_) - exact));
         ++faces;
         near += zs - fg.z_centre(jf) < 2 * g.dx;
       }
-    std::printf("%s: %d fine x-faces among the grains (%d within two flow cells of the surface), "
-                "largest flux error "
-                "%.3g of max |U| %.3g (the jump across a fine face: %.3g)\n",
-                stencils, faces, near, e, umax, jump);
+    std::printf(
+        "%s: %d fine x-faces among the grains (%d within two flow cells of the surface), "
+        "largest flux error "
+        "%.3g of max |U| %.3g (the jump across a fine face: %.3g)\n",
+        stencils, faces, near, e, umax, jump);
     EXPECT_GT(faces, 200);
     EXPECT_GT(near, 40);
   }
@@ -258,9 +267,10 @@ TEST(RefinedTransport, PressureIsLinearFromPackedCellsAndZeroAboveTheSurface) {
       ++cells;
       above += Z > s;
     }
-  std::printf("%d fine cells (%d above the surface): largest |p - p_exact| %.3g Pa (p at the drum's "
-              "centre %.0f Pa); lowest p %.3g\n",
-              cells, above, err, rg * s, lowest);
+  std::printf(
+      "%d fine cells (%d above the surface): largest |p - p_exact| %.3g Pa (p at the drum's "
+      "centre %.0f Pa); lowest p %.3g\n",
+      cells, above, err, rg * s, lowest);
   EXPECT_GT(cells, 1000);
   EXPECT_GT(above, 100);
   EXPECT_GE(lowest, 0.0);
@@ -291,8 +301,9 @@ TEST(RefinedTransport, SimulationConservesRestrictsAndSharpens) {
     auto phi = host(p.fields.phase_fraction);
     auto kappa = host(p.cut.volume_fraction);
     S[r - 1] = segregation_intensity(p, phi, kappa, 0);
-    std::printf("r = %d: %ld steps to 2 s, S = %.4f; phi in [%.2g, 1 + %.2g], |sum - 1| %.2g, drift %.2g\n",
-                r, step, S[r - 1], w.lo, w.hi - 1, w.dev, w.drift);
+    std::printf(
+        "r = %d: %ld steps to 2 s, S = %.4f; phi in [%.2g, 1 + %.2g], |sum - 1| %.2g, drift %.2g\n",
+        r, step, S[r - 1], w.lo, w.hi - 1, w.dev, w.drift);
     EXPECT_GE(w.lo, -1e-13);
     EXPECT_LE(w.hi, 1 + 1e-13);
     EXPECT_LT(w.dev, 1e-13);
@@ -329,8 +340,8 @@ TEST(RefinedTransport, SimulationConservesRestrictsAndSharpens) {
     for (int j = fp.grid.range.js; j <= fp.grid.range.je; ++j)
       for (int i = fp.grid.range.is; i <= fp.grid.range.ie; ++i) core += fk(j, i) * fm(j, i);
     core *= fp.grid.cell_area();
-    std::printf("r = %d: S of the transport grid %.6f, of the flow grid %.6f; core area %.6g m2\n", r,
-                row.S, S[r - 1], row.core_area);
+    std::printf("r = %d: S of the transport grid %.6f, of the flow grid %.6f; core area %.6g m2\n",
+                r, row.S, S[r - 1], row.core_area);
     EXPECT_EQ(row.S, s_fine);
     EXPECT_GT(std::fabs(row.S - S[r - 1]), 1e-3);
     EXPECT_NEAR(row.core_area, core, 1e-15);
@@ -340,7 +351,8 @@ TEST(RefinedTransport, SimulationConservesRestrictsAndSharpens) {
 }
 
 TEST(RefinedTransport, ConfigurationRefusesTheShearCell) {
-  EXPECT_THROW(parse_config_string("", "x", {"problem.kind=\"shear_cell\"", "numerics.transport_refinement=2"}),
+  EXPECT_THROW(parse_config_string(
+                   "", "x", {"problem.kind=\"shear_cell\"", "numerics.transport_refinement=2"}),
                InputError);
   EXPECT_THROW(parse_config_string("", "x", {"numerics.transport_refinement=9"}), InputError);
   EXPECT_NO_THROW(parse_config_string("", "x", {"numerics.transport_refinement=4"}));
