@@ -57,6 +57,17 @@ KOKKOS_INLINE_FUNCTION Real interpolate_on_side(const Value& v, const Side& side
   return sum;
 }
 
+// ψ at the fine corner ng + d (d ≥ 0) of a line of flow-grid corners v(k),
+// k = 0 .. n (r fine cells a flow cell): the flow corner's own value where
+// the fine corner lies on one, else interpolate_on_side.
+template <class Value, class Side>
+KOKKOS_INLINE_FUNCTION Real along_line(const Value& v, const Side& side, int n, int d, int r,
+                                       int ng, int target) {
+  const int b = ng + d / r;
+  if (d % r == 0) return v(b);
+  return interpolate_on_side(v, side, n, b, Real(d % r) / r, target);
+}
+
 // The fine corner index of flow-grid corner k (r fine cells a flow cell, ng
 // ghost layers on both grids), −1 where it lies off the fine grid's nf + 1.
 KOKKOS_INLINE_FUNCTION int fine_corner(int k, int r, int ng, int nf) {
@@ -268,13 +279,8 @@ void RefinedTransport::interpolate_psi_by_side() {
   par_for_2d(
       "refined_psi_rows", 0, ccz, 0, fcx, KOKKOS_LAMBDA(int jc, int i) {
         const int jf = fine_corner(jc, r, ng, fcz), d = i - ng;
-        if (d < 0 || jf < 0) {  // off the fine grid's rows, or left of its first column
-          rows(jc, i) = d >= 0 && d % r == 0 ? psic(jc, ng + d / r) : Real(0);
-          return;
-        }
-        const int b = ng + d / r;
-        if (d % r == 0) {
-          rows(jc, i) = psic(jc, b);
+        if (d < 0 || (jf < 0 && d % r != 0)) {  // left of the fine grid, or off its rows
+          rows(jc, i) = 0;
           return;
         }
         auto v = [&](int k) { return psic(jc, k); };
@@ -282,7 +288,7 @@ void RefinedTransport::interpolate_psi_by_side() {
           const int q = fine_corner(k, r, ng, fcx);
           return q < 0 ? kSideAny : side(jf, q);
         };
-        rows(jc, i) = interpolate_on_side(v, s, ccx, b, Real(d % r) / r, side(jf, i));
+        rows(jc, i) = along_line(v, s, ccx, d, r, ng, jf < 0 ? kSideAny : side(jf, i));
       });
   const auto psif = psi_fine_;
   const auto ax = fine_.cut.flow_aperture_x, az = fine_.cut.flow_aperture_z;
@@ -293,17 +299,12 @@ void RefinedTransport::interpolate_psi_by_side() {
           psif(j, i) = 0;
           return;
         }
-        const int b = ng + d / r;
-        if (d % r == 0) {
-          psif(j, i) = rows(b, i);
-          return;
-        }
         auto v = [&](int k) { return rows(k, i); };
         auto s = [&](int k) {
           const int q = fine_corner(k, r, ng, fcz);
           return q < 0 ? kSideAny : side(q, i);
         };
-        psif(j, i) = interpolate_on_side(v, s, ccz, b, Real(d % r) / r, side(j, i));
+        psif(j, i) = along_line(v, s, ccz, d, r, ng, side(j, i));
       });
 }
 
